@@ -1,0 +1,3 @@
+"""Names of the alignment controller's ROS interface."""
+
+ALIGN_ACTION = '/align'

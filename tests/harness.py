@@ -1,0 +1,137 @@
+"""Start real node executables as separate processes, each test group on its own DDS domain.
+
+Plain helpers (no pytest here); `conftest.py` turns them into fixtures. A node is found the
+way `ros2 run` finds it: `<prefix of package>/lib/<package>/<executable>`.
+"""
+
+import contextlib
+import fcntl
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'peg_align_domains'
+# Linux DDS port arithmetic allows domain ids 0..101 (232 with fewer participants); 0 is the
+# default that stray nodes use, so tests never take it.
+DOMAIN_IDS = range(20, 100)
+
+
+class DomainLease:
+    """Holds an exclusive ROS_DOMAIN_ID (a file lock) so parallel test runs never share one."""
+
+    def __init__(self):
+        DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
+        for domain_id in DOMAIN_IDS:
+            handle = open(DOMAIN_LOCK_DIR / f'{domain_id}.lock', 'w')
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                handle.close()
+                continue
+            self.domain_id, self._handle = domain_id, handle
+            return
+        raise RuntimeError(f'no free ROS_DOMAIN_ID in {DOMAIN_IDS}: stale test runs still hold them')
+
+    def env(self, base=None):
+        """Environment for a process on this domain, discovery limited to this machine."""
+        env = dict(os.environ if base is None else base)
+        env['ROS_DOMAIN_ID'] = str(self.domain_id)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; conflicts with the range
+        env['PYTHONUNBUFFERED'] = '1'
+        return env
+
+    def release(self):
+        self._handle.close()
+
+
+def executable_path(package, executable):
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is not an executable: is {package} built (tools/setup.sh)?')
+    return path
+
+
+class NodeProcess:
+    """One node executable running in its own process group, output captured to a file."""
+
+    def __init__(self, package, executable, env, parameters=None, args=(), name=None):
+        self.label = name or f'{package}/{executable}'
+        self._log = tempfile.NamedTemporaryFile('w+', prefix=f'{executable}-', suffix='.log', delete=False)
+        cmd = [str(executable_path(package, executable)), *args]
+        if parameters:
+            self._params = tempfile.NamedTemporaryFile('w', suffix='.yaml', delete=False)
+            yaml.safe_dump({'/**': {'ros__parameters': parameters}}, self._params)
+            self._params.close()
+            cmd += ['--ros-args', '--params-file', self._params.name]
+        else:
+            self._params = None
+        self.cmd = cmd
+        self.proc = subprocess.Popen(cmd, env=env, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+
+    @property
+    def returncode(self):
+        return self.proc.poll()
+
+    def output(self):
+        self._log.flush()
+        return Path(self._log.name).read_text(errors='replace')
+
+    def wait_for_output(self, text, timeout=30.0):
+        """Wait until the process printed `text`; raise with its output if it exits or times out."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return
+            if self.returncode is not None:
+                raise RuntimeError(f'{self.label} exited ({self.returncode}) before printing '
+                                   f'{text!r}:\n{self.output()}')
+            time.sleep(0.1)
+        raise TimeoutError(f'{self.label} did not print {text!r} in {timeout} s:\n{self.output()}')
+
+    def stop(self, sigint_timeout=5.0, sigterm_timeout=3.0):
+        """SIGINT, then SIGTERM, then SIGKILL (to the whole process group); returns the exit code."""
+        for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
+                             (signal.SIGKILL, 5.0)):
+            if self.proc.poll() is not None:
+                break
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, sig)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.proc.wait(timeout)
+        # Children the node may have left in its group go too.
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        if self._params is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self._params.name)
+        return self.proc.returncode
+
+    def cleanup_log(self):
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self._log.name)
+
+
+def spin_until(node, predicate, timeout=10.0, step=0.05):
+    """Spin the test node's executor until predicate() is true; return it (False on timeout)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        node.executor_for_test.spin_once(timeout_sec=step)
+    return bool(predicate())
+
+
+def wait_future(node, future, timeout=10.0):
+    """Spin until an rclpy future completes; return its result or raise TimeoutError."""
+    if not spin_until(node, future.done, timeout):
+        raise TimeoutError(f'no answer within {timeout} s')
+    return future.result()
