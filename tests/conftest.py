@@ -45,11 +45,14 @@ def ros_domain():
 
 @pytest.fixture
 def launch(request, ros_domain):
-    """Start a node executable: launch(package, executable, parameters=None, args=(), name=None)."""
+    """Start a node executable: launch(package, executable, parameters=None, args=(), name=None).
+
+    `command=[...]` instead starts a test helper script the same way (same domain, same stop).
+    """
     started = []
 
-    def _launch(package, executable, parameters=None, args=(), name=None):
-        node = NodeProcess(package, executable, ros_domain.env(), parameters, args, name)
+    def _launch(package, executable, parameters=None, args=(), name=None, command=None):
+        node = NodeProcess(package, executable, ros_domain.env(), parameters, args, name, command)
         started.append(node)
         return node
 

@@ -62,10 +62,11 @@ def executable_path(package, executable):
 class NodeProcess:
     """One node executable running in its own process group, output captured to a file."""
 
-    def __init__(self, package, executable, env, parameters=None, args=(), name=None):
+    def __init__(self, package, executable, env, parameters=None, args=(), name=None, command=None):
+        """Start `<package>/<executable>` (or, for test helpers, an explicit `command` list)."""
         self.label = name or f'{package}/{executable}'
         self._log = tempfile.NamedTemporaryFile('w+', prefix=f'{executable}-', suffix='.log', delete=False)
-        cmd = [str(executable_path(package, executable)), *args]
+        cmd = list(command) if command else [str(executable_path(package, executable)), *args]
         if parameters:
             self._params = tempfile.NamedTemporaryFile('w', suffix='.yaml', delete=False)
             yaml.safe_dump({'/**': {'ros__parameters': parameters}}, self._params)

@@ -91,8 +91,12 @@ fi
 # --- 3. the colcon workspace ----------------------------------------------------------------
 # shellcheck source=/dev/null
 source "$ROOT/tools/env.sh" --no-workspace
-src_key=$(cd "$ROOT" && find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' | LC_ALL=C sort \
-  | xargs sha256sum | sha256sum | cut -c1-16)
+# Rebuild only when the build can change: with --symlink-install, edits to Python modules and
+# data files are live, so the key is the list of files plus the contents of the build inputs.
+src_key=$(cd "$ROOT" && { find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' | LC_ALL=C sort;
+  find src -type f \( -name package.xml -o -name setup.py -o -name setup.cfg -o -name CMakeLists.txt \
+    -o -name '*.msg' -o -name '*.srv' -o -name '*.action' \) | LC_ALL=C sort | xargs cat; } \
+  | sha256sum | cut -c1-16)
 if [ -f "$WS/.setup-stamp-build" ] && [ "$(cat "$WS/.setup-stamp-build")" = "$src_key" ] && [ -f "$WS/install/setup.bash" ]; then
   say "workspace build up to date ($WS/install)"
 else

@@ -8,7 +8,7 @@ std_msgs/Header header     # stamp = stamp of the last sample used; frame_id = c
 uint32 sweep_id            # id returned by SweepControl START
 bool final                 # true: end-of-sweep fit; false: a running fit published during the sweep
 bool valid                 # false: no fit; `message` says why (e.g. too few samples)
-string message
+string message             # why there is no fit, empty when valid
 
 float64 a                  # px
 float64 b                  # px
