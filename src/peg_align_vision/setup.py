@@ -23,6 +23,8 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'tracker_node = peg_align_vision.tracker_node:main',
+            'ellipse_fitter_node = peg_align_vision.ellipse_fitter_node:main',
         ],
     },
 )

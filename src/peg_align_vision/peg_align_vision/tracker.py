@@ -150,8 +150,8 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
     radius = math.sqrt(total / (contrast * math.pi))
     quality = (min(1.0, contrast / config.reference_contrast) * roundness
                * min(1.0, config.max_radius_px / max(radius, 1e-9)))
-    return Measurement(u=c0 + mu_x, v=r0 + mu_y, quality=quality, radius_px=radius,
-                       contrast=contrast, roundness=roundness)
+    return Measurement(u=float(c0 + mu_x), v=float(r0 + mu_y), quality=float(quality),
+                       radius_px=float(radius), contrast=contrast, roundness=float(roundness))
 
 
 class WindowTracker:

@@ -1,0 +1,101 @@
+"""Synthetic test beds for the vision code: antialiased hole images and pinhole sweeps.
+
+Used by the unit tests, the system tests and the benchmark; no ROS, no simulator.
+Image convention as everywhere in this package: (u, v) = (column, row), (0, 0) at the centre
+of the top-left pixel, so pixel (r, c) covers u in [c - 0.5, c + 0.5].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+IMAGE_WIDTH = 256
+IMAGE_HEIGHT = 242
+
+
+def render_holes(holes, width: int = IMAGE_WIDTH, height: int = IMAGE_HEIGHT, background: float = 150.0,
+                 hole_level: float = 20.0, supersample: int = 16, noise_sigma: float = 0.0,
+                 rng: np.random.Generator | None = None) -> np.ndarray:
+    """A grey image with dark discs, each (u, v, radius_px), area-sampled (supersample^2 per px)."""
+    image = np.full((height, width), float(background))
+    offsets = (np.arange(supersample) + 0.5) / supersample - 0.5
+    for u, v, radius in holes:
+        c0, c1 = max(int(math.floor(u - radius)) - 1, 0), min(int(math.ceil(u + radius)) + 2, width)
+        r0, r1 = max(int(math.floor(v - radius)) - 1, 0), min(int(math.ceil(v + radius)) + 2, height)
+        if c0 >= c1 or r0 >= r1:
+            continue
+        xs = (np.arange(c0, c1)[:, None] + offsets[None, :]).ravel()
+        ys = (np.arange(r0, r1)[:, None] + offsets[None, :]).ravel()
+        inside = (xs[None, :] - u) ** 2 + (ys[:, None] - v) ** 2 <= radius * radius
+        cover = inside.reshape(r1 - r0, supersample, c1 - c0, supersample).mean(axis=(1, 3))
+        patch = image[r0:r1, c0:c1]
+        patch -= cover * (patch - hole_level)
+    if noise_sigma > 0:
+        image += (rng or np.random.default_rng()).normal(0.0, noise_sigma, image.shape)
+    return np.clip(np.round(image), 0, 255).astype(np.uint8)
+
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return {'x': np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+            'y': np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            'z': np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+@dataclass(frozen=True)
+class PinholeSweep:
+    """A wrist camera turning with joint 6 above a flat surface, seen through a pinhole.
+
+    Frame: joint-6 axis = z, pointing down to the surface at depth `depth_m` below the
+    camera centre's plane. The camera sits `mount_offset_m` off the axis, looks along +z, tilted
+    by `tilt_rad` about its x axis and rolled by `roll_rad` about the optical axis. The feature
+    lies on the surface at `feature_xy_m` from the axis.
+    """
+
+    focal_px: float = 300.0
+    cx: float = 127.5
+    cy: float = 120.5
+    depth_m: float = 0.2
+    mount_offset_m: tuple[float, float] = (0.03, 0.01)
+    tilt_rad: float = math.radians(10.0)
+    roll_rad: float = math.radians(20.0)
+    feature_xy_m: tuple[float, float] = (0.012, -0.006)
+
+    def _camera(self, theta: float):
+        r_flange = _rot('z', theta)
+        r_mount = _rot('z', self.roll_rad) @ _rot('x', self.tilt_rad)
+        centre = r_flange @ np.array([*self.mount_offset_m, 0.0])
+        return r_flange @ r_mount, centre
+
+    def project(self, theta, point_m) -> tuple[np.ndarray, np.ndarray]:
+        """Image (u, v) of a world point at each joint angle theta (rad)."""
+        thetas = np.atleast_1d(np.asarray(theta, dtype=float))
+        u, v = np.empty(len(thetas)), np.empty(len(thetas))
+        for i, th in enumerate(thetas):
+            rot, centre = self._camera(th)
+            p = rot.T @ (np.asarray(point_m, dtype=float) - centre)
+            u[i] = self.cx + self.focal_px * p[0] / p[2]
+            v[i] = self.cy + self.focal_px * p[1] / p[2]
+        return u, v
+
+    def feature(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        return self.project(theta, [*self.feature_xy_m, self.depth_m])
+
+    def axis_image(self, theta: float = 0.0) -> tuple[float, float]:
+        """Image of the surface point under the rotation axis (what the ellipse centre approximates)."""
+        u, v = self.project(theta, [0.0, 0.0, self.depth_m])
+        return float(u[0]), float(v[0])
+
+    def arc(self, start_rad: float = 0.0, span_rad: float = math.pi / 2, n: int = 100, noise_px: float = 0.0,
+            rng: np.random.Generator | None = None):
+        """Samples (theta, u, v) over an arc, uniform in theta, with Gaussian pixel noise."""
+        theta = start_rad + np.linspace(0.0, span_rad, n)
+        u, v = self.feature(theta)
+        if noise_px > 0:
+            rng = rng or np.random.default_rng()
+            u = u + rng.normal(0.0, noise_px, n)
+            v = v + rng.normal(0.0, noise_px, n)
+        return theta, u, v

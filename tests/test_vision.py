@@ -1,0 +1,184 @@
+"""System tests of the vision nodes: tracker_node and ellipse_fitter_node as real processes.
+
+The test process plays the robot: it publishes /clock, /joint_states and synthetic camera
+frames of a pinhole camera turning with joint 6 above a plate with holes (peg_align_vision's
+synthetic module), then selects a hole, runs a sweep through the fitter's service and checks
+the ellipse it publishes against the fit of the true projections.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, JointState
+
+from harness import spin_until, wait_future
+from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
+from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
+from peg_align_vision import image_ellipse, names, synthetic
+
+HOLE_RADIUS_PX = 1.3
+T0_S = 100.0
+FRAME_DT_S = 0.05
+CLOCK_TOPIC = '/clock'  # ROS's own name (the simulator owns the clock)
+
+
+class FakeRobot:
+    """Publishes clock, joint 6 and rendered frames; sim time advances one frame at a time."""
+
+    def __init__(self, node, camera: synthetic.PinholeSweep):
+        self.node, self.camera = node, camera
+        self.t = T0_S
+        self.clock = node.create_publisher(Clock, CLOCK_TOPIC, 10)
+        self.joints = node.create_publisher(JointState, names.JOINT_STATES_TOPIC, 10)
+        self.images = node.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_sensor_data)
+        self.rng = np.random.default_rng(4)
+        self.shift_px = (0.0, 0.0)  # an extra image shift, as a probe translation would make
+
+    def truth(self, theta):
+        u, v = self.camera.feature(theta)
+        return float(u[0]) + self.shift_px[0], float(v[0]) + self.shift_px[1]
+
+    def frame(self, theta, encoding='mono8', width=synthetic.IMAGE_WIDTH, spin_s=0.02):
+        self.t += FRAME_DT_S
+        stamp = self._stamp()
+        self.clock.publish(Clock(clock=stamp))
+        joint = JointState(name=['joint_1', names.THETA_JOINT], position=[0.3, float(theta)])
+        joint.header.stamp = stamp
+        self.joints.publish(joint)
+        u, v = self.truth(theta)
+        # A neighbouring hole 9 px away: selection and tracking must stay on the chosen one.
+        pixels = synthetic.render_holes([(u, v, HOLE_RADIUS_PX), (u + 9.0, v + 2.0, HOLE_RADIUS_PX)],
+                                        width=width, noise_sigma=1.0, rng=self.rng)
+        msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding=encoding)
+        msg.header.stamp, msg.header.frame_id = stamp, 'camera'
+        if encoding == 'rgb8':
+            pixels = np.repeat(pixels[:, :, None], 3, axis=2)
+        elif encoding == '16UC1':
+            pixels = pixels.astype(np.uint16) * 256
+        msg.step = pixels.strides[0]
+        msg.data = pixels.tobytes()
+        self.images.publish(msg)
+        spin_until(self.node, lambda: False, timeout=spin_s, step=0.005)
+
+    def tick_clock(self):
+        self.clock.publish(Clock(clock=self._stamp()))
+
+    def _stamp(self):
+        sec = int(math.floor(self.t))
+        return Time(sec=sec, nanosec=int(round((self.t - sec) * 1e9)))
+
+
+@pytest.fixture
+def vision(launch):
+    tracker = launch('peg_align_vision', 'tracker_node', {'use_sim_time': True})
+    fitter = launch('peg_align_vision', 'ellipse_fitter_node', {'use_sim_time': True})
+    tracker.wait_for_output(names.TRACKER_READY)
+    fitter.wait_for_output(names.ELLIPSE_FITTER_READY)
+    return tracker, fitter
+
+
+def call(node, client, request, timeout=10.0):
+    assert client.wait_for_service(timeout_sec=10.0), f'{client.srv_name} not available'
+    return wait_future(node, client.call_async(request), timeout)
+
+
+def test_select_sweep_and_fit(vision, ros_node):
+    tracker, fitter = vision
+    camera = synthetic.PinholeSweep()
+    robot = FakeRobot(ros_node, camera)
+    features, ellipses = [], []
+    ros_node.create_subscription(FeaturePoint, names.FEATURE_TOPIC, features.append, 100)
+    ros_node.create_subscription(ImageEllipse, names.ELLIPSE_TOPIC, ellipses.append, 10)
+    select = ros_node.create_client(SelectFeature, names.SELECT_SERVICE)
+    detect = ros_node.create_client(DetectFeatures, names.DETECT_SERVICE)
+    sweep = ros_node.create_client(SweepControl, names.SWEEP_SERVICE)
+    assert select.wait_for_service(timeout_sec=10.0)
+    for _ in range(10):  # until the tracker has a frame (discovery takes a moment)
+        robot.frame(0.0, spin_s=0.1)
+
+    listed = call(ros_node, detect, DetectFeatures.Request())
+    assert listed.success and (listed.image_width, listed.image_height) == (256, 242)
+    assert len(listed.candidates) == 2, listed.message
+    refused = call(ros_node, select, SelectFeature.Request(u=-3.0, v=50.0))
+    assert not refused.success and 'outside' in refused.message
+    u0, v0 = robot.truth(0.0)
+    far = call(ros_node, select, SelectFeature.Request(u=u0 - 40.0, v=v0, max_distance_px=5.0))
+    assert not far.success and 'no feature within 5' in far.message
+    chosen = call(ros_node, select, SelectFeature.Request(u=u0 + 1.5, v=v0 - 1.0))
+    assert chosen.success, chosen.message
+    assert math.hypot(chosen.feature.u - u0, chosen.feature.v - v0) < 0.2
+
+    started = call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.START))
+    assert started.success and started.sweep_id > 0
+    thetas = np.linspace(0.0, math.pi / 2, 61)
+    for theta in thetas[:31]:
+        robot.frame(theta)
+    # Mid-sweep probe: collection paused while the image shifts (a translation); excluded.
+    assert call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.PAUSE,
+                                                      sweep_id=started.sweep_id)).success
+    for shift in (1.0, 2.0, 3.0, 2.0, 1.0, 0.0):
+        robot.shift_px = (shift, 0.0)
+        robot.frame(thetas[30])
+    assert call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.RESUME,
+                                                      sweep_id=started.sweep_id)).success
+    for theta in thetas[31:]:
+        robot.frame(theta)
+    robot.tick_clock()
+    spin_until(ros_node, lambda: False, timeout=0.2)
+    stopped = call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,
+                                                         sweep_id=started.sweep_id))
+    assert stopped.success, stopped.message
+    ellipse = stopped.ellipse
+    assert ellipse.valid and ellipse.final, ellipse.message
+    assert spin_until(ros_node, lambda: any(e.final for e in ellipses), timeout=5.0)
+    assert all(f.state == FeaturePoint.STATE_TRACKING for f in features), \
+        [f.message for f in features if f.message][:3]
+
+    # Against the fit of the true projections of the same angles: the tracker's error is a few
+    # hundredths of a pixel (1 grey level noise), the fit's centre sigma about 0.05 px.
+    truth = image_ellipse.fit(thetas, *camera.feature(thetas))
+    assert ellipse.n_samples >= 55, (ellipse.n_samples, ellipse.n_dropped, ellipse.message)
+    assert math.hypot(ellipse.center_u - truth.c, ellipse.center_v - truth.f) < 0.15
+    assert abs(ellipse.size_px2 - truth.size_px2) < 0.02 * truth.size_px2
+    assert ellipse.rms_px < 0.1  # the paused probe frames (up to 3 px off) did not get in
+    assert abs(ellipse.theta_span - math.pi / 2) < 0.06
+    assert len(ellipse.sample_theta) == ellipse.n_samples
+
+    too_few = call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.START))
+    robot.frame(thetas[-1])
+    robot.frame(thetas[-1])
+    robot.tick_clock()
+    empty = call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,
+                                                       sweep_id=too_few.sweep_id))
+    assert empty.success and not empty.ellipse.valid
+    assert 'at least 5' in empty.ellipse.message
+
+    assert tracker.stop() == 0 and fitter.stop() == 0, 'the nodes should exit 0 on SIGINT'
+
+
+def test_bad_images_are_skipped_with_a_reason(vision, ros_node):
+    tracker, _ = vision
+    robot = FakeRobot(ros_node, synthetic.PinholeSweep())
+    features = []
+    ros_node.create_subscription(FeaturePoint, names.FEATURE_TOPIC, features.append, 100)
+    select = ros_node.create_client(SelectFeature, names.SELECT_SERVICE)
+    assert select.wait_for_service(timeout_sec=10.0)
+    for _ in range(10):
+        robot.frame(0.0, spin_s=0.1)
+    u0, v0 = robot.truth(0.0)
+    assert call(ros_node, select, SelectFeature.Request(u=u0, v=v0)).success
+    robot.frame(0.0, encoding='rgb8')
+    robot.frame(0.0, encoding='16UC1')
+    tracker.wait_for_output("encoding 'rgb8' is not supported", timeout=5.0)
+    tracker.wait_for_output("encoding '16UC1' is not supported", timeout=5.0)
+    robot.frame(0.0, width=200)
+    tracker.wait_for_output('image size changed to 200x242', timeout=5.0)
+    features.clear()
+    robot.frame(0.0, spin_s=0.3)
+    assert spin_until(ros_node, lambda: features, timeout=5.0), 'the tracker stopped after bad input'
+    assert features[-1].state == FeaturePoint.STATE_TRACKING
+    assert tracker.returncode is None
