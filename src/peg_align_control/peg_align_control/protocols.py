@@ -1,0 +1,129 @@
+"""What the alignment loop needs from a robot and from a vision system, and how they fail.
+
+The loop (`alignment.py`) drives these two protocols only, so it runs unchanged against the
+ROS adapters in `align_server.py` and against the synthetic pinhole camera of the unit tests.
+No ROS here. Every blocking call of an implementation must be bounded in time and raise
+`WaitTimeout` when it is not answered.
+
+The outcome, phase and stop-rule codes mirror `peg_align_interfaces/action/Align.action`
+(a unit test checks that they are the same numbers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Protocol
+
+
+class Outcome(IntEnum):
+    """Align.Result.OUTCOME_*."""
+
+    ALIGNED = 0
+    INVALID_GOAL = 1
+    FEATURE_LOST = 2
+    JACOBIAN_SINGULAR = 3
+    NOT_CONVERGED = 4
+    ROBOT_REFUSED = 5
+    TIMEOUT = 6
+    CANCELED = 7
+    FIT_FAILED = 8
+    INSERTION_FAILED = 9
+
+
+class Phase(IntEnum):
+    """Align.Feedback.PHASE_*."""
+
+    SELECTING = 0
+    SWEEPING = 1
+    PROBING = 2
+    FITTING = 3
+    STEPPING = 4
+    INSERTING = 5
+
+
+class AlignmentFailure(Exception):
+    """A reason to end the alignment early; `outcome` is the code the result carries."""
+
+    outcome = Outcome.INVALID_GOAL
+
+
+class FeatureLost(AlignmentFailure):
+    outcome = Outcome.FEATURE_LOST
+
+
+class RobotRefused(AlignmentFailure):
+    outcome = Outcome.ROBOT_REFUSED
+
+
+class WaitTimeout(AlignmentFailure):
+    outcome = Outcome.TIMEOUT
+
+
+class Canceled(AlignmentFailure):
+    outcome = Outcome.CANCELED
+
+
+class FitFailed(AlignmentFailure):
+    outcome = Outcome.FIT_FAILED
+
+
+class InvalidGoal(AlignmentFailure):
+    outcome = Outcome.INVALID_GOAL
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Peg-tip pose with the tool pointing straight down: base_link metres, joint-6 radians."""
+
+    x: float
+    y: float
+    z: float
+    theta6: float
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """One closed sweep: the image-ellipse fit and the samples it was fitted to.
+
+    `fit` is a `peg_align_vision.image_ellipse.ImageEllipseFit` (or anything with its fields:
+    c, f, size_px2, area_px2, rms_px, size_sigma_px2, size_noise_px2).
+    """
+
+    sweep_id: int
+    fit: object
+    theta: tuple[float, ...] = field(default=(), repr=False)  # rad
+    u: tuple[float, ...] = field(default=(), repr=False)  # px
+    v: tuple[float, ...] = field(default=(), repr=False)  # px
+
+
+class Robot(Protocol):
+    def pose(self) -> Pose:
+        """The robot's own idea of where the peg tip is now (never ground truth)."""
+
+    def move_to(self, x: float, y: float, z: float, theta6: float) -> Pose:
+        """Move in a straight line and turn joint 6; return the pose reached.
+
+        Raises RobotRefused (rejected or failed), WaitTimeout, Canceled.
+        """
+
+
+class Vision(Protocol):
+    def select(self, u: float, v: float) -> tuple[float, float]:
+        """Start tracking the feature nearest pixel (u, v); return where it is. FeatureLost if none."""
+
+    def feature(self) -> tuple[float, float]:
+        """The tracked feature's image position (px), settled and averaged over a few frames
+        captured after this call began. Raises FeatureLost, WaitTimeout."""
+
+    def start_sweep(self) -> int:
+        """Begin collecting (theta6, u, v) samples for a new image-ellipse; returns its id."""
+
+    def pause_sweep(self) -> None:
+        """Stop collecting while the robot translates (probe moves must not enter the fit)."""
+
+    def resume_sweep(self) -> None:
+        """Collect again."""
+
+    def stop_sweep(self) -> Sweep:
+        """Close the sweep and fit it. Raises FitFailed with the fitter's reason."""

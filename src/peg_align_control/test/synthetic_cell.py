@@ -1,0 +1,181 @@
+"""A synthetic work cell for the alignment loop's unit tests: no simulator, no ROS.
+
+A pinhole camera rigidly mounted on a flange that turns about a vertical axis (joint 6), offset
+from the axis and tilted, looks down at a table with one point feature (a hole). The robot
+translates the peg tip in XY at fixed Z and turns joint 6; the "vision" projects the hole with
+Gaussian pixel noise and fits image-ellipses with `peg_align_vision.image_ellipse.fit`.
+Nothing of this geometry is visible to the controller, as with the real camera.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from peg_align_control.alignment import first_sweep_direction
+from peg_align_control.protocols import FeatureLost, FitFailed, Pose, RobotRefused, Sweep
+from peg_align_vision.image_ellipse import FitRefused, fit
+
+IMAGE_W, IMAGE_H = 256, 242
+TIP_TO_FLANGE_M = 0.12
+
+
+def rot_z(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rot_y(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+TOOL_DOWN = np.diag([1.0, -1.0, -1.0])  # flange z along -Z world
+
+
+@dataclass(frozen=True)
+class CameraMount:
+    offset_m: float = 0.05  # from the joint-6 axis
+    azimuth_rad: float = 0.3  # where around the axis
+    tilt_rad: float = math.radians(10)  # optical axis leaning towards the rotation axis
+    roll_rad: float = 0.7  # about the optical axis
+    height_m: float = 0.03  # above the flange
+    focal_px: float = 121 / math.tan(math.radians(25))  # 50 deg vertical field of view
+
+    @classmethod
+    def random(cls, rng: np.random.Generator) -> CameraMount:
+        return cls(offset_m=rng.uniform(0.03, 0.08), azimuth_rad=rng.uniform(-math.pi, math.pi),
+                   tilt_rad=math.radians(rng.uniform(0, 25)), roll_rad=rng.uniform(-math.pi, math.pi),
+                   focal_px=121 / math.tan(math.radians(rng.uniform(22, 28))))
+
+
+class SyntheticCell:
+    """Implements both the Robot and the Vision protocol over one shared geometric state."""
+
+    def __init__(self, hole_xy, start: Pose, mount: CameraMount, noise_px: float, seed: int = 0,
+                 sample_step_rad: float = math.radians(1.0), frames_per_feature: int = 5):
+        self.hole = np.array([hole_xy[0], hole_xy[1], 0.0])
+        self.state = start
+        self.mount = mount
+        self.noise_px = noise_px
+        self.rng = np.random.default_rng(seed)
+        self.sample_step_rad = sample_step_rad
+        self.frames_per_feature = frames_per_feature
+        self.workspace = ((0.2, 0.8), (-0.3, 0.3))
+        self.theta6_limit = math.radians(266)
+        self.ignore_translation = False  # a robot that reports success but does not translate
+        self.occluded = False
+        self.moves: list[Pose] = []
+        self._sweep_id = 0
+        self._collecting = False
+        self._samples: list[tuple[float, float, float]] = []
+
+    # --- geometry -------------------------------------------------------------------------
+    def project(self, pose: Pose) -> np.ndarray | None:
+        """Noise-free image position of the hole at a robot pose, None when not in view."""
+        m = self.mount
+        r_flange = rot_z(pose.theta6) @ TOOL_DOWN
+        flange = np.array([pose.x, pose.y, pose.z + TIP_TO_FLANGE_M])
+        in_flange = rot_z(m.azimuth_rad) @ np.array([m.offset_m, 0.0, -m.height_m])
+        r_cam = r_flange @ rot_z(m.azimuth_rad) @ rot_y(-m.tilt_rad) @ rot_z(m.roll_rad)
+        pc = r_cam.T @ (self.hole - (flange + r_flange @ in_flange))
+        if pc[2] <= 1e-3:
+            return None
+        uv = np.array([m.focal_px * pc[0] / pc[2] + (IMAGE_W - 1) / 2,
+                       m.focal_px * pc[1] / pc[2] + (IMAGE_H - 1) / 2])
+        inside = 3 <= uv[0] <= IMAGE_W - 4 and 3 <= uv[1] <= IMAGE_H - 4
+        return uv if inside else None
+
+    def lateral_error_m(self) -> float:
+        return float(math.hypot(self.state.x - self.hole[0], self.state.y - self.hole[1]))
+
+    def _observe(self, pose: Pose) -> np.ndarray:
+        uv = None if self.occluded else self.project(pose)
+        if uv is None:
+            raise FeatureLost('feature lost: the hole left the image')
+        return uv + self.rng.normal(0.0, self.noise_px, 2)
+
+    # --- Robot ----------------------------------------------------------------------------
+    def pose(self) -> Pose:
+        return self.state
+
+    def move_to(self, x, y, z, theta6) -> Pose:
+        (x0, x1), (y0, y1) = self.workspace
+        if not (x0 <= x <= x1 and y0 <= y <= y1):
+            raise RobotRefused(f'({x:.3f}, {y:.3f}) m is outside the workspace box')
+        if abs(theta6) > self.theta6_limit:
+            raise RobotRefused(f'theta6 {math.degrees(theta6):.0f} deg is past the joint limit')
+        start = self.state
+        if self.ignore_translation:
+            x, y = start.x, start.y
+        target = Pose(x, y, z, theta6)
+        if self._collecting:
+            n = max(1, math.ceil(abs(theta6 - start.theta6) / self.sample_step_rad))
+            for t in np.linspace(0.0, 1.0, n + 1)[1:]:
+                p = Pose(*(a + t * (b - a) for a, b in zip(
+                    (start.x, start.y, start.z, start.theta6), (x, y, z, theta6))))
+                uv = self._observe(p)
+                self._samples.append((p.theta6, uv[0], uv[1]))
+        self.state = target
+        self.moves.append(target)
+        return target
+
+    # --- Vision ---------------------------------------------------------------------------
+    def select(self, u, v):
+        uv = self.project(self.state)
+        if uv is None or math.hypot(uv[0] - u, uv[1] - v) > 10.0:
+            raise FeatureLost(f'no feature within 10 px of ({u:.1f}, {v:.1f})')
+        return float(uv[0]), float(uv[1])
+
+    def feature(self):
+        frames = [self._observe(self.state) for _ in range(self.frames_per_feature)]
+        return tuple(np.mean(frames, axis=0))
+
+    def start_sweep(self) -> int:
+        self._sweep_id += 1
+        self._collecting = True
+        uv = self._observe(self.state)
+        self._samples = [(self.state.theta6, uv[0], uv[1])]
+        return self._sweep_id
+
+    def pause_sweep(self):
+        self._collecting = False
+
+    def resume_sweep(self):
+        self._collecting = True
+
+    def stop_sweep(self) -> Sweep:
+        self._collecting = False
+        theta, u, v = (tuple(c) for c in zip(*self._samples)) if self._samples else ((), (), ())
+        try:
+            result = fit(theta, u, v)
+        except FitRefused as refused:
+            raise FitFailed(f'fit refused: {refused}') from refused
+        return Sweep(self._sweep_id, result, theta, u, v)
+
+
+def default_cell(noise_px=0.1, seed=0, mount=None, start_offset_m=0.1, direction_rad=2.0):
+    """The paper's situation: the axis starts ~100 mm from the hole, hole in view all sweep."""
+    mount = mount or CameraMount()
+    hole = (0.5, 0.0)
+    start_xy = (hole[0] + start_offset_m * math.cos(direction_rad),
+                hole[1] + start_offset_m * math.sin(direction_rad))
+    z = 0.30 - TIP_TO_FLANGE_M - mount.height_m  # camera about 0.30 m above the table
+    cell = SyntheticCell(hole, Pose(*start_xy, z, 0.0), mount, noise_px, seed)
+    theta0 = start_theta_with_hole_in_view(cell)
+    cell.state = Pose(*start_xy, z, theta0)
+    return cell
+
+
+def start_theta_with_hole_in_view(cell: SyntheticCell, sweep=math.pi / 2) -> float:
+    """A joint-6 start angle from which the hole stays in view over the first sweep."""
+    s = cell.state
+    limits = (-cell.theta6_limit, cell.theta6_limit)
+    for theta0 in np.radians(np.arange(-180, 180, 5)):
+        direction = first_sweep_direction(theta0, sweep, limits)
+        if all(cell.project(Pose(s.x, s.y, s.z, t)) is not None
+               for t in theta0 + direction * np.linspace(0, sweep, 19)):
+            return float(theta0)
+    raise ValueError('the hole is never in view over a whole sweep: move the start or the camera')
