@@ -84,7 +84,7 @@ class JointAngleBuffer:
 @dataclass
 class Sweep:
     sweep_id: int
-    intervals: list[list[float]]  # [start, end]; end = inf while open
+    intervals: list[list[float]]  # [start, end) in stamp time; end = inf while collecting
     theta: list[float] = field(default_factory=list)
     u: list[float] = field(default_factory=list)
     v: list[float] = field(default_factory=list)
@@ -97,7 +97,7 @@ class Sweep:
         return math.isfinite(self.intervals[-1][1])
 
     def covers(self, t: float) -> bool:
-        return any(start <= t <= end for start, end in self.intervals)
+        return any(start <= t < end for start, end in self.intervals)
 
     @property
     def n_dropped(self) -> int:

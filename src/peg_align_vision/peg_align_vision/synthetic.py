@@ -89,6 +89,12 @@ class PinholeSweep:
         u, v = self.project(theta, [0.0, 0.0, self.depth_m])
         return float(u[0]), float(v[0])
 
+    def relative_depth_variation(self) -> float:
+        """Half the feature's depth range over a turn, over the axis point's depth (camera frame)."""
+        rot, centre = self._camera(0.0)
+        z_axis = (rot.T @ (np.array([0.0, 0.0, self.depth_m]) - centre))[2]
+        return math.hypot(*self.feature_xy_m) * abs(math.sin(self.tilt_rad)) / z_axis
+
     def arc(self, start_rad: float = 0.0, span_rad: float = math.pi / 2, n: int = 100, noise_px: float = 0.0,
             rng: np.random.Generator | None = None):
         """Samples (theta, u, v) over an arc, uniform in theta, with Gaussian pixel noise."""

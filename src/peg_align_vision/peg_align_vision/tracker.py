@@ -73,7 +73,7 @@ class Measurement:
     quality: float  # 0..1
     radius_px: float
     contrast: float  # grey levels below the local background
-    roundness: float  # 0..1, minor/major axis ratio of the darkness distribution
+    roundness: float  # 0..1, minor/major second-moment ratio of the darkness (axis ratio squared)
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,7 @@ class MeasureFailed(Exception):
 
 
 _KERNEL_3 = np.ones((3, 3), np.uint8)
+_QUANTISATION_PX2 = 0.25
 
 
 def _window(shape, u: float, v: float, half: int):
@@ -145,7 +146,9 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
                      float(weights @ (dx * dy)) / total)
     spread = math.hypot(sxx - syy, 2.0 * sxy)
     lmax, lmin = (sxx + syy + spread) / 2, max((sxx + syy - spread) / 2, 0.0)
-    roundness = math.sqrt(lmin / lmax) if lmax > 0 else 1.0
+    # Pixel quantisation alone makes a 2 px disc on a pixel corner up to 0.25 px^2 wider one
+    # way; adding that to both moments keeps small round holes near 1 and scratches low.
+    roundness = (lmin + _QUANTISATION_PX2) / (lmax + _QUANTISATION_PX2)
     contrast = float(darkness[region].max())
     radius = math.sqrt(total / (contrast * math.pi))
     quality = (min(1.0, contrast / config.reference_contrast) * roundness

@@ -1,0 +1,128 @@
+"""Unit tests of the moving-window tracker and the whole-frame detector (no ROS).
+
+Frames are analytic antialiased renders (synthetic.render_holes: exact area coverage at 16x16
+samples per pixel, rounded to 8 bits), dark holes (level 20) on grey (150), radius 1.0-2.0 px
+as the 2 mm holes appear in the 256x242 wrist camera.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from peg_align_vision import synthetic, tracker
+from peg_align_vision.tracker import TrackerConfig, TrackState, WindowTracker
+
+R = 1.3
+
+
+def frame(*holes, noise=0.0, rng=None, **kwargs):
+    return synthetic.render_holes([(u, v, kwargs.pop('radius', R)) for u, v in holes], noise_sigma=noise,
+                                  rng=rng, **kwargs)
+
+
+def test_subpixel_accuracy_on_rendered_holes():
+    rng = np.random.default_rng(1)
+    errors = []
+    for _ in range(200):
+        u, v, radius = rng.uniform(10, 245), rng.uniform(10, 231), rng.uniform(1.0, 2.0)
+        image = synthetic.render_holes([(u, v, radius)], noise_sigma=1.0, rng=rng)
+        m = tracker.measure(image, u + rng.uniform(-2, 2), v + rng.uniform(-2, 2), TrackerConfig())
+        errors.append(math.hypot(m.u - u, m.v - v))
+        assert m.quality > 0.7 and m.radius_px == pytest.approx(radius, rel=0.2)
+    assert np.median(errors) < 0.05
+    assert np.max(errors) < 0.15
+
+
+def test_follows_a_moving_hole_and_ignores_a_neighbour_nearby():
+    rng = np.random.default_rng(2)
+    track = WindowTracker()
+    centre = np.array([128.0, 121.0])
+    path = [centre + 40 * np.array([math.cos(a), math.sin(a)]) for a in np.linspace(0, 1.5, 120)]
+    assert track.start(frame(path[0], noise=1.0, rng=rng), *(path[0] + 1.0)).state is TrackState.TRACKING
+    errors = []
+    for p in path[1:]:
+        neighbour = p + (5.0, 2.0)  # 5.4 px away: inside the 15 px window all the time
+        result = track.update(frame(p, neighbour, noise=1.0, rng=rng))
+        assert result.state is TrackState.TRACKING, result.reason
+        errors.append(math.hypot(result.u - p[0], result.v - p[1]))
+    assert np.median(errors) < 0.05 and max(errors) < 0.2
+
+
+def test_lost_when_the_hole_disappears_with_a_neighbour_in_the_window():
+    track = WindowTracker()
+    assert track.start(frame((100.0, 100.0), (105.5, 101.0)), 100, 100).state is TrackState.TRACKING
+    result = track.update(frame((105.5, 101.0)))  # only the neighbour is left
+    assert result.state is TrackState.LOST and 'jumped' in result.reason
+    assert track.update(frame((100.0, 100.0), (105.5, 101.0))).state is TrackState.LOST  # stays lost
+
+
+def test_lost_when_the_hole_disappears():
+    track = WindowTracker()
+    track.start(frame((60.0, 70.0)), 60, 70)
+    result = track.update(frame())
+    assert result.state is TrackState.LOST and 'no dark feature' in result.reason
+
+
+def test_lost_on_a_jump_beyond_the_bound():
+    track = WindowTracker(TrackerConfig(max_jump_px=3.0))
+    track.start(frame((60.0, 70.0)), 60, 70)
+    assert track.update(frame((62.0, 70.0))).state is TrackState.TRACKING
+    result = track.update(frame((62.0 + 2.0 + 3.5, 70.0)))  # 3.5 px beyond the motion prediction
+    assert result.state is TrackState.LOST and 'jumped 3.5' in result.reason
+
+
+def test_lost_when_the_hole_leaves_the_image():
+    track = WindowTracker()
+    u = 245.0
+    track.start(frame((u, 100.0)), u, 100)
+    states = []
+    while u < 258:
+        u += 0.7
+        result = track.update(frame((u, 100.0)))
+        states.append(result.state)
+        if result.state is TrackState.TRACKING:
+            assert abs(result.u - u) < 0.1, 'a clipped hole must not be reported as tracked'
+    assert states[-1] is TrackState.LOST and 'image border' in track.last.reason
+
+
+def test_lost_when_quality_drops():
+    track = WindowTracker(TrackerConfig(min_quality=0.5))
+    track.start(frame((80.0, 90.0)), 80, 90)
+    faint = frame((80.0, 90.0), hole_level=135.0)  # 15 grey levels of contrast: quality <= 0.375
+    result = track.update(faint)
+    assert result.state is TrackState.LOST and 'quality' in result.reason
+
+
+def test_a_scratch_is_not_a_point_feature():
+    scratch = frame(*[(60.0 + 0.5 * k, 60.0) for k in range(14)], radius=0.6)
+    m = tracker.measure(scratch, 63, 60, TrackerConfig())
+    assert m.roundness < 0.4 and m.quality < TrackerConfig().min_quality
+    assert not tracker.detect(scratch)
+
+
+def test_start_refuses_nothing_there():
+    track = WindowTracker()
+    result = track.start(frame((80.0, 90.0)), 30, 30)
+    assert result.state is TrackState.LOST and track.update(frame((30.0, 30.0))).state is TrackState.LOST
+
+
+def test_detect_lists_the_holes_best_first_and_nothing_in_noise():
+    rng = np.random.default_rng(3)
+    holes = [(40.3, 50.2), (200.7, 30.1), (128.0, 200.5), (60.1, 180.4)]
+    image = frame(*holes, noise=1.5, rng=rng)
+    found = tracker.detect(image)
+    assert len(found) == len(holes)
+    assert [m.quality for m in found] == sorted((m.quality for m in found), reverse=True)
+    for u, v in holes:
+        best, distance = tracker.nearest(found, u + 2, v - 2)
+        assert math.hypot(best.u - u, best.v - v) < 0.1
+    assert tracker.detect(frame(noise=2.0, rng=rng)) == []
+    assert tracker.nearest([], 1, 1) == (None, math.inf)
+
+
+@pytest.mark.parametrize('bad', [dict(window_px=14), dict(max_jump_px=0.0), dict(min_quality=1.5),
+                                 dict(max_radius_px=9.0), dict(min_contrast=50.0)])
+def test_config_refuses_bad_values(bad):
+    with pytest.raises(ValueError):
+        WindowTracker(TrackerConfig(**bad))
