@@ -112,19 +112,19 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
     r0, r1, c0, c1 = _window(image.shape, u, v, config.window_px // 2)
     if r1 - r0 < 5 or c1 - c0 < 5:
         raise MeasureFailed('the window is almost entirely outside the image')
-    patch = image[r0:r1, c0:c1].astype(np.float32)
+    patch = image[r0:r1, c0:c1]
     border = np.concatenate((patch[0], patch[-1], patch[1:-1, 0], patch[1:-1, -1]))
-    darkness = np.float32(np.median(border)) - patch
-    peak = float(darkness.max())
+    middle = len(border) // 2
+    background = float(np.partition(border, middle)[middle])  # the border's (upper) median
+    peak = background - cv2.minMaxLoc(patch)[0]
     if peak < config.min_contrast:
         raise MeasureFailed(f'no dark feature in the window (darkest {peak:.1f} grey levels below '
                             f'the surround, need {config.min_contrast:g})')
-    core = (darkness >= 0.5 * peak).astype(np.uint8)
+    core = (patch <= background - 0.5 * peak).view(np.uint8)
     count, labels, stats, centroids = cv2.connectedComponentsWithStats(core, connectivity=8)
     local = np.array([u - c0, v - r0])
     nearest = 1 + int(np.argmin(np.hypot(*(centroids[1:] - local).T)))
     x, y, w, h, n_core = stats[nearest]
-    region = labels == nearest
     ph, pw = patch.shape
     at_image_border = ((x == 0 and c0 == 0) or (y == 0 and r0 == 0)
                        or (x + w == pw and c1 == cols) or (y + h == ph and r1 == rows))
@@ -132,24 +132,23 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
         raise MeasureFailed('the feature reached the image border (leaving the image)')
     if x == 0 or y == 0 or x + w == pw or y + h == ph:
         raise MeasureFailed(f'the dark region fills the {config.window_px} px window: not a point feature')
+    region = (labels == nearest).view(np.uint8)
     if config.rim_px:
-        region = cv2.dilate(region.astype(np.uint8), _KERNEL_3, iterations=config.rim_px).astype(bool)
-    ys, xs = np.nonzero(region)
-    weights = darkness[ys, xs].astype(np.float64)
-    total = weights.sum()
+        region = cv2.dilate(region, _KERNEL_3, iterations=config.rim_px)
+    # Signed darkness inside the region: noise in the rim averages out instead of biasing.
+    weights = (np.float32(background) - patch) * region
+    moments = cv2.moments(weights)
+    total = moments['m00']
     if total <= 0.0:
         raise MeasureFailed('the dark region has no net darkness (noise only)')
-    mu_x = float(weights @ xs) / total
-    mu_y = float(weights @ ys) / total
-    dx, dy = xs - mu_x, ys - mu_y
-    sxx, syy, sxy = (float(weights @ (dx * dx)) / total, float(weights @ (dy * dy)) / total,
-                     float(weights @ (dx * dy)) / total)
+    mu_x, mu_y = moments['m10'] / total, moments['m01'] / total
+    sxx, syy, sxy = moments['mu20'] / total, moments['mu02'] / total, moments['mu11'] / total
     spread = math.hypot(sxx - syy, 2.0 * sxy)
     lmax, lmin = (sxx + syy + spread) / 2, max((sxx + syy - spread) / 2, 0.0)
     # Pixel quantisation alone makes a 2 px disc on a pixel corner up to 0.25 px^2 wider one
     # way; adding that to both moments keeps small round holes near 1 and scratches low.
     roundness = (lmin + _QUANTISATION_PX2) / (lmax + _QUANTISATION_PX2)
-    contrast = float(darkness[region].max())
+    contrast = float(cv2.minMaxLoc(weights)[1])
     radius = math.sqrt(total / (contrast * math.pi))
     quality = (min(1.0, contrast / config.reference_contrast) * roundness
                * min(1.0, config.max_radius_px / max(radius, 1e-9)))

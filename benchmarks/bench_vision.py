@@ -1,0 +1,141 @@
+"""Vision benchmark (not a test): tracker cost, and the image-ellipse fit against OpenCV's.
+
+1. Per-frame time at 256x242 of the moving-window tracker (WindowTracker.update) against
+   running the whole-frame detector on every frame (tracking by detection). Target: tracker
+   median <= 1 ms, >= 10 times faster than the detector.
+2. On quarter-turn arcs through a tilted pinhole camera with 0.5 px noise, the centre error of
+   image_ellipse.fit (which knows theta) against cv2.fitEllipse, fitEllipseDirect and
+   fitEllipseAMS (which do not), as ratios of median errors. Target: >= 5 times smaller.
+
+    python benchmarks/bench_vision.py [--frames 400] [--arcs 400] [--samples 100] [--noise 0.5]
+"""
+
+import argparse
+import math
+import os
+import platform
+import time
+
+import cv2
+import numpy as np
+
+from peg_align_vision import image_ellipse, synthetic, tracker
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open('/proc/cpuinfo') as info:
+            cpu = next(line.split(':', 1)[1].strip() for line in info if line.startswith('model name'))
+    except (OSError, StopIteration):
+        pass
+    return (f'{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, '
+            f'OpenCV {cv2.__version__}')
+
+
+def make_frames(n: int, rng) -> tuple[list[np.ndarray], np.ndarray]:
+    """A hole moving along an ellipse (0.3 px/frame) among three others, 1.5 grey levels noise."""
+    angles = np.linspace(0.0, 0.3 * n / 40.0, n)
+    path = np.column_stack((128 + 40 * np.cos(angles), 121 + 30 * np.sin(angles)))
+    others = [(40.0, 40.0), (210.0, 60.0), (60.0, 200.0)]
+    frames = [synthetic.render_holes([(u, v, 1.3)] + [(a, b, 1.3) for a, b in others], noise_sigma=1.5,
+                                     rng=rng) for u, v in path]
+    return frames, path
+
+
+def timed(function, frames) -> np.ndarray:
+    times = []
+    for image in frames:
+        start = time.perf_counter()
+        function(image)
+        times.append(time.perf_counter() - start)
+    return np.array(times) * 1e3
+
+
+def bench_tracker(n_frames: int, rng) -> None:
+    frames, path = make_frames(n_frames, rng)
+    config = tracker.TrackerConfig()
+    track = tracker.WindowTracker(config)
+    track.start(frames[0], *path[0])
+    errors = []
+
+    def update(image):
+        result = track.update(image)
+        errors.append(result)
+
+    tracker_ms = timed(update, frames[1:])
+    detector_ms = timed(lambda image: tracker.detect(image, config), frames[1:])
+    lost = sum(r.state is not tracker.TrackState.TRACKING for r in errors)
+    err = [math.hypot(r.u - p[0], r.v - p[1]) for r, p in zip(errors, path[1:])
+           if r.state is tracker.TrackState.TRACKING]
+    print(f'\n[1] per-frame time, {frames[0].shape[1]}x{frames[0].shape[0]} mono8, {len(frames) - 1} frames, '
+          f'4 holes r=1.3 px, noise 1.5 grey levels, window {config.window_px} px')
+    print(f'    tracker  (WindowTracker.update): median {np.median(tracker_ms):.3f} ms, '
+          f'p90 {np.percentile(tracker_ms, 90):.3f} ms, {lost} frames lost, '
+          f'median error {np.median(err):.3f} px')
+    print(f'    detector (detect, whole frame):  median {np.median(detector_ms):.3f} ms, '
+          f'p90 {np.percentile(detector_ms, 90):.3f} ms')
+    print(f'    ratio detector/tracker (medians): {np.median(detector_ms) / np.median(tracker_ms):.1f}x')
+
+
+def opencv_centre(method, u, v) -> tuple[float, float]:
+    (cx, cy), _, _ = method(np.column_stack((u, v)).astype(np.float32))
+    return cx, cy
+
+
+def bench_fit(n_arcs: int, n_samples: int, noise: float, rng) -> None:
+    methods = {'fit (knows theta)': None, 'cv2.fitEllipse': cv2.fitEllipse,
+               'cv2.fitEllipseDirect': cv2.fitEllipseDirect, 'cv2.fitEllipseAMS': cv2.fitEllipseAMS}
+    to_conic = {name: [] for name in methods}
+    to_axis = {name: [] for name in methods}
+    radii = []
+    for _ in range(n_arcs):
+        radius_m, angle = rng.uniform(0.005, 0.03), rng.uniform(-math.pi, math.pi)
+        camera = synthetic.PinholeSweep(tilt_rad=math.radians(rng.uniform(0, 15)),
+                                        roll_rad=rng.uniform(-math.pi, math.pi),
+                                        mount_offset_m=tuple(rng.uniform(-0.03, 0.03, 2)),
+                                        feature_xy_m=(radius_m * math.cos(angle), radius_m * math.sin(angle)))
+        # The true image conic's centre: a perspective image of a circle is an exact ellipse,
+        # so OpenCV on the noise-free full turn recovers it.
+        _, full_u, full_v = camera.arc(span_rad=2 * math.pi, n=720)
+        conic = np.array(opencv_centre(cv2.fitEllipse, full_u, full_v))
+        axis = np.array(camera.axis_image())
+        theta, u, v = camera.arc(start_rad=rng.uniform(-math.pi, math.pi), n=n_samples, noise_px=noise,
+                                 rng=rng)
+        radii.append(math.hypot(*(np.array([full_u[0], full_v[0]]) - conic)))
+        for name, method in methods.items():
+            if method is None:
+                centre = np.array(image_ellipse.fit(theta, u, v).center)
+            else:
+                centre = np.array(opencv_centre(method, u, v))
+            to_conic[name].append(np.linalg.norm(centre - conic))
+            to_axis[name].append(np.linalg.norm(centre - axis))
+    print(f'\n[2] centre error on quarter-turn arcs: {n_arcs} arcs, {n_samples} samples each, '
+          f'noise {noise} px per coordinate; random tilt 0-15 deg, roll, mount offset, '
+          f'feature 5-30 mm off the axis '
+          f'(ellipse radius median {np.median(radii):.0f} px, {np.min(radii):.0f}-{np.max(radii):.0f})')
+    print(f'    {"method":24s} {"median err vs conic centre":>27s} {"ratio":>7s}   '
+          f'{"median err vs axis image":>25s} {"ratio":>7s}')
+    ref_c, ref_a = np.median(to_conic['fit (knows theta)']), np.median(to_axis['fit (knows theta)'])
+    for name in methods:
+        mc, ma = np.median(to_conic[name]), np.median(to_axis[name])
+        print(f'    {name:24s} {mc:24.3f} px {mc / ref_c:6.1f}x   {ma:22.3f} px {ma / ref_a:6.1f}x')
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--frames', type=int, default=400)
+    parser.add_argument('--arcs', type=int, default=400)
+    parser.add_argument('--samples', type=int, default=100)
+    parser.add_argument('--noise', type=float, default=0.5)
+    parser.add_argument('--seed', type=int, default=1)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    cv2.setNumThreads(1)
+    print(f'bench_vision: {machine()}; OpenCV threads 1; seed {args.seed}')
+    bench_tracker(args.frames, rng)
+    bench_fit(args.arcs, args.samples, args.noise, rng)
+
+
+if __name__ == '__main__':
+    main()
