@@ -1,0 +1,76 @@
+# puma_sim_node parameters. GENERATED from puma_sim/params.py (python -m puma_sim.params):
+# edit the defaults there. A copy of this file with changes is a valid --params-file.
+puma_sim_node:
+  ros__parameters:
+    # m, flat list x0, y0, x1, y1, ... of hole centres in base_link
+    hole_xy: [0.55, 0.0, 0.58, 0.03, 0.525, 0.035, 0.59, -0.025, 0.515, -0.03]
+    # m, diameter of every hole
+    hole_diameter_m: 0.002
+    # m, depth of the blind holes
+    hole_depth_m: 0.012
+    # m, table top Z in base_link
+    table_height_m: 0.08
+    # m, block height above the table (block top = table + this)
+    block_height_m: 0.04
+    # m, block centre X, Y in base_link
+    block_center_xy: [0.555, 0.0]
+    # m, block size along X, Y
+    block_size_xy: [0.12, 0.1]
+    # index of the hole the start pose is placed from and the default insertion verdict is judged against
+    target_hole: 0
+    # m, flange to peg tip along the joint-6 axis
+    probe_length_m: 0.11
+    # m, diameter of the straight tip
+    probe_tip_diameter_m: 0.001
+    # m, length of the straight tip before the taper
+    probe_tip_length_m: 0.01
+    # m, start peg-tip X, Y relative to the target hole
+    start_offset_xy: [-0.06, 0.08]
+    # m, start peg-tip height above the block top
+    start_height_m: 0.03
+    # rad, start joint-6 angle
+    start_theta6: 0.0
+    # camera mount: -1 = the camera_* parameters; >= 0 draws offset (30-80 mm), tilt (0-25 deg) and roll (any) from this seed
+    seed: -1
+    # m, optical centre distance from the joint-6 axis
+    camera_offset_m: 0.055
+    # rad, optical axis tilt away from the joint-6 axis
+    camera_tilt_rad: 0.20943951023931956
+    # rad, roll about the optical axis
+    camera_roll_rad: 0.3490658503988659
+    # rad, direction of the camera from the joint-6 axis, about flange z from flange x
+    camera_azimuth_rad: -2.478367537831948
+    # m, optical centre below the flange along the joint-6 axis
+    camera_drop_m: 0.02
+    # rad, vertical field of view
+    camera_fov_rad: 1.4660765716752369
+    # px
+    image_width: 256
+    # px
+    image_height: 242
+    # Hz of simulated time; sim_rate_hz must be a multiple
+    camera_rate_hz: 30.0
+    # samples per pixel side for the whole frame
+    full_supersampling: 1
+    # samples per pixel side in the windows around the holes (<= full_supersampling: no windows)
+    window_supersampling: 4
+    # px, side of the supersampled window around each hole
+    window_px: 16
+    # px, Gaussian blur of the rendered frame (0 = none)
+    blur_sigma_px: 0.0
+    # grey levels, Gaussian sensor noise (0 = none)
+    noise_sigma: 0.0
+    # m/s, default peg-tip speed of move_to
+    max_linear_speed: 0.05
+    # rad/s, default joint-6 rate of move_to
+    max_turn_rate: 0.5
+    # m, peg-tip workspace box lower corner X, Y, Z
+    workspace_min: [0.4, -0.15, 0.09]
+    # m, peg-tip workspace box upper corner X, Y, Z
+    workspace_max: [0.7, 0.15, 0.22]
+    # Hz, fixed simulation steps per simulated second
+    sim_rate_hz: 120.0
+    # Hz of simulated time; sim_rate_hz must be a multiple
+    joint_state_rate_hz: 60.0
+    # simulated seconds per wall second requested (runs slower if rendering cannot keep up; never skips steps)
+    real_time_factor: 1.0

@@ -1,0 +1,210 @@
+"""The wrist camera: mount transform, pinhole model, and TinyRenderer matrices and rendering.
+
+No ROS here. Image convention (the tracker's, FeaturePoint.msg): u = column, v = row, in
+pixels, (0, 0) at the centre of the top-left pixel. The pinhole model is
+
+    u = f * x / z + (W - 1) / 2,   v = f * y / z + (H - 1) / 2
+
+for a point (x, y, z) in the camera's optical frame (z forward, x right, y down).
+
+TinyRenderer samples at pixel corners (sim-notes.md), which after averaging ss x ss blocks puts
+the image 1/(2 ss) px off that model (+ in u, - in v). `projection_matrix` shifts the frustum
+by exactly that, so every rendering (any supersampling, full frame or sub-window) follows the
+model above and ground truth needs no correction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Randomised mount ranges (issue 3): offset from the joint-6 axis, tilt, roll.
+OFFSET_RANGE_M = (0.030, 0.080)
+TILT_RANGE_RAD = (0.0, math.radians(25.0))
+ROLL_RANGE_RAD = (-math.pi, math.pi)
+
+SENSOR_GAIN = 0.8  # keeps the white table (the renderer's background) off saturation
+NEAR_M = 0.005   # clipping planes of the rendering frustum
+FAR_M = 2.0
+
+
+@dataclass(frozen=True)
+class CameraMount:
+    """Flange -> camera optical frame: what the controller never knows.
+
+    The optical centre sits `offset_m` from the joint-6 axis in direction `azimuth_rad` (about
+    flange z, from flange x) and `drop_m` along flange z (below the flange in the working
+    posture). The optical axis starts along flange z, is tilted by `tilt_rad` away from the
+    axis (outward), then rolled by `roll_rad` about itself.
+    """
+
+    offset_m: float
+    tilt_rad: float
+    roll_rad: float
+    azimuth_rad: float
+    drop_m: float
+
+    def transform(self) -> np.ndarray:
+        """4x4 flange -> optical frame."""
+        T = np.eye(4)
+        T[:3, :3] = rot_z(self.azimuth_rad) @ rot_y(self.tilt_rad) @ rot_z(self.roll_rad)
+        T[:3, 3] = rot_z(self.azimuth_rad) @ np.array([self.offset_m, 0.0, self.drop_m])
+        return T
+
+
+def random_mount(seed: int, azimuth_rad: float, drop_m: float) -> CameraMount:
+    """A mount drawn uniformly from the documented ranges (offset, tilt, roll) for a seed."""
+    rng = np.random.default_rng(seed)
+    return CameraMount(offset_m=float(rng.uniform(*OFFSET_RANGE_M)),
+                       tilt_rad=float(rng.uniform(*TILT_RANGE_RAD)),
+                       roll_rad=float(rng.uniform(*ROLL_RANGE_RAD)),
+                       azimuth_rad=azimuth_rad, drop_m=drop_m)
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    width: int
+    height: int
+    focal_px: float
+
+    @classmethod
+    def from_fov(cls, width: int, height: int, vertical_fov_rad: float) -> Intrinsics:
+        return cls(width, height, (height / 2.0) / math.tan(vertical_fov_rad / 2.0))
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return (self.width - 1) / 2.0, (self.height - 1) / 2.0
+
+
+def project(T_base_cam: np.ndarray, intr: Intrinsics, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixel coordinates (u, v) of base_link points (N x 3) and whether each is in front (z > 0)."""
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    R, t = T_base_cam[:3, :3], T_base_cam[:3, 3]
+    cam = (pts - t) @ R  # R^T (p - t), row-wise
+    z = cam[:, 2]
+    in_front = z > NEAR_M
+    safe = np.where(in_front, z, np.nan)
+    cu, cv = intr.center
+    return intr.focal_px * cam[:, 0] / safe + cu, intr.focal_px * cam[:, 1] / safe + cv, in_front
+
+
+def in_image(u, v, intr: Intrinsics, margin_px: float = 0.0) -> np.ndarray:
+    u, v = np.asarray(u), np.asarray(v)
+    with np.errstate(invalid='ignore'):
+        return ((u >= -0.5 + margin_px) & (u <= intr.width - 0.5 - margin_px)
+                & (v >= -0.5 + margin_px) & (v <= intr.height - 0.5 - margin_px))
+
+
+# --- TinyRenderer matrices (OpenGL conventions, column-major flat lists) ----------------------
+
+# Optical frame (x right, y down, z forward) -> OpenGL eye frame (x right, y up, looking -z).
+_OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def view_matrix(T_base_cam: np.ndarray) -> list[float]:
+    T_base_gl = T_base_cam @ _OPTICAL_TO_GL
+    return np.linalg.inv(T_base_gl).T.reshape(-1).tolist()
+
+
+def projection_matrix(intr: Intrinsics, window: tuple[int, int, int, int], ss: int) -> list[float]:
+    """Frustum rendering the sub-window (col0, row0, width, height) of the image at ss x ss
+    samples per pixel, shifted so the averaged samples are centred on pixel centres."""
+    c0, r0, w, h = window
+    f, W, H = intr.focal_px, intr.width, intr.height
+    n, far = NEAR_M, FAR_M
+    P = np.zeros((4, 4))
+    P[0, 0] = 2.0 * f / w
+    P[0, 2] = 1.0 - 2.0 * (W / 2.0 - c0 - 0.5 / ss) / w
+    P[1, 1] = 2.0 * f / h
+    P[1, 2] = -(1.0 - 1.0 / (h * ss) - (H - 2.0 * r0) / h)
+    P[2, 2] = -(far + n) / (far - n)
+    P[2, 3] = -2.0 * far * n / (far - n)
+    P[3, 2] = -1.0
+    return P.T.reshape(-1).tolist()
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    full_ss: int = 1           # supersampling of the whole frame
+    window_ss: int = 4         # supersampling of the windows around the holes (0 = no windows)
+    window_px: int = 16        # side of each window, px
+    blur_sigma_px: float = 0.0
+    noise_sigma: float = 0.0   # grey levels (0..255)
+
+
+LIGHT = dict(lightDirection=[0.3, -0.2, 1.0], lightColor=[1.0, 1.0, 1.0], lightDistance=2.0,
+             shadow=0, lightAmbientCoeff=0.55, lightDiffuseCoeff=0.45, lightSpecularCoeff=0.0)
+
+
+def render_grey(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics,
+                window: tuple[int, int, int, int], ss: int) -> np.ndarray:
+    """Float grey image (h x w, 0..255) of one window, rendered at ss and averaged down."""
+    _, _, w, h = window
+    result = pb.getCameraImage(w * ss, h * ss, viewMatrix=view_matrix(T_base_cam),
+                               projectionMatrix=projection_matrix(intr, window, ss),
+                               renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
+                               physicsClientId=client, **LIGHT)
+    rgb = np.asarray(result[2], dtype=np.uint8).reshape(h * ss, w * ss, 4)
+    grey = rgb[:, :, :3].mean(axis=2, dtype=np.float32) * SENSOR_GAIN
+    if ss > 1:
+        grey = grey.reshape(h, ss, w, ss).mean(axis=(1, 3))
+    return grey
+
+
+def hole_windows(u, v, intr: Intrinsics, size: int) -> list[tuple[int, int, int, int]]:
+    """Windows of `size` px centred on each (u, v) inside the image, clipped; overlaps merged."""
+    boxes = []
+    for ui, vi in zip(np.atleast_1d(u), np.atleast_1d(v)):
+        if not (np.isfinite(ui) and np.isfinite(vi)):
+            continue
+        c0 = int(round(ui)) - size // 2
+        r0 = int(round(vi)) - size // 2
+        c1, r1 = min(intr.width, c0 + size), min(intr.height, r0 + size)
+        c0, r0 = max(0, c0), max(0, r0)
+        if c1 > c0 and r1 > r0:
+            boxes.append([c0, r0, c1, r1])
+    merged = True
+    while merged:  # merge overlapping boxes so no pixel is rendered twice
+        merged = False
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                a, b = boxes[i], boxes[j]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    boxes[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                    del boxes[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return [(c0, r0, c1 - c0, r1 - r0) for c0, r0, c1, r1 in boxes]
+
+
+def render_frame(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics, settings: RenderSettings,
+                 feature_uv=((), ()), rng: np.random.Generator | None = None) -> np.ndarray:
+    """The mono8 frame: whole image at full_ss, windows around feature_uv at window_ss."""
+    full = (0, 0, intr.width, intr.height)
+    image = render_grey(pb, client, T_base_cam, intr, full, settings.full_ss)
+    if settings.window_ss > settings.full_ss and settings.window_px > 0:
+        for c0, r0, w, h in hole_windows(*feature_uv, intr, settings.window_px):
+            image[r0:r0 + h, c0:c0 + w] = render_grey(pb, client, T_base_cam, intr, (c0, r0, w, h),
+                                                      settings.window_ss)
+    if settings.blur_sigma_px > 0:
+        import cv2
+
+        image = cv2.GaussianBlur(image, (0, 0), settings.blur_sigma_px)
+    if settings.noise_sigma > 0:
+        rng = rng or np.random.default_rng()
+        image = image + rng.normal(0.0, settings.noise_sigma, image.shape).astype(np.float32)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8)

@@ -1,0 +1,272 @@
+"""The work scene: table, a block with small holes (real cavities), the tapered probe.
+
+No ROS here. Geometry is built in a pybullet client from plain parameters; the insertion
+verdict is exact geometry (round holes, the probe's profile), and the pybullet collision
+shapes carry the same cavities (a 16-gon around each hole) for contact queries.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+RING_SEGMENTS = 16       # boxes around each hole; their inner faces are tangent to the hole
+CELL_HALF_M = 0.003      # half side of the square cell each hole ring fills
+PLUG_ABOVE_TOP_M = 2e-5  # the hole's dark "shadow" disc sits this far above the top face
+TABLE_HALF_M = (0.35, 0.45, 0.01)
+
+BLOCK_GREY = (0.55, 0.55, 0.55, 1.0)
+HOLE_DARK = (0.03, 0.03, 0.03, 1.0)
+PROBE_GREY = (0.88, 0.88, 0.88, 1.0)
+
+
+@dataclass(frozen=True)
+class SceneGeometry:
+    holes_xy: tuple[tuple[float, float], ...]  # m, base_link, hole centres
+    hole_diameter_m: float
+    hole_depth_m: float
+    table_height_m: float                      # table top Z
+    block_height_m: float                      # block top = table top + this
+    block_center_xy: tuple[float, float]
+    block_size_xy: tuple[float, float]
+
+    @property
+    def block_top_z(self) -> float:
+        return self.table_height_m + self.block_height_m
+
+    def hole_centres(self) -> np.ndarray:
+        """N x 3 centres of the holes' top openings, base_link."""
+        return np.array([(x, y, self.block_top_z) for x, y in self.holes_xy], dtype=float)
+
+    def problems(self) -> list[str]:
+        """Why this geometry cannot be built (empty when it can)."""
+        out = []
+        if len(self.holes_xy) < 1:
+            out.append('at least one hole is needed')
+        if self.hole_depth_m >= self.block_height_m:
+            out.append('hole_depth_m must be less than block_height_m')
+        r = self.hole_diameter_m / 2
+        if r >= CELL_HALF_M * 0.9:
+            out.append(f'hole_diameter_m must be below {1.8 * CELL_HALF_M:.4f} m')
+        reach = CELL_HALF_M * math.sqrt(2) + 1e-3
+        (cx, cy), (sx, sy) = self.block_center_xy, self.block_size_xy
+        for i, (x, y) in enumerate(self.holes_xy):
+            if abs(x - cx) > sx / 2 - reach or abs(y - cy) > sy / 2 - reach:
+                out.append(f'hole {i} at ({x:.3f}, {y:.3f}) is not {reach * 1e3:.1f} mm inside the block')
+            for j in range(i):
+                if math.dist((x, y), self.holes_xy[j]) < 2 * reach:
+                    out.append(f'holes {j} and {i} are closer than {2 * reach * 1e3:.1f} mm')
+        return out
+
+
+@dataclass(frozen=True)
+class ProbeGeometry:
+    """Peg on the joint-6 axis, tip `length_m` below the flange: a straight tip of
+    `tip_diameter_m` for `tip_length_m`, then a taper to the shank over `taper_length_m`."""
+
+    length_m: float = 0.11
+    tip_diameter_m: float = 0.001
+    tip_length_m: float = 0.010
+    taper_length_m: float = 0.020
+    shank_diameter_m: float = 0.006
+
+    def radius_at(self, height_m) -> np.ndarray:
+        """Probe radius at a height above the tip (m)."""
+        h = np.asarray(height_m, dtype=float)
+        r0, r1 = self.tip_diameter_m / 2, self.shank_diameter_m / 2
+        frac = np.clip((h - self.tip_length_m) / self.taper_length_m, 0.0, 1.0)
+        return r0 + (r1 - r0) * frac
+
+
+# --- building the pybullet bodies -------------------------------------------------------------
+
+def _block_boxes(g: SceneGeometry):
+    """(half_extents, centre, yaw) boxes: floor slab, top layer around cells, hole rings."""
+    boxes = []
+    (cx, cy), (sx, sy) = g.block_center_xy, g.block_size_xy
+    top, depth = g.block_top_z, g.hole_depth_m
+    floor_h = g.block_height_m - depth
+    boxes.append(((sx / 2, sy / 2, floor_h / 2), (cx, cy, g.table_height_m + floor_h / 2), 0.0, 'floor'))
+    zc, hz = top - depth / 2, depth / 2
+    # Top layer: the block's rectangle minus one square cell per hole, as row-merged rectangles.
+    cells = [(x - CELL_HALF_M, y - CELL_HALF_M, x + CELL_HALF_M, y + CELL_HALF_M) for x, y in g.holes_xy]
+    xs = sorted({cx - sx / 2, cx + sx / 2, *(c[0] for c in cells), *(c[2] for c in cells)})
+    ys = sorted({cy - sy / 2, cy + sy / 2, *(c[1] for c in cells), *(c[3] for c in cells)})
+    for y0, y1 in zip(ys, ys[1:]):
+        run = None
+        for x0, x1 in zip(xs, xs[1:]):
+            xm, ym = (x0 + x1) / 2, (y0 + y1) / 2
+            free = not any(c[0] < xm < c[2] and c[1] < ym < c[3] for c in cells)
+            if free:
+                run = (run[0], x1) if run else (x0, x1)
+            if run and (not free or x1 == xs[-1]):
+                a, b = run
+                boxes.append((((b - a) / 2, (y1 - y0) / 2, hz), ((a + b) / 2, ym, zc), 0.0, 'top'))
+                run = None
+    # Rings: boxes whose inner faces are tangent to the hole, reaching the cell's corners.
+    r_in = g.hole_diameter_m / 2
+    r_out = CELL_HALF_M * math.sqrt(2) + 1e-4
+    half_t = r_out * math.tan(math.pi / RING_SEGMENTS) * 1.02
+    for x, y in g.holes_xy:
+        for k in range(RING_SEGMENTS):
+            a = 2 * math.pi * k / RING_SEGMENTS
+            rc = (r_in + r_out) / 2
+            boxes.append((((r_out - r_in) / 2, half_t, hz), (x + rc * math.cos(a), y + rc * math.sin(a), zc),
+                          a, 'ring'))
+    return boxes
+
+
+def _quat_z(yaw: float):
+    return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+
+
+def _collision_compound(pb, client, boxes) -> int:
+    col = pb.createCollisionShapeArray(shapeTypes=[pb.GEOM_BOX] * len(boxes),
+                                       halfExtents=[list(b[0]) for b in boxes],
+                                       collisionFramePositions=[list(b[1]) for b in boxes],
+                                       collisionFrameOrientations=[list(_quat_z(b[2])) for b in boxes],
+                                       physicsClientId=client)
+    return pb.createMultiBody(0.0, col, -1, [0, 0, 0], physicsClientId=client)
+
+
+def _visual_box(pb, client, half, centre, rgba) -> int:
+    vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=list(half), rgbaColor=list(rgba),
+                               physicsClientId=client)
+    return pb.createMultiBody(0.0, -1, vis, list(centre), physicsClientId=client)
+
+
+@dataclass
+class SceneBodies:
+    """Bodies in two pybullet clients: pybullet draws collision-only bodies with default
+    visuals, so what the camera sees and what contacts are computed on live apart."""
+
+    render_client: int
+    collision_client: int
+    block_parts: list[int]   # collision client: table, block floor, block top layer
+    plugs: list[int]         # render client: the holes' dark discs
+    probe_visual: int        # render client
+    probe_collision: int     # collision client
+
+
+def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
+                probe: ProbeGeometry) -> SceneBodies:
+    """Create the bodies; the probe is placed later with `place_probe`."""
+    problems = g.problems()
+    if problems:
+        raise ValueError('; '.join(problems))
+    (cx, cy), (sx, sy) = g.block_center_xy, g.block_size_xy
+    # Collision: the table, and the block with its cavities (16-gon rings in a top layer).
+    cc = collision_client
+    tcol = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=TABLE_HALF_M, physicsClientId=cc)
+    table = pb.createMultiBody(0.0, tcol, -1, [cx, cy, g.table_height_m - TABLE_HALF_M[2]],
+                               physicsClientId=cc)
+    boxes = _block_boxes(g)
+    floor = _collision_compound(pb, cc, [b for b in boxes if b[3] == 'floor'])
+    block = _collision_compound(pb, cc, [b for b in boxes if b[3] != 'floor'])
+    # Visual: TinyRenderer's cost is in the pixels it fills, so the table is not drawn (the
+    # white background is the uniformly lit table top), the block is one box, and each hole is a
+    # thin dark disc just above the top face: the shadow a deep 2 mm hole shows from any angle.
+    rc = render_client
+    _visual_box(pb, rc, (sx / 2, sy / 2, g.block_height_m / 2),
+                (cx, cy, g.table_height_m + g.block_height_m / 2), BLOCK_GREY)
+    plug_vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=g.hole_diameter_m / 2, length=1e-5,
+                                    rgbaColor=list(HOLE_DARK), physicsClientId=rc)
+    plugs = [pb.createMultiBody(0.0, -1, plug_vis, [x, y, g.block_top_z + PLUG_ABOVE_TOP_M],
+                                physicsClientId=rc) for x, y in g.holes_xy]
+    sections = _probe_sections(probe)
+    probe_visual = pb.createMultiBody(0.0, -1, _probe_shape(pb, rc, sections, visual=True), [0, 0, -1],
+                                      physicsClientId=rc)
+    pb.changeVisualShape(probe_visual, -1, rgbaColor=list(PROBE_GREY), physicsClientId=rc)
+    probe_collision = pb.createMultiBody(0.0, _probe_shape(pb, cc, sections, visual=False), -1,
+                                         [0, 0, -1], physicsClientId=cc)
+    return SceneBodies(rc, cc, [table, floor, block], plugs, probe_visual, probe_collision)
+
+
+def _probe_sections(probe: ProbeGeometry, steps: int = 5):
+    """(radius, z0, z1) cylinders, z up from the tip, approximating the probe's lower part.
+
+    Only the part well below the camera: TinyRenderer does not clip triangles that cross the
+    camera plane, and the probe's upper part is never in view.
+    """
+    top = min(probe.length_m * 0.6, probe.tip_length_m + probe.taper_length_m + 0.02)
+    sections = [(probe.tip_diameter_m / 2, 0.0, probe.tip_length_m)]
+    for k in range(steps):
+        z0 = probe.tip_length_m + probe.taper_length_m * k / steps
+        z1 = probe.tip_length_m + probe.taper_length_m * (k + 1) / steps
+        sections.append((float(probe.radius_at((z0 + z1) / 2)), z0, z1))
+    z0 = probe.tip_length_m + probe.taper_length_m
+    if top > z0:
+        sections.append((probe.shank_diameter_m / 2, z0, top))
+    return sections
+
+
+def _probe_shape(pb, client, sections, visual: bool) -> int:
+    kw = dict(shapeTypes=[pb.GEOM_CYLINDER] * len(sections), radii=[s[0] for s in sections],
+              lengths=[s[2] - s[1] for s in sections], physicsClientId=client)
+    frames = [[0.0, 0.0, (s[1] + s[2]) / 2] for s in sections]
+    if visual:
+        return pb.createVisualShapeArray(visualFramePositions=frames, **kw)
+    return pb.createCollisionShapeArray(collisionFramePositions=frames, **kw)
+
+
+def place_probe(pb, bodies: SceneBodies, T_base_tip: np.ndarray) -> None:
+    """Pose the probe bodies: their frame is the tip, z up along the probe (towards the flange)."""
+    R = T_base_tip[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # tip frame z points away from the flange
+    quat = _matrix_to_quat(R)
+    pos = T_base_tip[:3, 3].tolist()
+    pb.resetBasePositionAndOrientation(bodies.probe_visual, pos, quat, physicsClientId=bodies.render_client)
+    pb.resetBasePositionAndOrientation(bodies.probe_collision, pos, quat,
+                                       physicsClientId=bodies.collision_client)
+
+
+def _matrix_to_quat(R: np.ndarray):
+    """(x, y, z, w) of a rotation matrix."""
+    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
+    return [x, y, z, w]
+
+
+def probe_touches_block(pb, bodies: SceneBodies, margin_m: float = 0.0) -> bool:
+    """pybullet contact query between the probe and the table or block (its 16-gon cavities)."""
+    return any(pb.getClosestPoints(bodies.probe_collision, other, margin_m,
+                                   physicsClientId=bodies.collision_client)
+               for other in bodies.block_parts)
+
+
+# --- insertion verdict from exact geometry ----------------------------------------------------
+
+@dataclass(frozen=True)
+class Insertion:
+    hole: int             # index of the hole judged against
+    lateral_error_m: float
+    depth_m: float        # tip depth below the hole's top opening, 0 if not in the hole
+    in_hole: bool         # tip below the opening and clear of the walls
+    penetrating: bool     # probe inside solid material (block or table) right now
+
+
+def judge_insertion(tip_xyz, axis_down: bool, g: SceneGeometry, probe: ProbeGeometry,
+                    hole: int) -> Insertion:
+    """Where the tip is relative to hole `hole` (tool vertical assumed when axis_down)."""
+    tip = np.asarray(tip_xyz, dtype=float)
+    centres = g.hole_centres()
+    lateral = float(np.hypot(*(tip[:2] - centres[hole, :2])))
+    below = g.block_top_z - tip[2]           # > 0: tip below the block's top face
+    r_hole = g.hole_diameter_m / 2
+    (cx, cy), (sx, sy) = g.block_center_xy, g.block_size_xy
+    over_block = abs(tip[0] - cx) <= sx / 2 and abs(tip[1] - cy) <= sy / 2
+    penetrating = bool(tip[2] < g.table_height_m)
+    in_hole = False
+    depth = 0.0
+    if below > 0 and over_block:
+        # The widest part of the probe inside the block is at the top face.
+        widest = float(probe.radius_at(below))
+        d_all = np.hypot(*(tip[:2] - centres[:, :2]).T)
+        inside_some = bool(np.any(d_all + widest <= r_hole)) and below <= g.hole_depth_m
+        penetrating = penetrating or not inside_some or not axis_down
+        in_hole = (not penetrating) and lateral + widest <= r_hole
+        depth = float(below) if in_hole else 0.0
+    return Insertion(hole, lateral, depth, in_hole, penetrating)

@@ -1,0 +1,160 @@
+"""SimWorld: the simulated robot, camera and scene in one object, with no ROS.
+
+    from puma_sim.params import SimParams
+    from puma_sim.world import SimWorld
+    world = SimWorld(SimParams(seed=3))
+    world.set_joints(world.start_joints())
+    image = world.render()            # uint8, H x W, mono
+    for hole in world.hole_truth():   # HoleTruth(x, y, z, u, v, in_view)
+        ...
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from puma_sim import camera, kinematics, scene
+from puma_sim.params import SimParams
+
+
+@dataclass(frozen=True)
+class HoleTruth:
+    x: float
+    y: float
+    z: float
+    u: float        # px, tracker convention (camera.py)
+    v: float
+    in_view: bool
+
+
+@dataclass(frozen=True)
+class Truth:
+    holes: list
+    tip_pose: np.ndarray        # 4x4 base_link -> peg tip
+    camera_mount: np.ndarray    # 4x4 flange -> optical frame
+    focal_length_px: float
+    insertion: scene.Insertion
+    collided: bool              # the probe entered solid material since it last left the block
+
+
+class SimWorld:
+    def __init__(self, params: SimParams | None = None):
+        import pybullet as pb
+
+        self.params = params or SimParams()
+        problems = self.params.problems()
+        if problems:
+            raise ValueError('; '.join(problems))
+        p = self.params
+        self._pb = pb
+        self.client = pb.connect(pb.DIRECT)            # what the camera renders
+        self.collision_client = pb.connect(pb.DIRECT)  # what contacts are computed on
+        self.geometry = scene.SceneGeometry(
+            holes_xy=p.holes(), hole_diameter_m=p.hole_diameter_m, hole_depth_m=p.hole_depth_m,
+            table_height_m=p.table_height_m, block_height_m=p.block_height_m,
+            block_center_xy=tuple(p.block_center_xy), block_size_xy=tuple(p.block_size_xy))
+        self.probe = scene.ProbeGeometry(length_m=p.probe_length_m, tip_diameter_m=p.probe_tip_diameter_m,
+                                         tip_length_m=p.probe_tip_length_m)
+        try:
+            self.bodies = scene.build_scene(pb, self.client, self.collision_client, self.geometry, self.probe)
+        except Exception:
+            self.close()
+            raise
+        if p.seed >= 0:
+            self.mount = camera.random_mount(p.seed, p.camera_azimuth_rad, p.camera_drop_m)
+        else:
+            self.mount = camera.CameraMount(p.camera_offset_m, p.camera_tilt_rad, p.camera_roll_rad,
+                                            p.camera_azimuth_rad, p.camera_drop_m)
+        self.T_flange_cam = self.mount.transform()
+        self.intrinsics = camera.Intrinsics.from_fov(p.image_width, p.image_height, p.camera_fov_rad)
+        self.render_settings = camera.RenderSettings(
+            full_ss=p.full_supersampling, window_ss=p.window_supersampling, window_px=p.window_px,
+            blur_sigma_px=p.blur_sigma_px, noise_sigma=p.noise_sigma)
+        self._rng = np.random.default_rng(None if p.seed < 0 else p.seed + 1)
+        self._collided = False
+        self.q = np.zeros(6)
+        self.set_joints(self.start_joints())
+
+    # --- robot ---
+    def start_tip(self) -> tuple[float, float, float, float]:
+        """Start peg-tip X, Y, Z (m) and theta6 (rad): target hole + start offset."""
+        p = self.params
+        hx, hy = p.holes()[p.target_hole]
+        return (hx + p.start_offset_xy[0], hy + p.start_offset_xy[1],
+                self.geometry.block_top_z + p.start_height_m, p.start_theta6)
+
+    def start_joints(self) -> np.ndarray:
+        return self.tool_down_joints(*self.start_tip())
+
+    def tool_down_joints(self, x, y, z, theta6) -> np.ndarray:
+        return kinematics.tool_down_joints(x, y, z, theta6, self.params.probe_length_m)
+
+    def set_joints(self, q) -> None:
+        self.q = np.array(q, dtype=float).reshape(6)
+        T_tip = self.tip_pose()
+        scene.place_probe(self._pb, self.bodies, T_tip)
+        verdict = self._judge(T_tip, self.params.target_hole)
+        if verdict.penetrating:
+            self._collided = True
+        elif T_tip[2, 3] > self.geometry.block_top_z:
+            self._collided = False  # out of the block again: a fresh attempt
+
+    def flange_pose(self) -> np.ndarray:
+        return kinematics.forward(self.q)
+
+    def tip_pose(self) -> np.ndarray:
+        return kinematics.tip_pose(self.q, self.params.probe_length_m)
+
+    def camera_pose(self) -> np.ndarray:
+        """4x4 base_link -> camera optical frame."""
+        return self.flange_pose() @ self.T_flange_cam
+
+    # --- camera ---
+    def hole_truth(self) -> list[HoleTruth]:
+        centres = self.geometry.hole_centres()
+        u, v, front = camera.project(self.camera_pose(), self.intrinsics, centres)
+        inside = camera.in_image(u, v, self.intrinsics) & front
+        return [HoleTruth(float(c[0]), float(c[1]), float(c[2]), float(ui), float(vi), bool(ok))
+                for c, ui, vi, ok in zip(centres, u, v, inside)]
+
+    def render(self) -> np.ndarray:
+        """The wrist camera's mono8 frame (H x W) at the current joints."""
+        T = self.camera_pose()
+        u, v, front = camera.project(T, self.intrinsics, self.geometry.hole_centres())
+        keep = front & camera.in_image(u, v, self.intrinsics, margin_px=-self.params.window_px / 2)
+        return camera.render_frame(self._pb, self.client, T, self.intrinsics, self.render_settings,
+                                   (u[keep], v[keep]), self._rng)
+
+    # --- ground truth ---
+    def _judge(self, T_tip, hole: int) -> scene.Insertion:
+        axis_down = bool(T_tip[2, 2] < -math.cos(math.radians(0.5)))
+        return scene.judge_insertion(T_tip[:3, 3], axis_down, self.geometry, self.probe, hole)
+
+    def nearest_hole(self) -> int:
+        tip = self.tip_pose()[:3, 3]
+        d = np.hypot(*(self.geometry.hole_centres()[:, :2] - tip[:2]).T)
+        return int(np.argmin(d))
+
+    def truth(self, target_hole: int | None = None) -> Truth:
+        """Snapshot; target_hole None = the parameter's, -1 = the nearest hole."""
+        if target_hole is None:
+            target_hole = self.params.target_hole
+        if target_hole < 0:
+            target_hole = self.nearest_hole()
+        if target_hole >= len(self.geometry.holes_xy):
+            raise ValueError(f'there are {len(self.geometry.holes_xy)} holes; no hole {target_hole}')
+        T_tip = self.tip_pose()
+        return Truth(self.hole_truth(), T_tip, self.T_flange_cam.copy(), self.intrinsics.focal_px,
+                     self._judge(T_tip, target_hole), self._collided)
+
+    def probe_touches_block(self) -> bool:
+        return scene.probe_touches_block(self._pb, self.bodies)
+
+    def close(self) -> None:
+        for name in ('client', 'collision_client'):
+            if getattr(self, name, None) is not None:
+                self._pb.disconnect(physicsClientId=getattr(self, name))
+                setattr(self, name, None)
