@@ -24,6 +24,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'align_server = peg_align_control.align_server:main',
+            'align_client = peg_align_control.align_client:main',
+            'launcher = peg_align_control.launcher:main',
         ],
     },
 )

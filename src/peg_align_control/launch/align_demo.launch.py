@@ -1,0 +1,28 @@
+"""The alignment graph for a full ROS 2 install: `ros2 launch peg_align_control align_demo.launch.py`.
+
+A thin mirror of the `launcher` executable (which is what runs here, where `launch` is not
+installed): the same four nodes, each reading its section of config/align_demo.yaml.
+Unlike `launcher`, this passes the YAML as is, so keep align_server's hole_top_z_m and
+probe_length_m consistent with puma_sim's scene if you change it.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def generate_launch_description():
+    default = os.path.join(get_package_share_directory('peg_align_control'), 'config', 'align_demo.yaml')
+    config = LaunchConfiguration('config')
+    nodes = [('puma_sim', 'puma_sim_node', 'puma_sim'),
+             ('peg_align_vision', 'tracker_node', 'tracker'),
+             ('peg_align_vision', 'ellipse_fitter_node', 'ellipse_fitter'),
+             ('peg_align_control', 'align_server', 'align_server')]
+    return LaunchDescription(
+        [DeclareLaunchArgument('config', default_value=default, description='parameters YAML')]
+        + [Node(package=pkg, executable=exe, name=name, parameters=[config], output='screen')
+           for pkg, exe, name in nodes])

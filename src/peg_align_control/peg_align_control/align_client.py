@@ -1,0 +1,248 @@
+"""align_client: send an /align goal, show its progress, print the positions table, draw figures.
+
+    align_client --list                 the candidate holes in the current image
+    align_client --hole 0               align with candidate 0 (and insert, unless --no-insert)
+    align_client --pixel 131.5 97.0     align with the feature nearest that pixel
+
+Ctrl-C cancels the goal (the arm stops) and waits for the server to confirm. `--sim-truth`
+(evaluation only, simulator only) asks /puma_sim/get_truth afterwards for the true lateral
+error and the insertion verdict; the controller itself never does.
+Exit codes: 0 aligned, 1 failed, 2 rejected or nothing to talk to, 130 canceled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import Log
+from rclpy.action import ActionClient
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Image
+
+from peg_align_control import names, report
+from peg_align_interfaces.action import Align
+from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
+from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
+from peg_align_vision import names as vision_names
+from puma_sim import names as sim_names
+
+GOAL = Align.Goal()  # the interface's defaults, shown in --help
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(prog='align_client', description=__doc__.split('\n\n')[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    target = ap.add_mutually_exclusive_group(required=True)
+    target.add_argument('--pixel', nargs=2, type=float, metavar=('U', 'V'), help='feature pixel (u = column)')
+    target.add_argument('--hole', type=int, metavar='N', help='the N-th candidate of /tracker/detect')
+    target.add_argument('--list', action='store_true', help='list the candidates and exit')
+    ap.add_argument('--sweep-deg', type=float, default=math.degrees(GOAL.sweep_angle))
+    ap.add_argument('--probe-mm', type=float, default=GOAL.probe_step * 1e3)
+    ap.add_argument('--tolerance', type=float, default=GOAL.size_tolerance_px2, help='size tolerance, px^2')
+    ap.add_argument('--max-positions', type=int, default=GOAL.max_positions)
+    ap.add_argument('--stop-rule', choices=('paper', 'noise-aware'), default='noise-aware')
+    ap.add_argument('--no-insert', action='store_true')
+    ap.add_argument('--depth-mm', type=float, default=GOAL.insertion_depth * 1e3)
+    ap.add_argument('--figures', type=Path, default=Path('align_figures'), help='folder for the PNGs')
+    ap.add_argument('--timeout', type=float, default=600.0, help='s (wall), for the whole goal')
+    ap.add_argument('--sim-truth', action='store_true', help='evaluation: report simulator ground truth')
+    ap.add_argument('--json', type=Path, help='also write the result as JSON here')
+    return ap.parse_args(argv)
+
+
+class AlignClient:
+    def __init__(self, node):
+        self.node = node
+        self.action = ActionClient(node, Align, names.ALIGN_ACTION)
+        self.detect_client = node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
+        self.first_image = None
+        self.track: list[tuple[float, float]] = []
+        self.ellipses: dict[int, ImageEllipse] = {}
+        self.rejections: list[str] = []
+        node.create_subscription(Image, sim_names.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
+        node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, self._on_feature, 100)
+        node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC, self._on_ellipse, 10)
+        rosout_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(Log, '/rosout', self._on_log, rosout_qos)
+        self._phase = None
+
+    def _on_image(self, msg):
+        if self.first_image is None:
+            rows = np.frombuffer(msg.data, np.uint8, count=msg.step * msg.height)
+            rows = rows.reshape(msg.height, msg.step)
+            self.first_image = rows[:, :msg.width].copy()
+
+    def _on_feature(self, msg):
+        if msg.state == FeaturePoint.STATE_TRACKING:
+            self.track.append((msg.u, msg.v))
+
+    def _on_ellipse(self, msg):
+        if msg.final and msg.valid:
+            self.ellipses[msg.sweep_id] = msg
+
+    def _on_log(self, msg):
+        if msg.name == names.ALIGN_SERVER_NODE and msg.msg.startswith(names.GOAL_REJECTED_LOG):
+            self.rejections.append(msg.msg)
+
+    def spin_until(self, predicate, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while not predicate() and time.monotonic() < deadline:
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        return predicate()
+
+    def wait(self, future, timeout_s, what):
+        if not self.spin_until(future.done, timeout_s):
+            raise TimeoutError(f'{what}: no answer within {timeout_s:g} s')
+        return future.result()
+
+    def detect(self):
+        if not self.detect_client.wait_for_service(timeout_sec=10.0):
+            raise TimeoutError(f'{vision_names.DETECT_SERVICE} is not available: is the tracker running?')
+        response = self.wait(self.detect_client.call_async(DetectFeatures.Request()), 10.0, 'detect')
+        if not response.success:
+            raise RuntimeError(f'detect failed: {response.message}')
+        return response
+
+    def on_feedback(self, message):
+        fb = message.feedback
+        key = (fb.position, fb.phase)
+        if key != self._phase:
+            self._phase = key
+            size = '' if math.isnan(fb.last_size_px2) else f'  last size {fb.last_size_px2:.3f} px^2'
+            print(f'  [position {fb.position}] {fb.phase_name:<9s} X {fb.x * 1e3:8.2f} mm  '
+                  f'Y {fb.y * 1e3:8.2f} mm{size}', flush=True)
+
+    def sim_truth(self):
+        client = self.node.create_client(GetSimTruth, sim_names.GET_TRUTH_SERVICE)
+        if not client.wait_for_service(timeout_sec=5.0):
+            return None
+        return self.wait(client.call_async(GetSimTruth.Request(target_hole=-1)), 10.0, 'get_truth')
+
+
+def build_goal(args, pixel) -> Align.Goal:
+    return Align.Goal(
+        feature_u=float(pixel[0]), feature_v=float(pixel[1]), sweep_angle=math.radians(args.sweep_deg),
+        probe_step=args.probe_mm * 1e-3, size_tolerance_px2=args.tolerance, max_positions=args.max_positions,
+        insert=not args.no_insert, insertion_depth=args.depth_mm * 1e-3,
+        stop_rule=(Align.Goal.STOP_RULE_PAPER if args.stop_rule == 'paper'
+                   else Align.Goal.STOP_RULE_NOISE_AWARE))
+
+
+def run(client: AlignClient, args) -> int:
+    found = client.detect()
+    candidates = [(c.u, c.v) for c in found.candidates]
+    if args.list or args.hole is not None:
+        for k, c in enumerate(found.candidates):
+            print(f'hole {k}: ({c.u:.2f}, {c.v:.2f}) px, quality {c.quality:.2f}, '
+                  f'radius {c.radius_px:.2f} px')
+        if args.list:
+            return 0
+        if not 0 <= args.hole < len(candidates):
+            print(f'no candidate {args.hole}: {len(candidates)} found', file=sys.stderr)
+            return 2
+    pixel = candidates[args.hole] if args.hole is not None else tuple(args.pixel)
+    if not client.action.wait_for_server(timeout_sec=10.0):
+        print(f'{names.ALIGN_ACTION} is not available: is align_server running?', file=sys.stderr)
+        return 2
+    client.spin_until(lambda: client.first_image is not None, 2.0)
+    sim_start = client.node.get_clock().now()
+    wall_start = time.monotonic()
+    print(f'aligning with the feature at ({pixel[0]:.2f}, {pixel[1]:.2f}) px', flush=True)
+    sent = client.action.send_goal_async(build_goal(args, pixel), feedback_callback=client.on_feedback)
+    handle = client.wait(sent, 10.0, 'goal')
+    if not handle.accepted:
+        client.spin_until(lambda: client.rejections, 2.0)
+        reason = client.rejections[-1] if client.rejections else f'{names.GOAL_REJECTED_LOG} (see its log)'
+        print(reason, file=sys.stderr)
+        return 2
+    result_future = handle.get_result_async()
+    try:
+        client.spin_until(result_future.done, args.timeout)
+    except KeyboardInterrupt:
+        print('\ncanceling: stopping the arm ...', flush=True)
+        handle.cancel_goal_async()
+        client.spin_until(result_future.done, 30.0)
+    if not result_future.done():
+        print('no result from align_server in time', file=sys.stderr)
+        handle.cancel_goal_async()
+        return 1
+    result = result_future.result().result
+    sim_s = (client.node.get_clock().now() - sim_start).nanoseconds * 1e-9
+    wall_s = time.monotonic() - wall_start
+    client.spin_until(lambda: len(client.ellipses) >= len(result.positions), 2.0)
+    return report_result(client, args, result, candidates, pixel, sim_s, wall_s)
+
+
+def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int:
+    outcome = {getattr(Align.Result, n): n[8:] for n in dir(Align.Result) if n.startswith('OUTCOME_')}
+    print()
+    print(report.positions_table(result.positions))
+    print(f'\noutcome: {outcome.get(result.outcome, result.outcome)}: {result.message}')
+    print(f'final position: X {result.final_x * 1e3:.3f} mm, Y {result.final_y * 1e3:.3f} mm; '
+          f'{len(result.positions)} positions, {result.probe_moves} probe moves, '
+          f'{sim_s:.1f} s simulated, {wall_s:.1f} s wall')
+    summary = dict(outcome=outcome.get(result.outcome, result.outcome), success=result.success,
+                   message=result.message, positions=len(result.positions), probe_moves=result.probe_moves,
+                   sizes_px2=[r.size_px2 for r in result.positions], final_x=result.final_x,
+                   final_y=result.final_y, sim_s=sim_s, wall_s=wall_s)
+    hole_xy = None
+    if args.sim_truth:
+        truth = client.sim_truth()
+        if truth is None:
+            print('simulator ground truth: not available')
+        else:
+            hole = truth.holes[truth.target_hole].center
+            hole_xy = (hole.x, hole.y)
+            print(f'final lateral error: {truth.lateral_error * 1e3:.3f} mm (simulator ground truth)')
+            print(f"inserted: {'yes' if truth.inserted else 'no'}")
+            summary.update(lateral_error_m=truth.lateral_error, inserted=truth.inserted,
+                           verdict=truth.verdict, target_hole=truth.target_hole)
+    sweeps = [client.ellipses[k] for k in sorted(client.ellipses)
+              if k in {r.sweep_id for r in result.positions}]
+    figures = [report.plot_image_ellipses(sweeps, args.figures / 'image_ellipses.png',
+                                          image_size=None if client.first_image is None
+                                          else client.first_image.shape[::-1]),
+               report.plot_positions(result.positions, args.figures / 'robot_positions.png', hole_xy)]
+    if client.first_image is not None:
+        figures.append(report.plot_first_frame(client.first_image, candidates, client.track,
+                                               args.figures / 'first_frame.png', selected=pixel))
+    print('figures: ' + ', '.join(str(f) for f in figures))
+    if args.json:
+        args.json.write_text(json.dumps(summary, indent=1))
+    if result.outcome == Align.Result.OUTCOME_CANCELED:
+        return 130
+    return 0 if result.success else 1
+
+
+def main(argv=None):
+    args_in = sys.argv[1:] if argv is None else argv
+    ros_args = rclpy.utilities.remove_ros_args(['align_client', *args_in])[1:]
+    args = parse_args(ros_args)
+    rclpy.init(args=['align_client', *args_in], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('align_client', parameter_overrides=[Parameter('use_sim_time', value=True)])
+    code = 1
+    try:
+        code = run(AlignClient(node), args)
+    except (TimeoutError, RuntimeError) as err:
+        print(f'align_client: {err}', file=sys.stderr)
+        code = 2
+    except KeyboardInterrupt:
+        code = 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()

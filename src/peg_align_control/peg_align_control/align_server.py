@@ -1,0 +1,183 @@
+"""align_server: the /align action (Yoshimi and Allen 1995), wiring only.
+
+The loop is `alignment.run_alignment`; `ros_adapters` gives it the robot (/puma/move_to,
+/joint_states) and the vision (/tracker/*, /ellipse_fitter/sweep); `goal_validation` judges
+goals. One goal at a time.
+
+Bad goals are REJECTED in goal_callback, as ROS users expect from `ros2 action send_goal`
+and from every action client (a goal that can never run should not be accepted), with the
+reason logged at WARN, and so on /rosout, where `align_client` picks it up and prints it. A
+problem found only after acceptance (e.g. the feature gone by the time it is selected) ends the
+goal aborted with its outcome code and message.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import rclpy
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from peg_align_control import names
+from peg_align_control.alignment import AlignmentResult, Feedback, run_alignment
+from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
+from peg_align_control.protocols import AlignmentFailure, Outcome
+from peg_align_control.ros_adapters import RosRobot, RosVision
+from peg_align_interfaces.action import Align
+from peg_align_interfaces.msg import PositionRecord
+from peg_align_vision.node_support import Spec, declare
+from puma_sim.params import SimParams
+
+_SIM = SimParams()
+PARAMS = (
+    Spec('probe_length_m', _SIM.probe_length_m, 'm, flange to peg tip along joint 6 (the robot\'s tool)',
+         0.0, 1.0, read_only=True),
+    Spec('hole_top_z_m', _SIM.table_height_m + _SIM.block_height_m,
+         'm, base_link Z of the holes\' top openings (the work surface): where insertion depth '
+         'is measured from. A fact of the cell layout, not of the camera', -1.0, 2.0),
+    Spec('linear_speed_m_s', 0.02, 'm/s, peg-tip speed of probe, step and insertion moves', 0.001, 0.5),
+    Spec('turn_rate_rad_s', 0.5, 'rad/s, joint-6 rate of the sweeps', 0.005, 3.0),
+    Spec('probe_frames', 5, 'tracked frames averaged at each probe stop', 1, 100),
+    Spec('settle_frames', 1, 'tracked frames skipped after each stop before averaging', 0, 30),
+    Spec('select_radius_px', 10.0, 'px, a goal pixel must be this close to a detected feature', 0.5, 100.0),
+    Spec('timeout_s', 10.0, 's (wall clock), bound on every service call, goal acceptance and sensor '
+         'wait; moves get their commanded duration twice plus this', 0.5, 600.0),
+)
+
+
+def position_record(row) -> PositionRecord:
+    return PositionRecord(
+        position=row.position, x=row.x, y=row.y, size_px2=row.size_px2, area_px2=row.area_px2,
+        rms_px=row.rms_px, center_u=row.center_u, center_v=row.center_v, feature_u=row.feature_u,
+        feature_v=row.feature_v, jacobian=list(row.jacobian), step_x=row.step_x, step_y=row.step_y,
+        sweep_id=row.sweep_id)
+
+
+def result_message(result: AlignmentResult) -> Align.Result:
+    pose = result.final_pose
+    return Align.Result(
+        success=result.success, outcome=int(result.outcome), message=result.message,
+        final_x=pose.x if pose else math.nan, final_y=pose.y if pose else math.nan,
+        final_size_px2=result.final_size_px2, positions=[position_record(r) for r in result.positions],
+        probe_moves=result.probe_moves)
+
+
+class AlignServer(Node):
+    def __init__(self):
+        super().__init__('align_server')
+        self.p = declare(self, PARAMS)
+        group = ReentrantCallbackGroup()
+        self.robot = RosRobot(self, group, probe_length_m=self.p['probe_length_m'],
+                              linear_speed=self.p['linear_speed_m_s'], turn_rate=self.p['turn_rate_rad_s'],
+                              timeout_s=self.p['timeout_s'])
+        self.vision = RosVision(self, group, probe_frames=self.p['probe_frames'],
+                                settle_frames=self.p['settle_frames'], timeout_s=self.p['timeout_s'],
+                                select_radius_px=self.p['select_radius_px'])
+        self._busy_lock = threading.Lock()
+        self._busy = False
+        self._server = ActionServer(self, Align, names.ALIGN_ACTION, execute_callback=self._execute,
+                                    goal_callback=self._on_goal, cancel_callback=self._on_cancel,
+                                    callback_group=group)
+        self.get_logger().info(f'{names.ALIGN_SERVER_READY} (action {names.ALIGN_ACTION})')
+
+    # --- goal time -----------------------------------------------------------------------------
+    def _on_goal(self, goal) -> GoalResponse:
+        problems = goal_problems(goal)
+        if not problems:
+            if not self._claim():
+                problems = ['another alignment is running (one goal at a time)']
+            else:
+                problems = self._pixel_problems(goal)
+                if problems:
+                    self._release()
+        if problems:
+            self.get_logger().warning(f'{names.GOAL_REJECTED_LOG}: ' + '; '.join(problems))
+            return GoalResponse.REJECT
+        self.get_logger().info(f'goal accepted: feature at ({goal.feature_u:.1f}, {goal.feature_v:.1f}) px')
+        return GoalResponse.ACCEPT
+
+    def _claim(self) -> bool:
+        with self._busy_lock:
+            taken, self._busy = self._busy, True
+            return not taken
+
+    def _release(self):
+        with self._busy_lock:
+            self._busy = False
+
+    def _pixel_problems(self, goal) -> list[str]:
+        try:
+            found = self.vision.detect()
+        except AlignmentFailure as failure:
+            return [str(failure)]
+        return pixel_problems(goal.feature_u, goal.feature_v, found.image_width, found.image_height,
+                              [(c.u, c.v) for c in found.candidates], self.p['select_radius_px'])
+
+    def _on_cancel(self, _goal_handle) -> CancelResponse:
+        self.get_logger().info('cancel requested: stopping the arm')
+        self.robot.stop()
+        return CancelResponse.ACCEPT
+
+    # --- the run -------------------------------------------------------------------------------
+    def _execute(self, goal_handle):
+        goal = goal_handle.request
+        try:
+            result = self._align(goal_handle, goal)
+        finally:
+            self._release()
+        for row in result.positions:
+            self.get_logger().info(f'position {row.position}: ({row.x * 1e3:.2f}, {row.y * 1e3:.2f}) mm, '
+                                   f'size {row.size_px2:.3f} px^2, step ({row.step_x * 1e3:.3f}, '
+                                   f'{row.step_y * 1e3:.3f}) mm')
+        self.get_logger().info(f'{result.outcome.name}: {result.message}')
+        if result.outcome == Outcome.ALIGNED:
+            goal_handle.succeed()
+        elif result.outcome == Outcome.CANCELED and goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        else:
+            goal_handle.abort()
+        return result_message(result)
+
+    def _align(self, goal_handle, goal) -> AlignmentResult:
+        self.robot.begin()
+        try:
+            start = self.robot.pose()
+        except AlignmentFailure as failure:
+            return AlignmentResult(failure.outcome, str(failure), None, [], 0)
+        drop = start.z - (self.p['hole_top_z_m'] - goal.insertion_depth)
+        if goal.insert and drop <= 0:
+            return AlignmentResult(Outcome.INVALID_GOAL, f'the peg tip (Z {start.z:.4f} m) is already '
+                                   f'below the insertion target', start, [], 0)
+
+        def feedback(fb: Feedback):
+            goal_handle.publish_feedback(Align.Feedback(
+                position=fb.position, phase=int(fb.phase), phase_name=fb.phase.name.lower(), x=fb.x, y=fb.y,
+                last_size_px2=fb.last_size_px2))
+
+        return run_alignment(self.robot, self.vision, goal.feature_u, goal.feature_v,
+                             settings_from_goal(goal, drop), on_feedback=feedback,
+                             should_cancel=lambda: goal_handle.is_cancel_requested)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = AlignServer()
+        executor = MultiThreadedExecutor(num_threads=6)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

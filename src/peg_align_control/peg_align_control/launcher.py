@@ -1,0 +1,215 @@
+"""launcher: start the whole graph (simulator, tracker, fitter, align server) from one YAML.
+
+    launcher                                  run until Ctrl-C
+    launcher -p puma_sim.seed=3 -- align_client --hole 0 --sim-truth
+                                              run a command against the graph, then stop it
+
+Each node is a separate process (its installed executable, as `ros2 run` starts it) in its
+own process group, with its output in <log-dir>/<node>.log. The launcher waits for each
+node's ready line in turn, and on exit, Ctrl-C or SIGTERM stops them all: SIGINT, then
+SIGTERM, then SIGKILL, newest first. `launch/align_demo.launch.py` is the same graph for a
+full ROS 2 install.
+
+The YAML is a ROS 2 parameters file keyed by node name (so every node can read its own
+section from the same file). Two align_server parameters follow from the simulator's unless
+given: hole_top_z_m (table + block height) and probe_length_m.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from peg_align_control import names as control_names
+from peg_align_vision import names as vision_names
+from puma_sim import names as sim_names
+
+CONFIG_NAME = 'align_demo.yaml'
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    name: str  # the node's name: its section in the YAML and its log file
+    package: str
+    executable: str
+    ready: str  # the log line that says it is up
+
+
+GRAPH = (
+    NodeSpec('puma_sim', 'puma_sim', 'puma_sim_node', getattr(sim_names, 'SIM_READY', 'puma_sim ready')),
+    NodeSpec('tracker', 'peg_align_vision', 'tracker_node', vision_names.TRACKER_READY),
+    NodeSpec('ellipse_fitter', 'peg_align_vision', 'ellipse_fitter_node', vision_names.ELLIPSE_FITTER_READY),
+    NodeSpec(control_names.ALIGN_SERVER_NODE, 'peg_align_control', 'align_server',
+             control_names.ALIGN_SERVER_READY),
+)
+
+
+def default_config() -> Path:
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory('peg_align_control')) / 'config' / CONFIG_NAME
+
+
+def load_config(path: Path, overrides=()) -> dict:
+    """The parameters file with `node.param=value` overrides (values parsed as YAML)."""
+    config = yaml.safe_load(Path(path).read_text()) or {}
+    for item in overrides:
+        key, sep, text = item.partition('=')
+        node, dot, param = key.partition('.')
+        if not (sep and dot and node and param):
+            raise ValueError(f"override '{item}' is not node.parameter=value")
+        if node not in {spec.name for spec in GRAPH}:
+            raise ValueError(f"override '{item}': no node '{node}' (nodes: {[s.name for s in GRAPH]})")
+        config.setdefault(node, {}).setdefault('ros__parameters', {})[param] = yaml.safe_load(text)
+    sim = config.get('puma_sim', {}).get('ros__parameters', {})
+    server = config.setdefault(control_names.ALIGN_SERVER_NODE, {}).setdefault('ros__parameters', {})
+    if 'hole_top_z_m' not in server and {'table_height_m', 'block_height_m'} <= sim.keys():
+        server['hole_top_z_m'] = float(sim['table_height_m']) + float(sim['block_height_m'])
+    if 'probe_length_m' not in server and 'probe_length_m' in sim:
+        server['probe_length_m'] = float(sim['probe_length_m'])
+    return config
+
+
+def executable_path(package: str, executable: str) -> Path:
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is not an executable: build the workspace (tools/setup.sh)')
+    return path
+
+
+class Graph:
+    """The running processes; a context manager that always stops them."""
+
+    def __init__(self, config: dict, log_dir: Path, echo: bool = False):
+        self.config, self.log_dir, self.echo = config, log_dir, echo
+        self.procs: list[tuple[NodeSpec, subprocess.Popen, Path]] = []
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.params_file = log_dir / 'parameters.yaml'
+        self.params_file.write_text(yaml.safe_dump(config, sort_keys=False))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    def start(self, ready_timeout_s: float = 90.0):
+        for spec in GRAPH:
+            log = self.log_dir / f'{spec.name}.log'
+            cmd = [str(executable_path(spec.package, spec.executable)), '--ros-args',
+                   '--params-file', str(self.params_file)]
+            with open(log, 'w') as out:
+                proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                        start_new_session=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'})
+            self.procs.append((spec, proc, log))
+            self._wait_ready(spec, proc, log, ready_timeout_s)
+            say(f'{spec.name} ready (pid {proc.pid}, log {log})')
+
+    @staticmethod
+    def _wait_ready(spec, proc, log, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            text = log.read_text(errors='replace')
+            if spec.ready in text:
+                return
+            if proc.poll() is not None:
+                raise RuntimeError(f'{spec.name} exited ({proc.returncode}) before it was ready:\n'
+                                   + text[-3000:])
+            time.sleep(0.1)
+        raise TimeoutError(f"{spec.name} did not log '{spec.ready}' within {timeout_s:g} s (see {log})")
+
+    def check_alive(self):
+        for spec, proc, log in self.procs:
+            if proc.poll() is not None:
+                raise RuntimeError(f'{spec.name} exited ({proc.returncode}); see {log}')
+
+    def stop(self):
+        for _spec, proc, _log in reversed(self.procs):
+            for sig, wait_s in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+                if proc.poll() is not None:
+                    break
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, sig)
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    proc.wait(wait_s)
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(proc.pid, signal.SIGKILL)  # anything the node left in its group
+        self.procs.clear()
+
+
+def say(text):
+    print(f'[launcher] {text}', flush=True)
+
+
+def parse_args(argv):
+    ap = argparse.ArgumentParser(prog='launcher', description=__doc__.split('\n\n')[0])
+    ap.add_argument('--config', type=Path, help=f'parameters YAML (default: the installed {CONFIG_NAME})')
+    ap.add_argument('-p', '--param', action='append', default=[], metavar='NODE.NAME=VALUE',
+                    help='override one parameter (repeatable)')
+    ap.add_argument('--log-dir', type=Path, help='where the node logs go (default: a new temp folder)')
+    ap.add_argument('--ready-timeout', type=float, default=90.0, help='s per node')
+    ap.add_argument('command', nargs=argparse.REMAINDER, help='-- a command to run against the graph')
+    return ap.parse_args(argv)
+
+
+def run_command(command) -> int:
+    """Run a command to its end. Ctrl-C reaches it too (same terminal process group); the graph
+    stays up meanwhile so that the command can finish cleanly (align_client cancels its goal)."""
+    proc = subprocess.Popen(command)
+    deadline = None
+    while True:
+        try:
+            return proc.wait(timeout=None if deadline is None else max(0.1, deadline - time.monotonic()))
+        except KeyboardInterrupt:
+            deadline = deadline or time.monotonic() + 30.0
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return proc.wait()
+
+
+def _raise_interrupt(_signum, _frame):
+    raise KeyboardInterrupt
+
+
+def main(argv=None):
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    command = args.command[1:] if args.command[:1] == ['--'] else args.command
+    signal.signal(signal.SIGTERM, _raise_interrupt)  # stop the graph on SIGTERM as on Ctrl-C
+    code = 0
+    try:
+        config = load_config(args.config or default_config(), args.param)
+        log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix='peg_align_'))
+        with Graph(config, log_dir) as graph:
+            graph.start(args.ready_timeout)
+            say('graph ready' + (f': running {" ".join(command)}' if command else ' (Ctrl-C stops it)'))
+            if command:
+                code = run_command(command)
+            else:
+                while True:
+                    graph.check_alive()
+                    time.sleep(0.5)
+            graph.check_alive()
+    except KeyboardInterrupt:
+        say('stopping')
+        code = 130
+    except (RuntimeError, TimeoutError, FileNotFoundError, ValueError) as err:
+        say(f'error: {err}')
+        code = 1
+    say('all nodes stopped')
+    sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()

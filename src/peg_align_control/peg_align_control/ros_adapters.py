@@ -1,0 +1,235 @@
+"""The Robot and Vision protocols over ROS: /puma/move_to, /joint_states, the tracker, the fitter.
+
+The alignment procedure is sequential and blocking, so it runs inside the action's execute
+callback on a MultiThreadedExecutor with a ReentrantCallbackGroup: while that thread waits
+here (on a threading.Event, always with a timeout), the executor's other threads deliver the
+responses, results and messages it waits for. Nothing here may be used from a
+single-threaded executor.
+
+What the robot "knows" is its own joint state and the results of its moves (forward kinematics
+plus the probe length), never the simulator's ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+
+from action_msgs.msg import GoalStatus
+from rclpy.action import ActionClient
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+
+from peg_align_control.protocols import (
+    Canceled,
+    FeatureLost,
+    FitFailed,
+    Pose,
+    RobotRefused,
+    Sweep,
+    WaitTimeout,
+)
+from peg_align_interfaces.action import MoveTo
+from peg_align_interfaces.msg import FeaturePoint
+from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
+from peg_align_vision import image_ellipse
+from peg_align_vision import names as vision_names
+from puma_sim import kinematics
+from puma_sim import names as sim_names
+
+
+def wait_for(future, timeout_s: float, what: str):
+    """Block (bounded) until an rclpy future is done; its result, or WaitTimeout."""
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    if not (future.done() or done.wait(timeout_s)):
+        raise WaitTimeout(f'timeout: {what} did not answer within {timeout_s:g} s')
+    return future.result()
+
+
+def call_service(client, request, timeout_s: float, what: str):
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        raise WaitTimeout(f'timeout: service {client.srv_name} ({what}) is not available '
+                          f'after {timeout_s:g} s: is the node running?')
+    return wait_for(client.call_async(request), timeout_s, what)
+
+
+def stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class RosRobot:
+    """Robot protocol: MoveTo goals for motion, /joint_states + forward kinematics for the pose."""
+
+    def __init__(self, node, group, *, probe_length_m: float, linear_speed: float, turn_rate: float,
+                 timeout_s: float):
+        self._node = node
+        self._probe_length_m = probe_length_m
+        self._linear_speed, self._turn_rate = linear_speed, turn_rate
+        self._timeout_s = timeout_s
+        self._client = ActionClient(node, MoveTo, sim_names.MOVE_TO_ACTION, callback_group=group)
+        self._lock = threading.Lock()
+        self._joints: dict[str, float] = {}
+        self._goal_handle = None
+        self._canceled = False
+        node.create_subscription(JointState, sim_names.JOINT_STATES_TOPIC, self._on_joints,
+                                 qos_profile_sensor_data, callback_group=group)
+
+    def _on_joints(self, msg: JointState):
+        with self._lock:
+            self._joints.update(zip(msg.name, msg.position))
+
+    def pose(self) -> Pose:
+        deadline = time.monotonic() + self._timeout_s
+        while True:
+            with self._lock:
+                q = [self._joints.get(name) for name in sim_names.JOINT_NAMES]
+            if None not in q:
+                break
+            if time.monotonic() > deadline:
+                raise WaitTimeout(f'timeout: no {sim_names.JOINT_STATES_TOPIC} with all of '
+                                  f'{sim_names.JOINT_NAMES} within {self._timeout_s:g} s')
+            time.sleep(0.02)
+        tip = kinematics.tip_pose(q, self._probe_length_m)
+        return Pose(float(tip[0, 3]), float(tip[1, 3]), float(tip[2, 3]), float(q[5]))
+
+    def begin(self):
+        """A new goal: forget an earlier cancel."""
+        self._canceled = False
+
+    def move_to(self, x, y, z, theta6, linear_speed: float | None = None) -> Pose:
+        if self._canceled:
+            raise Canceled('canceled by request')
+        if not self._client.wait_for_server(timeout_sec=self._timeout_s):
+            raise WaitTimeout(f'timeout: action {sim_names.MOVE_TO_ACTION} is not available after '
+                              f'{self._timeout_s:g} s: is the robot driver running?')
+        speed = linear_speed or self._linear_speed
+        goal = MoveTo.Goal(x=x, y=y, z=z, theta6=theta6, max_linear_speed=speed,
+                           max_turn_rate=self._turn_rate)
+        handle = wait_for(self._client.send_goal_async(goal), self._timeout_s, 'move_to goal')
+        if not handle.accepted:
+            raise RobotRefused(f'the robot rejected the move to ({x:.4f}, {y:.4f}, {z:.4f}) m, '
+                               f'theta6 {math.degrees(theta6):.1f} deg (see the driver log)')
+        with self._lock:
+            self._goal_handle = handle
+        if self._canceled:  # canceled while the goal was on its way
+            self.stop()
+        # Bounded by the motion's own duration at the commanded speeds, plus slack.
+        here = self.pose()
+        duration = (math.dist((here.x, here.y, here.z), (x, y, z)) / speed
+                    + abs(theta6 - here.theta6) / self._turn_rate)
+        limit = 2.0 * duration + self._timeout_s
+        try:
+            response = wait_for(handle.get_result_async(), limit, 'move_to result')
+        finally:
+            with self._lock:
+                self._goal_handle = None
+        result = response.result
+        if response.status == GoalStatus.STATUS_CANCELED or result.error_code == MoveTo.Result.ERROR_CANCELED:
+            raise Canceled('canceled by request: the arm stopped where it was')
+        if not result.success:
+            raise RobotRefused(f'move refused or failed: {result.message}')
+        return Pose(result.x, result.y, result.z, result.theta6)
+
+    def stop(self):
+        """Cancel the move in progress (the driver stops the arm where it is); safe to call any time."""
+        self._canceled = True
+        with self._lock:
+            handle = self._goal_handle
+        if handle is not None:
+            handle.cancel_goal_async()
+
+
+class RosVision:
+    """Vision protocol: the tracker's select service and feature stream, the fitter's sweeps."""
+
+    def __init__(self, node, group, *, probe_frames: int, settle_frames: int, timeout_s: float,
+                 select_radius_px: float):
+        self._node = node
+        self._frames, self._settle = probe_frames, settle_frames
+        self._timeout_s = timeout_s
+        self._select_radius_px = select_radius_px
+        self._select = node.create_client(SelectFeature, vision_names.SELECT_SERVICE, callback_group=group)
+        self._detect = node.create_client(DetectFeatures, vision_names.DETECT_SERVICE, callback_group=group)
+        self._sweep = node.create_client(SweepControl, vision_names.SWEEP_SERVICE, callback_group=group)
+        self._features: deque[FeaturePoint] = deque(maxlen=200)
+        self._arrived = threading.Condition()
+        self._sweep_id = 0
+        node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, self._on_feature, 50,
+                                 callback_group=group)
+
+    def _on_feature(self, msg: FeaturePoint):
+        with self._arrived:
+            self._features.append(msg)
+            self._arrived.notify_all()
+
+    def detect(self) -> DetectFeatures.Response:
+        response = call_service(self._detect, DetectFeatures.Request(), self._timeout_s, 'tracker detect')
+        if not response.success:
+            raise FeatureLost(f'the tracker cannot list features: {response.message}')
+        return response
+
+    def select(self, u, v):
+        request = SelectFeature.Request(u=float(u), v=float(v), max_distance_px=self._select_radius_px)
+        response = call_service(self._select, request, self._timeout_s, 'tracker select')
+        if not response.success:
+            raise FeatureLost(f'feature not selected: {response.message}')
+        return response.feature.u, response.feature.v
+
+    def feature(self):
+        """Mean of `probe_frames` tracked positions from frames captured after this call began,
+        the first `settle_frames` of them skipped."""
+        since = Time.from_msg(self._node.get_clock().now().to_msg()).nanoseconds * 1e-9
+        need = self._settle + self._frames
+        deadline = time.monotonic() + self._timeout_s
+        with self._arrived:
+            while True:
+                fresh = [f for f in self._features if stamp_s(f.header.stamp) >= since]
+                lost = [f for f in fresh if f.state != FeaturePoint.STATE_TRACKING]
+                if lost:
+                    raise FeatureLost(f'feature lost: {lost[0].message or "the tracker reports LOST"}')
+                if len(fresh) >= need:
+                    break
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise WaitTimeout(f'timeout: {len(fresh)} of {need} tracked frames on '
+                                      f'{vision_names.FEATURE_TOPIC} within {self._timeout_s:g} s')
+                self._arrived.wait(min(left, 0.1))
+        used = fresh[self._settle:need]
+        return (sum(f.u for f in used) / len(used), sum(f.v for f in used) / len(used))
+
+    def _command(self, command: int) -> SweepControl.Response:
+        names = {0: 'START', 1: 'PAUSE', 2: 'RESUME', 3: 'STOP'}
+        request = SweepControl.Request(command=command, sweep_id=self._sweep_id)
+        # STOP waits for frames still in flight on the fitter's side: give it extra time.
+        response = call_service(self._sweep, request, self._timeout_s + 2.0, f'sweep {names[command]}')
+        if not response.success:
+            raise FitFailed(f'the fitter refused sweep {names[command]}: {response.message}')
+        return response
+
+    def start_sweep(self) -> int:
+        self._sweep_id = 0
+        self._sweep_id = self._command(SweepControl.Request.START).sweep_id
+        return self._sweep_id
+
+    def pause_sweep(self):
+        self._command(SweepControl.Request.PAUSE)
+
+    def resume_sweep(self):
+        self._command(SweepControl.Request.RESUME)
+
+    def stop_sweep(self) -> Sweep:
+        ellipse = self._command(SweepControl.Request.STOP).ellipse
+        if not ellipse.valid:
+            raise FitFailed(f'sweep {ellipse.sweep_id}: {ellipse.message}')
+        samples = (tuple(ellipse.sample_theta), tuple(ellipse.sample_u), tuple(ellipse.sample_v))
+        # The same fit the fitter ran, on the samples it used: gives the fields the message does
+        # not carry (size_noise_px2 for the noise-aware stop rule).
+        try:
+            fit = image_ellipse.fit(*samples)
+        except image_ellipse.FitRefused as refused:
+            raise FitFailed(f'sweep {ellipse.sweep_id}: {refused}') from refused
+        return Sweep(ellipse.sweep_id, fit, *samples)
