@@ -27,6 +27,8 @@ setup(
             'align_server = peg_align_control.align_server:main',
             'align_client = peg_align_control.align_client:main',
             'launcher = peg_align_control.launcher:main',
+            'bag_record = peg_align_control.bag_record:main',
+            'bag_play = peg_align_control.bag_play:main',
         ],
     },
 )
