@@ -40,7 +40,7 @@ class TrackState(enum.Enum):
 @dataclass(frozen=True)
 class TrackerConfig:
     window_px: int = 15  # side of the square search window (odd)
-    max_jump_px: float = 4.0  # largest accepted distance between prediction and measurement
+    max_jump_px: float = 5.0  # largest accepted distance between prediction and measurement
     min_quality: float = 0.3  # below this the track is LOST (and detection drops the candidate)
     min_contrast: float = 12.0  # grey levels: a feature is at least this much darker than its surround
     reference_contrast: float = 40.0  # grey levels at which the contrast score reaches 1

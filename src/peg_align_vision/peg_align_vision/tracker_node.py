@@ -28,7 +28,7 @@ THROTTLE_S = 5.0
 
 TRACKER_PARAMS = (
     Spec('window_px', 15, 'side of the square tracking window (odd), px', 7, 101, step=2),
-    Spec('max_jump_px', 4.0, 'LOST when the feature lands further than this from the prediction, px',
+    Spec('max_jump_px', 5.0, 'LOST when the feature lands further than this from the prediction, px',
          0.1, 50.0),
     Spec('min_quality', 0.3, 'LOST below this quality; detection drops weaker candidates', 0.0, 1.0),
     Spec('min_contrast', 12.0, 'a feature is at least this much darker than its surround, grey levels',
