@@ -1,0 +1,189 @@
+"""bag_play: replay a rosbag2 bag's topics with their original timing.
+
+    bag_play tests/data/alignment_default          # all topics, real time
+    bag_play BAG --rate 0.5 --topics /wrist_camera/image_raw /joint_states /clock --loop
+
+Wiring only; bag_io reads. Messages go out serialized, as recorded, spaced by their bag
+(receive) timestamps divided by --rate. Each topic is offered the QoS its recorded publishers
+offered (bag_io.playback_qos: best effort for the camera's sensor-data images, transient local
+for an action's status).
+
+/clock, so that nodes on sim time follow the bag: when the bag has /clock (the simulator's, in
+every bag this project records) it is republished as recorded, and nothing is synthesized: two
+clock sources would fight. A bag without /clock gets one synthesized from the bag timestamps at
+--clock-hz (`ros2 bag play --clock`'s behaviour). --clock none publishes no clock at all.
+
+--start-paused, --pause-at NS..., and the services ~/pause and ~/resume (std_srvs/Trigger)
+let a test interleave its own calls with the replay at exact points.
+
+A missing, truncated or corrupt bag, or a type that cannot be resolved, is one line on stderr
+and exit code 1; the bag is read through once before playing, so damage is found up front.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+from peg_align_control import bag_io
+from peg_align_control.bag_record import message_class, qos_profile
+from puma_sim import names as sim_names
+
+READY = 'bag_play ready'
+CLOCK_TOPIC = sim_names.CLOCK_TOPIC
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog='bag_play', description=__doc__.split('\n')[0])
+    parser.add_argument('bag', help='rosbag2 bag folder')
+    parser.add_argument('--rate', type=float, default=1.0, help='playback speed factor (> 0)')
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC', help='only these topics (default: all)')
+    parser.add_argument('--loop', action='store_true', help='start over at the end, until stopped')
+    parser.add_argument('--clock', choices=('auto', 'synthesize', 'none'), default='auto',
+                        help="auto: republish the bag's /clock, or synthesize one if it has none")
+    parser.add_argument('--clock-hz', type=float, default=100.0, help='rate of a synthesized /clock')
+    parser.add_argument('--delay-s', type=float, default=1.0,
+                        help='wait this long after creating the publishers (discovery), s')
+    parser.add_argument('--start-paused', action='store_true', help='wait for ~/resume before playing')
+    parser.add_argument('--pause-at', nargs='+', type=int, default=[], metavar='NS',
+                        help='pause after the last message with bag timestamp <= NS (ns)')
+    options = parser.parse_args(argv)
+    if not options.rate > 0 or not options.clock_hz > 0:
+        parser.error('--rate and --clock-hz must be > 0')
+    return options
+
+
+class BagPlayer(Node):
+    def __init__(self, reader: bag_io.BagReader, options):
+        super().__init__('bag_play')
+        self._reader, self._options = reader, options
+        topics = options.topics or sorted(reader.topics)
+        unknown = sorted(set(topics) - set(reader.topics))
+        if unknown:
+            raise bag_io.BagError(f'not in the bag: {", ".join(unknown)} (it has '
+                                  f'{", ".join(sorted(reader.topics))})')
+        reader.resolve_types(topics)
+        self._topics = topics
+        self._publishers = {
+            t: self.create_publisher(message_class(reader.topics[t]), t,
+                                     qos_profile(bag_io.playback_qos(reader.qos(t))))
+            for t in topics}
+        has_clock = CLOCK_TOPIC in topics
+        self._synthesize = options.clock == 'synthesize' or (options.clock == 'auto' and not has_clock)
+        if self._synthesize:
+            self._clock = self.create_publisher(Clock, CLOCK_TOPIC, 10)
+        self._resume = threading.Event()
+        if not options.start_paused:
+            self._resume.set()
+        self.create_service(Trigger, '~/pause', self._on_pause)
+        self.create_service(Trigger, '~/resume', self._on_resume)
+        self.published = 0
+
+    def _on_pause(self, request, response):
+        self._resume.clear()
+        response.success, response.message = True, 'paused'
+        return response
+
+    def _on_resume(self, request, response):
+        self._resume.set()
+        response.success, response.message = True, 'resumed'
+        return response
+
+    def _publish_clock(self, bag_ns: int) -> None:
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(bag_ns, 1_000_000_000)
+        self._clock.publish(msg)
+
+    def _wait_paused(self, reason: str) -> float:
+        """Block while paused; returns the wall seconds spent."""
+        if self._resume.is_set():
+            return 0.0
+        self.get_logger().info(f'bag_play paused {reason}')
+        began = time.monotonic()
+        while not self._resume.wait(0.1):
+            if not rclpy.ok(context=self.context):
+                raise KeyboardInterrupt
+        self.get_logger().info('bag_play resumed')
+        return time.monotonic() - began
+
+    def play_once(self) -> None:
+        rate, start_ns = self._options.rate, self._reader.start_ns
+        pauses = sorted(self._options.pause_at)
+        clock_period_s = 1.0 / self._options.clock_hz
+        wall0 = time.monotonic() + self._wait_paused('at the start (--start-paused)')
+        next_clock = wall0
+        for msg in self._reader.messages(self._topics):
+            while pauses and msg.timestamp_ns > pauses[0]:
+                at_ns, k = pauses.pop(0), len(self._options.pause_at) - len(pauses)
+                wall0 += self._wait_paused(f'at {at_ns} ns ({k}/{len(self._options.pause_at)})')
+                next_clock = time.monotonic()
+            due = wall0 + (msg.timestamp_ns - start_ns) * 1e-9 / rate
+            while True:
+                now = time.monotonic()
+                if self._synthesize and now >= next_clock:
+                    self._publish_clock(start_ns + int((now - wall0) * rate * 1e9))
+                    next_clock = max(next_clock + clock_period_s, now)
+                if now >= due:
+                    break
+                wake = min(due, next_clock) if self._synthesize else due
+                time.sleep(min(wake - now, 0.1))
+                if not self._resume.is_set():
+                    wall0 += self._wait_paused('(~/pause)')
+                    due = wall0 + (msg.timestamp_ns - start_ns) * 1e-9 / rate
+            self._publishers[msg.topic].publish(msg.data)
+            self.published += 1
+            if not rclpy.ok(context=self.context):
+                raise KeyboardInterrupt
+
+
+def main(args=None):
+    argv = rclpy.utilities.remove_ros_args(sys.argv if args is None else args)[1:]
+    options = parse_args(argv)
+    try:
+        reader = bag_io.BagReader(options.bag)
+        reader.verify()
+    except bag_io.BagError as err:
+        print(f'bag_play: error: {err}', file=sys.stderr)
+        return 1
+    rclpy.init(args=args)
+    node = None
+    executor = SingleThreadedExecutor()
+    began, loops, code = time.monotonic(), 0, 0
+    try:
+        node = BagPlayer(reader, options)
+        executor.add_node(node)
+        threading.Thread(target=executor.spin, daemon=True).start()  # the pause/resume services
+        time.sleep(options.delay_s)
+        node.get_logger().info(f'{READY}: {reader.path}, {reader.message_count} messages, '
+                               f'{reader.duration_s:.2f} s, rate {options.rate:g}')
+        while True:
+            node.play_once()
+            loops += 1
+            if not options.loop:
+                break
+    except bag_io.BagError as err:
+        print(f'bag_play: error: {err}', file=sys.stderr)
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            print(f'bag_play done: {node.published} messages published in {time.monotonic() - began:.2f} s '
+                  f'(bag {reader.duration_s:.2f} s, rate {options.rate:g}, {loops} pass(es))', flush=True)
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+        reader.close()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

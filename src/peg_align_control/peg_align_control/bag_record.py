@@ -1,0 +1,148 @@
+"""bag_record: record topics into a rosbag2 bag (mcap + zstd chunks by default, or sqlite3).
+
+    bag_record -o run1                          # the default topics (below)
+    bag_record -o run1 --topics /joint_states /clock --storage sqlite3 --compression none
+
+Wiring only; bag_io writes. Types are discovered from the graph, and a topic that appears late
+is picked up when it does (polled). Messages are taken serialized (raw=True) and written as
+they are: no deserialization. Each connection stores the QoS its publishers offer, and the
+subscription adapts to them as `ros2 bag record` does (best effort if any publisher is,
+transient local only if all are). Bag timestamps are the receive time on the system clock
+(`ros2 bag record`'s default); sim time is in the recorded /clock and the header stamps.
+SIGINT or SIGTERM closes the bag, complete and readable, and exits 0.
+
+The alignment's result is the reply of the action's get_result service, not a topic, and
+align_server publishes no result topic: the defaults record its feedback and its goal status
+(the final status says succeeded/aborted/canceled); the result's content is not in the bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from peg_align_control import bag_io
+from peg_align_control import names as control_names
+from peg_align_vision import names as vision_names
+from puma_sim import names as sim_names
+
+READY = 'bag_record ready'
+DEFAULT_TOPICS = (
+    sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
+    vision_names.FEATURE_TOPIC, vision_names.ELLIPSE_TOPIC,
+    control_names.ALIGN_ACTION + '/_action/feedback', control_names.ALIGN_ACTION + '/_action/status',
+)
+SUBSCRIPTION_DEPTH = 100
+DISCOVERY_PERIOD_S = 0.2
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of 'pkg/msg/Name' (also pkg/action/Name_FeedbackMessage etc.)."""
+    try:
+        pkg, kind, name = msgtype.split('/')
+        module = importlib.import_module(f'{pkg}.{kind}')
+    except (ValueError, ImportError):
+        raise bag_io.UnknownType(f'no Python message module for {msgtype!r}: is its package built '
+                                 f'and sourced?') from None
+    cls = getattr(module, name, None)
+    if cls is None and '_' in name:  # action-derived: Align_FeedbackMessage -> Align.Impl.FeedbackMessage
+        base, part = name.split('_', 1)
+        owner = getattr(module, base, None)
+        cls = getattr(owner, part, None) or getattr(getattr(owner, 'Impl', None), part, None)
+    if cls is None:
+        raise bag_io.UnknownType(f'{msgtype!r} is not in {pkg}.{kind}')
+    return cls
+
+
+def qos_profile(offered: bag_io.PlaybackQos, depth: int | None = None) -> QoSProfile:
+    """The rclpy profile for a topic's recorded publishers (bag_io.playback_qos)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=offered.depth if depth is None else depth,
+        reliability=ReliabilityPolicy.BEST_EFFORT if offered.best_effort else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local else DurabilityPolicy.VOLATILE)
+
+
+def parse_args(argv):
+    parser = argparse.ArgumentParser(prog='bag_record', description=__doc__.split('\n')[0])
+    parser.add_argument('-o', '--output', required=True, help='bag folder to create (must not exist)')
+    parser.add_argument('--topics', nargs='+', default=list(DEFAULT_TOPICS), metavar='TOPIC',
+                        help='topics to record (default: %(default)s)')
+    parser.add_argument('--storage', choices=bag_io.STORAGES, default='mcap')
+    parser.add_argument('--compression', choices=bag_io.COMPRESSIONS, default='zstd',
+                        help='zstd: per chunk for mcap, per message for sqlite3')
+    return parser.parse_args(argv)
+
+
+class BagRecorder(Node):
+    def __init__(self, writer: bag_io.BagWriter, topics):
+        super().__init__('bag_record')
+        self._writer = writer
+        self._waiting = list(dict.fromkeys(topics))
+        self._subscriptions = []
+        self.create_timer(DISCOVERY_PERIOD_S, self._discover)
+        self.get_logger().info(f'{READY}: {writer.path} ({len(self._waiting)} topics wanted)')
+
+    def _discover(self) -> None:
+        if not self._waiting:
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for topic in list(self._waiting):
+            publishers = self.get_publishers_info_by_topic(topic) if topic in graph else []
+            if not publishers:
+                continue  # QoS (and the type a publisher uses) known only once one exists
+            msgtype = publishers[0].topic_type
+            try:
+                cls = message_class(msgtype)
+                self._writer.add_topic(topic, msgtype, [bag_io.qos_from_endpoint(p.qos_profile)
+                                                        for p in publishers])
+            except bag_io.BagError as err:
+                self.get_logger().error(f'{topic}: not recorded: {err}')
+                self._waiting.remove(topic)
+                continue
+            offered = bag_io.playback_qos(self._writer.connections[topic].ext.offered_qos_profiles)
+            qos = qos_profile(offered, depth=SUBSCRIPTION_DEPTH)
+            self._subscriptions.append(self.create_subscription(
+                cls, topic, lambda data, t=topic: self._writer.write(t, time.time_ns(), data), qos,
+                raw=True))
+            self._waiting.remove(topic)
+            self.get_logger().info(f'recording {topic} ({msgtype}, {len(publishers)} publisher(s))')
+
+    def summary(self) -> str:
+        counts = ', '.join(f'{t} {n}' for t, n in self._writer.counts.items())
+        missing = f'; never appeared: {", ".join(self._waiting)}' if self._waiting else ''
+        return f'bag_record closed {self._writer.path}: {counts or "no topics"}{missing}'
+
+
+def main(args=None):
+    argv = rclpy.utilities.remove_ros_args(sys.argv if args is None else args)[1:]
+    options = parse_args(argv)
+    try:
+        writer = bag_io.BagWriter(options.output, options.storage, options.compression)
+    except bag_io.BagError as err:
+        print(f'bag_record: error: {err}', file=sys.stderr)
+        return 2
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = BagRecorder(writer, options.topics)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        writer.close()  # before anything else can fail: the bag is what the user wants
+        if node is not None:
+            print(node.summary(), flush=True)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
