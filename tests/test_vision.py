@@ -7,6 +7,8 @@ the ellipse it publishes against the fit of the true projections.
 """
 
 import math
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -42,11 +44,12 @@ class FakeRobot:
         u, v = self.camera.feature(theta)
         return float(u[0]) + self.shift_px[0], float(v[0]) + self.shift_px[1]
 
-    def frame(self, theta, encoding='mono8', width=synthetic.IMAGE_WIDTH, spin_s=0.02):
+    def frame(self, theta, encoding='mono8', width=synthetic.IMAGE_WIDTH, spin_s=0.02, joint_theta=None):
         self.t += FRAME_DT_S
         stamp = self._stamp()
         self.clock.publish(Clock(clock=stamp))
-        joint = JointState(name=['joint_1', names.THETA_JOINT], position=[0.3, float(theta)])
+        reported = float(theta) if joint_theta is None else joint_theta
+        joint = JointState(name=['joint_1', names.THETA_JOINT], position=[0.3, reported])
         joint.header.stamp = stamp
         self.joints.publish(joint)
         u, v = self.truth(theta)
@@ -135,6 +138,8 @@ def test_select_sweep_and_fit(vision, ros_node):
     ellipse = stopped.ellipse
     assert ellipse.valid and ellipse.final, ellipse.message
     assert spin_until(ros_node, lambda: any(e.final for e in ellipses), timeout=5.0)
+    running = [e for e in ellipses if not e.final]
+    assert running and all(e.valid and e.sweep_id == started.sweep_id for e in running)
     assert all(f.state == FeaturePoint.STATE_TRACKING for f in features), \
         [f.message for f in features if f.message][:3]
 
@@ -182,3 +187,43 @@ def test_bad_images_are_skipped_with_a_reason(vision, ros_node):
     assert spin_until(ros_node, lambda: features, timeout=5.0), 'the tracker stopped after bad input'
     assert features[-1].state == FeaturePoint.STATE_TRACKING
     assert tracker.returncode is None
+
+
+def test_nan_theta_and_missing_joint_are_reported(vision, ros_node):
+    _, fitter = vision
+    robot = FakeRobot(ros_node, synthetic.PinholeSweep())
+    for _ in range(5):
+        robot.frame(0.0, joint_theta=math.nan, spin_s=0.1)
+    fitter.wait_for_output('non-finite joint sample', timeout=5.0)
+    other = ros_node.create_publisher(JointState, names.JOINT_STATES_TOPIC, 10)
+    for _ in range(5):
+        other.publish(JointState(name=['joint_1'], position=[0.0]))
+        spin_until(ros_node, lambda: False, timeout=0.1)
+    fitter.wait_for_output("joint state without a position for 'joint_6'", timeout=5.0)
+    assert fitter.returncode is None
+
+
+def set_parameter(node, service, parameter):
+    from rcl_interfaces.srv import SetParameters
+
+    client = node.create_client(SetParameters, service)
+    return call(node, client, SetParameters.Request(parameters=[parameter.to_parameter_msg()])).results[0]
+
+
+def test_bad_parameter_values_are_refused_with_reasons(vision, ros_node):
+    from rclpy.parameter import Parameter
+
+    tracker, fitter = vision
+    service = '/tracker/set_parameters'
+    even = set_parameter(ros_node, service, Parameter('window_px', Parameter.Type.INTEGER, 14))
+    assert not even.successful and even.reason
+    too_far = set_parameter(ros_node, service, Parameter('max_jump_px', Parameter.Type.DOUBLE, 9.0))
+    assert not too_far.successful and 'window_px/2' in too_far.reason
+    fine = set_parameter(ros_node, service, Parameter('max_jump_px', Parameter.Type.DOUBLE, 3.0))
+    assert fine.successful
+    fixed = set_parameter(ros_node, '/ellipse_fitter/set_parameters',
+                          Parameter('joint_name', Parameter.Type.STRING, 'joint_5'))
+    assert not fixed.successful and 'read-only' in fixed.reason.lower()
+    for node in (tracker, fitter):  # SIGTERM, as a launcher sends it, also exits 0
+        os.killpg(node.proc.pid, signal.SIGTERM)
+        assert node.proc.wait(timeout=10) == 0
