@@ -7,6 +7,11 @@
    image_ellipse.fit (which knows theta) against cv2.fitEllipse, fitEllipseDirect and
    fitEllipseAMS (which do not), as ratios of median errors. Target: >= 5 times smaller.
 
+3. If puma_sim is importable: the tracker on frames rendered by the simulator (default render
+   settings) against its projected hole truth, over a quarter turn at 0.5 rad/s and 30 Hz from
+   the alignment's start pose, for a few camera-mount seeds; plus a linear fit of the error
+   against the image position (a scale error of the render against the truth shows there).
+
     python benchmarks/bench_vision.py [--frames 400] [--arcs 400] [--samples 100] [--noise 0.5]
 """
 
@@ -122,6 +127,53 @@ def bench_fit(n_arcs: int, n_samples: int, noise: float, rng) -> None:
         print(f'    {name:24s} {mc:24.3f} px {mc / ref_c:6.1f}x   {ma:22.3f} px {ma / ref_a:6.1f}x')
 
 
+def bench_sim(seeds) -> None:
+    try:
+        from puma_sim.params import SimParams
+        from puma_sim.world import SimWorld
+    except ImportError as err:
+        print(f'\n[3] skipped: puma_sim is not importable ({err})')
+        return
+    print('\n[3] tracker vs puma_sim truth, quarter turn in 94 frames from the start pose, default render')
+    rows = []
+    for seed in seeds:
+        world = SimWorld(SimParams(seed=seed))
+        x, y, z, theta0 = world.start_tip()
+        world.set_joints(world.tool_down_joints(x, y, z, theta0))
+        image = world.render()
+        width, height = image.shape[1], image.shape[0]
+        tracks = {}
+        for index, hole in enumerate(world.hole_truth()):
+            if hole.in_view and min(hole.u, hole.v, width - 1 - hole.u, height - 1 - hole.v) >= 10:
+                tracks[index] = tracker.WindowTracker()
+                tracks[index].start(image, hole.u, hole.v)
+        errors, lost = [], 0
+        for theta in theta0 + np.linspace(0.0, math.pi / 2, 95)[1:]:
+            world.set_joints(world.tool_down_joints(x, y, z, theta))
+            image, truth = world.render(), world.hole_truth()
+            for index, track in tracks.items():
+                result = track.update(image)
+                if result.state is not tracker.TrackState.TRACKING:
+                    lost += 1
+                    continue
+                hole = truth[index]
+                errors.append(math.hypot(result.u - hole.u, result.v - hole.v))
+                rows.append((hole.u - (width - 1) / 2, hole.v - (height - 1) / 2,
+                             result.u - hole.u, result.v - hole.v))
+        print(f'    seed {seed:2d} ({world.render_settings}): {len(tracks)} holes, {len(errors)} '
+              f'measurements, {lost} lost frames (holes leaving), error median {np.median(errors):.3f} px, '
+              f'max {np.max(errors):.3f} px')
+        world.close()
+    data = np.array(rows)
+    design = np.column_stack((data[:, 0], data[:, 1], np.ones(len(data))))
+    for column, name in ((2, 'du'), (3, 'dv')):
+        coef = np.linalg.lstsq(design, data[:, column], rcond=None)[0]
+        before = np.sqrt(np.mean(data[:, column] ** 2))
+        after = np.sqrt(np.mean((data[:, column] - design @ coef) ** 2))
+        print(f'    {name} = {coef[0]:+.5f} (u - cx) {coef[1]:+.5f} (v - cy) {coef[2]:+.3f} px; rms '
+              f'{before:.3f} px before, {after:.3f} after')
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--frames', type=int, default=400)
@@ -129,12 +181,14 @@ def main() -> None:
     parser.add_argument('--samples', type=int, default=100)
     parser.add_argument('--noise', type=float, default=0.5)
     parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--sim-seeds', type=int, nargs='*', default=[-1, 1, 2, 3])
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     cv2.setNumThreads(1)
     print(f'bench_vision: {machine()}; OpenCV threads 1; seed {args.seed}')
     bench_tracker(args.frames, rng)
     bench_fit(args.arcs, args.samples, args.noise, rng)
+    bench_sim(args.sim_seeds)
 
 
 if __name__ == '__main__':
