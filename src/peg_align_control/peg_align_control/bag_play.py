@@ -72,7 +72,7 @@ class BagPlayer(Node):
                                   f'{", ".join(sorted(reader.topics))})')
         reader.resolve_types(topics)
         self._topics = topics
-        self._publishers = {
+        self._outputs = {
             t: self.create_publisher(message_class(reader.topics[t]), t,
                                      qos_profile(bag_io.playback_qos(reader.qos(t))))
             for t in topics}
@@ -138,7 +138,7 @@ class BagPlayer(Node):
                 if not self._resume.is_set():
                     wall0 += self._wait_paused('(~/pause)')
                     due = wall0 + (msg.timestamp_ns - start_ns) * 1e-9 / rate
-            self._publishers[msg.topic].publish(msg.data)
+            self._outputs[msg.topic].publish(msg.data)
             self.published += 1
             if not rclpy.ok(context=self.context):
                 raise KeyboardInterrupt

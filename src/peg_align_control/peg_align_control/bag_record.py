@@ -85,7 +85,7 @@ class BagRecorder(Node):
         super().__init__('bag_record')
         self._writer = writer
         self._waiting = list(dict.fromkeys(topics))
-        self._subscriptions = []
+        self._recordings = []
         self.create_timer(DISCOVERY_PERIOD_S, self._discover)
         self.get_logger().info(f'{READY}: {writer.path} ({len(self._waiting)} topics wanted)')
 
@@ -108,7 +108,7 @@ class BagRecorder(Node):
                 continue
             offered = bag_io.playback_qos(self._writer.connections[topic].ext.offered_qos_profiles)
             qos = qos_profile(offered, depth=SUBSCRIPTION_DEPTH)
-            self._subscriptions.append(self.create_subscription(
+            self._recordings.append(self.create_subscription(
                 cls, topic, lambda data, t=topic: self._writer.write(t, time.time_ns(), data), qos,
                 raw=True))
             self._waiting.remove(topic)
