@@ -24,6 +24,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'puma_sim_node = puma_sim.puma_sim_node:main',
         ],
     },
 )

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from puma_sim.kinematics import quaternion_xyzw
+
 RING_SEGMENTS = 16       # boxes around each hole; their inner faces are tangent to the hole
 CELL_HALF_M = 0.003      # half side of the square cell each hole ring fills
 PLUG_ABOVE_TOP_M = 2e-5  # the hole's dark "shadow" disc sits this far above the top face
@@ -214,20 +216,11 @@ def _probe_shape(pb, client, sections, visual: bool) -> int:
 def place_probe(pb, bodies: SceneBodies, T_base_tip: np.ndarray) -> None:
     """Pose the probe bodies: their frame is the tip, z up along the probe (towards the flange)."""
     R = T_base_tip[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # tip frame z points away from the flange
-    quat = _matrix_to_quat(R)
+    quat = quaternion_xyzw(R)
     pos = T_base_tip[:3, 3].tolist()
     pb.resetBasePositionAndOrientation(bodies.probe_visual, pos, quat, physicsClientId=bodies.render_client)
     pb.resetBasePositionAndOrientation(bodies.probe_collision, pos, quat,
                                        physicsClientId=bodies.collision_client)
-
-
-def _matrix_to_quat(R: np.ndarray):
-    """(x, y, z, w) of a rotation matrix."""
-    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    return [x, y, z, w]
 
 
 def probe_touches_block(pb, bodies: SceneBodies, margin_m: float = 0.0) -> bool:

@@ -1,0 +1,172 @@
+"""System tests of puma_sim_node: a real node process, used from this process over DDS."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from harness import spin_until, wait_future
+from puma_sim import names
+from puma_sim.params import SimParams
+
+RTF = 4.0  # tests run the simulator faster than real time
+
+
+@pytest.fixture
+def sim(launch):
+    node = launch('puma_sim', 'puma_sim_node', {'real_time_factor': RTF})
+    node.wait_for_output('puma_sim ready', timeout=30)
+    return node
+
+
+def _truth(ros_node, target_hole=-1):
+    from peg_align_interfaces.srv import GetSimTruth
+
+    client = ros_node.create_client(GetSimTruth, names.GET_TRUTH_SERVICE)
+    assert spin_until(ros_node, client.service_is_ready, 10)
+    return wait_future(ros_node, client.call_async(GetSimTruth.Request(target_hole=target_hole)))
+
+
+def _move(ros_node, client, x, y, z, theta6, speed=0.0, rate=0.0, cancel_after_feedback=None):
+    from peg_align_interfaces.action import MoveTo
+
+    feedback = []
+    assert spin_until(ros_node, client.server_is_ready, 10)
+    goal = MoveTo.Goal(x=float(x), y=float(y), z=float(z), theta6=float(theta6),
+                       max_linear_speed=float(speed), max_turn_rate=float(rate))
+    future = client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(m.feedback))
+    handle = wait_future(ros_node, future)
+    assert handle.accepted
+    if cancel_after_feedback:
+        assert spin_until(ros_node, lambda: len(feedback) >= cancel_after_feedback, 20)
+        wait_future(ros_node, handle.cancel_goal_async())
+    response = wait_future(ros_node, handle.get_result_async(), timeout=60)
+    return response, feedback
+
+
+def test_topics_clock_and_truth(sim, ros_node):
+    from rclpy.qos import qos_profile_sensor_data
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Image, JointState
+
+    got = {'clock': [], 'joints': [], 'images': []}
+    ros_node.create_subscription(Clock, names.CLOCK_TOPIC, got['clock'].append, 10)
+    ros_node.create_subscription(JointState, names.JOINT_STATES_TOPIC, got['joints'].append, 50)
+    ros_node.create_subscription(Image, names.IMAGE_TOPIC, got['images'].append, qos_profile_sensor_data)
+    assert spin_until(ros_node, lambda: len(got['images']) >= 12 and len(got['joints']) >= 40, 20)
+
+    js = got['joints'][-1]
+    assert tuple(js.name) == names.JOINT_NAMES
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got['joints']])
+    assert np.median(np.diff(stamps)) <= 1 / 50 + 1e-9  # >= 50 Hz of simulated time
+
+    img = got['images'][-1]
+    assert (img.width, img.height, img.encoding, img.step) == (256, 242, 'mono8', 256)
+    assert img.header.frame_id == names.CAMERA_OPTICAL_FRAME
+    frame = np.frombuffer(img.data, np.uint8).reshape(img.height, img.width)
+    assert frame.min() < 40 < 150 < frame.max()  # dark holes on a lit scene
+    istamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got['images']])
+    assert np.allclose(np.diff(istamps), 1 / 30, atol=1e-6)
+    assert got['clock'][-1].clock.sec * 1e9 + got['clock'][-1].clock.nanosec > 0
+
+    truth = _truth(ros_node, target_hole=0)
+    defaults = SimParams()
+    assert len(truth.holes) == len(defaults.hole_xy) // 2
+    assert truth.target_hole == 0
+    # The default start: the joint-6 axis 100 mm from the target hole, which is in view.
+    assert truth.lateral_error == pytest.approx(math.hypot(*defaults.start_offset_xy), abs=1e-6)
+    assert truth.holes[0].in_view and 0 <= truth.holes[0].u <= 255 and 0 <= truth.holes[0].v <= 241
+    assert not truth.inserted and not truth.collided
+    assert truth.focal_length_px > 0
+
+
+def test_move_to_reaches_and_rejects(sim, ros_node):
+    from rclpy.action import ActionClient
+
+    from peg_align_interfaces.action import MoveTo
+
+    client = ActionClient(ros_node, MoveTo, names.MOVE_TO_ACTION)
+    start = _truth(ros_node).peg_tip.position
+    target = (start.x + 0.02, start.y - 0.015, start.z - 0.005, 0.4)
+    response, feedback = _move(ros_node, client, *target, speed=0.05, rate=0.5)
+    result = response.result
+    assert result.success and result.error_code == MoveTo.Result.ERROR_NONE, result.message
+    assert (result.x, result.y, result.z, result.theta6) == pytest.approx(target, abs=1e-9)
+    assert len(feedback) >= 3 and 0 <= feedback[0].progress < feedback[-1].progress <= 1
+    tip = _truth(ros_node).peg_tip.position
+    assert (tip.x, tip.y, tip.z) == pytest.approx(target[:3], abs=1e-9)
+
+    R = MoveTo.Result
+    bad = {
+        R.ERROR_INVALID: (math.nan, start.y, start.z, 0.0),
+        R.ERROR_OUTSIDE_WORKSPACE: (start.x, start.y, 0.40, 0.0),
+        R.ERROR_JOINT_LIMIT: (start.x, start.y, start.z, math.radians(300)),
+    }
+    for code, goal in bad.items():
+        result = _move(ros_node, client, *goal)[0].result
+        assert not result.success and result.error_code == code, result.message
+        assert result.message
+    result = _move(ros_node, client, *target, speed=-1.0)[0].result
+    assert result.error_code == R.ERROR_INVALID
+    # Unreachable: widen the workspace box, then ask for a point beyond the arm's reach.
+    _set_params(ros_node, {'workspace_max': [1.5, 0.15, 0.22]})
+    result = _move(ros_node, client, 1.2, 0.0, 0.15, 0.0)[0].result
+    assert result.error_code == R.ERROR_UNREACHABLE, result.message
+    # The arm did not move on any refusal.
+    tip = _truth(ros_node).peg_tip.position
+    assert (tip.x, tip.y, tip.z) == pytest.approx(target[:3], abs=1e-9)
+
+
+def test_cancel_stops_where_it_is(sim, ros_node):
+    from rclpy.action import ActionClient
+
+    from peg_align_interfaces.action import MoveTo
+
+    client = ActionClient(ros_node, MoveTo, names.MOVE_TO_ACTION)
+    start = _truth(ros_node).peg_tip.position
+    # The paper's slow turn: 0.035 rad/s, a quarter turn takes 45 s of simulated time.
+    response, feedback = _move(ros_node, client, start.x, start.y, start.z, math.pi / 2, rate=0.035,
+                               cancel_after_feedback=4)
+    result = response.result
+    assert result.error_code == MoveTo.Result.ERROR_CANCELED and not result.success
+    assert 0 < result.theta6 < 0.5
+    time.sleep(0.5)
+    from sensor_msgs.msg import JointState
+
+    joints = []
+    ros_node.create_subscription(JointState, names.JOINT_STATES_TOPIC, joints.append, 10)
+    assert spin_until(ros_node, lambda: len(joints) >= 5, 10)
+    assert joints[-1].position[5] == pytest.approx(result.theta6, abs=1e-9)  # stopped, stays there
+
+
+def _set_params(ros_node, values):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    client = ros_node.create_client(SetParameters, '/puma_sim_node/set_parameters')
+    assert spin_until(ros_node, client.service_is_ready, 10)
+    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                for k, v in values.items()])
+    return wait_future(ros_node, client.call_async(request)).results
+
+
+def test_bad_parameters_refused(sim, ros_node):
+    refused = [
+        {'real_time_factor': -1.0},                      # outside its range
+        {'workspace_min': [0.8, -0.15, 0.09]},           # above workspace_max in X
+        {'camera_fov_rad': 1.0},                         # read-only: meaningless live
+    ]
+    for values in refused:
+        (result,) = _set_params(ros_node, values)
+        assert not result.successful and result.reason, values
+    (result,) = _set_params(ros_node, {'noise_sigma': 2.0})
+    assert result.successful, result.reason
+
+
+def test_sigint_exits_cleanly_and_fast(sim):
+    t0 = time.monotonic()
+    code = sim.stop(sigint_timeout=2.0)
+    assert code == 0, sim.output()
+    assert time.monotonic() - t0 < 2.5
+    assert 'Traceback' not in sim.output()
