@@ -23,6 +23,7 @@ and exit code 1; the bag is read through once before playing, so damage is found
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import threading
 import time
@@ -50,8 +51,10 @@ def parse_args(argv):
     parser.add_argument('--clock', choices=('auto', 'synthesize', 'none'), default='auto',
                         help="auto: republish the bag's /clock, or synthesize one if it has none")
     parser.add_argument('--clock-hz', type=float, default=100.0, help='rate of a synthesized /clock')
-    parser.add_argument('--delay-s', type=float, default=1.0,
-                        help='wait this long after creating the publishers (discovery), s')
+    parser.add_argument('--wait-subscribers-s', type=float, default=5.0,
+                        help='before playing, wait up to this long until every topic has a subscriber '
+                             '(DDS discovery takes a second or two; messages sent before are lost), s')
+    parser.add_argument('--delay-s', type=float, default=0.3, help='then wait this long more, s')
     parser.add_argument('--start-paused', action='store_true', help='wait for ~/resume before playing')
     parser.add_argument('--pause-at', nargs='+', type=int, default=[], metavar='NS',
                         help='pause after the last message with bag timestamp <= NS (ns)')
@@ -86,6 +89,15 @@ class BagPlayer(Node):
         self.create_service(Trigger, '~/pause', self._on_pause)
         self.create_service(Trigger, '~/resume', self._on_resume)
         self.published = 0
+
+    def wait_for_subscribers(self, timeout_s: float) -> list[str]:
+        """Wait until each publisher has a subscriber (or timeout); returns those still without."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            lonely = [t for t, pub in self._outputs.items() if pub.get_subscription_count() == 0]
+            if not lonely or time.monotonic() >= deadline:
+                return lonely
+            time.sleep(0.05)
 
     def _on_pause(self, request, response):
         self._resume.clear()
@@ -144,6 +156,12 @@ class BagPlayer(Node):
                 raise KeyboardInterrupt
 
 
+def _serve(executor, stop: threading.Event) -> None:
+    with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
+        while not stop.is_set() and rclpy.ok(context=executor.context):
+            executor.spin_once(timeout_sec=0.1)
+
+
 def main(args=None):
     argv = rclpy.utilities.remove_ros_args(sys.argv if args is None else args)[1:]
     options = parse_args(argv)
@@ -157,10 +175,15 @@ def main(args=None):
     node = None
     executor = SingleThreadedExecutor()
     began, loops, code = time.monotonic(), 0, 0
+    stop, services = threading.Event(), None
     try:
         node = BagPlayer(reader, options)
         executor.add_node(node)
-        threading.Thread(target=executor.spin, daemon=True).start()  # the pause/resume services
+        services = threading.Thread(target=_serve, args=(executor, stop), daemon=True)
+        services.start()  # ~/pause and ~/resume answer while the main thread plays
+        lonely = node.wait_for_subscribers(options.wait_subscribers_s)
+        if lonely:
+            node.get_logger().info(f'no subscriber (yet) on {", ".join(lonely)}: playing anyway')
         time.sleep(options.delay_s)
         node.get_logger().info(f'{READY}: {reader.path}, {reader.message_count} messages, '
                                f'{reader.duration_s:.2f} s, rate {options.rate:g}')
@@ -178,7 +201,11 @@ def main(args=None):
         if node is not None:
             print(f'bag_play done: {node.published} messages published in {time.monotonic() - began:.2f} s '
                   f'(bag {reader.duration_s:.2f} s, rate {options.rate:g}, {loops} pass(es))', flush=True)
-            executor.shutdown(timeout_sec=1.0)
+        stop.set()
+        if services is not None:
+            services.join(2.0)
+        executor.shutdown(timeout_sec=1.0)
+        if node is not None:
             node.destroy_node()
         reader.close()
         rclpy.try_shutdown()
