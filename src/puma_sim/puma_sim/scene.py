@@ -18,6 +18,7 @@ RING_SEGMENTS = 16       # boxes around each hole; their inner faces are tangent
 CELL_HALF_M = 0.003      # half side of the square cell each hole ring fills
 PLUG_ABOVE_TOP_M = 2e-5  # the hole's dark "shadow" disc sits this far above the top face
 TABLE_HALF_M = (0.35, 0.45, 0.01)
+MAX_COMPOUND = 16        # shapes per pybullet compound collision shape
 
 BLOCK_GREY = (0.55, 0.55, 0.55, 1.0)
 HOLE_DARK = (0.03, 0.03, 0.03, 1.0)
@@ -124,13 +125,18 @@ def _quat_z(yaw: float):
     return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
 
-def _collision_compound(pb, client, boxes) -> int:
-    col = pb.createCollisionShapeArray(shapeTypes=[pb.GEOM_BOX] * len(boxes),
-                                       halfExtents=[list(b[0]) for b in boxes],
-                                       collisionFramePositions=[list(b[1]) for b in boxes],
-                                       collisionFrameOrientations=[list(_quat_z(b[2])) for b in boxes],
-                                       physicsClientId=client)
-    return pb.createMultiBody(0.0, col, -1, [0, 0, 0], physicsClientId=client)
+def _collision_bodies(pb, client, boxes) -> list[int]:
+    """Static bodies made of boxes; pybullet takes at most 16 shapes per compound."""
+    bodies = []
+    for i in range(0, len(boxes), MAX_COMPOUND):
+        part = boxes[i:i + MAX_COMPOUND]
+        col = pb.createCollisionShapeArray(shapeTypes=[pb.GEOM_BOX] * len(part),
+                                           halfExtents=[list(b[0]) for b in part],
+                                           collisionFramePositions=[list(b[1]) for b in part],
+                                           collisionFrameOrientations=[list(_quat_z(b[2])) for b in part],
+                                           physicsClientId=client)
+        bodies.append(pb.createMultiBody(0.0, col, -1, [0, 0, 0], physicsClientId=client))
+    return bodies
 
 
 def _visual_box(pb, client, half, centre, rgba) -> int:
@@ -146,7 +152,7 @@ class SceneBodies:
 
     render_client: int
     collision_client: int
-    block_parts: list[int]   # collision client: table, block floor, block top layer
+    block_parts: list[int]   # collision client: the table, then the block's boxes
     plugs: list[int]         # render client: the holes' dark discs
     probe_visual: int        # render client
     probe_collision: int     # collision client
@@ -165,8 +171,7 @@ def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
     table = pb.createMultiBody(0.0, tcol, -1, [cx, cy, g.table_height_m - TABLE_HALF_M[2]],
                                physicsClientId=cc)
     boxes = _block_boxes(g)
-    floor = _collision_compound(pb, cc, [b for b in boxes if b[3] == 'floor'])
-    block = _collision_compound(pb, cc, [b for b in boxes if b[3] != 'floor'])
+    block_parts = [table, *_collision_bodies(pb, cc, boxes)]
     # Visual: TinyRenderer's cost is in the pixels it fills, so the table is not drawn (the
     # white background is the uniformly lit table top), the block is one box, and each hole is a
     # thin dark disc just above the top face: the shadow a deep 2 mm hole shows from any angle.
@@ -183,7 +188,7 @@ def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
     pb.changeVisualShape(probe_visual, -1, rgbaColor=list(PROBE_GREY), physicsClientId=rc)
     probe_collision = pb.createMultiBody(0.0, _probe_shape(pb, cc, sections, visual=False), -1,
                                          [0, 0, -1], physicsClientId=cc)
-    return SceneBodies(rc, cc, [table, floor, block], plugs, probe_visual, probe_collision)
+    return SceneBodies(rc, cc, block_parts, plugs, probe_visual, probe_collision)
 
 
 def _probe_sections(probe: ProbeGeometry, steps: int = 5):
