@@ -170,3 +170,11 @@ def test_sigint_exits_cleanly_and_fast(sim):
     assert code == 0, sim.output()
     assert time.monotonic() - t0 < 2.5
     assert 'Traceback' not in sim.output()
+
+
+def test_sigterm_exits_cleanly(sim):
+    import signal
+
+    sim.proc.send_signal(signal.SIGTERM)
+    assert sim.proc.wait(timeout=3.0) == 0
+    assert 'Traceback' not in sim.output()

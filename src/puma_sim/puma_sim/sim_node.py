@@ -1,0 +1,289 @@
+"""The puma_sim_node node: ROS wiring over SimWorld (world.py), the move_to motion (driver.py) and pacing.
+
+One simulation thread owns pybullet and simulated time: it steps at sim_rate_hz, publishes
+/clock every step, /joint_states and camera frames at their decimated rates (each frame rendered
+at its own sim stamp). move_to goals run in a ReentrantCallbackGroup under a
+MultiThreadedExecutor. Goal policy: a new goal preempts the one running (which ends aborted with
+ERROR_CANCELED, "preempted"). Bad goals are accepted and at once aborted with an error_code and
+a message, because a rejected goal carries no reason in ROS 2 actions.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import fields
+
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Pose, Quaternion
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Header
+
+from peg_align_interfaces.action import MoveTo
+from peg_align_interfaces.msg import HoleTruth
+from peg_align_interfaces.srv import GetSimTruth
+from puma_sim import names
+from puma_sim.camera import RenderSettings
+from puma_sim.driver import (
+    InvalidMoveError,
+    JointLimitError,
+    MotionState,
+    OutsideWorkspaceError,
+    TipPose,
+    plan_move,
+)
+from puma_sim.kinematics import KinematicsError, quaternion_xyzw, tip_pose
+from puma_sim.pacing import Pacer
+from puma_sim.params import PARAM_FIELDS, SimParams
+from puma_sim.world import SimWorld
+
+FEEDBACK_PERIOD_S = 0.05  # wall time
+
+
+def stamp(t_s: float) -> Time:
+    sec, nsec = divmod(int(round(t_s * 1e9)), 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
+
+
+def error_code(err: Exception) -> int:
+    R = MoveTo.Result
+    for cls, code in ((InvalidMoveError, R.ERROR_INVALID), (OutsideWorkspaceError, R.ERROR_OUTSIDE_WORKSPACE),
+                      (JointLimitError, R.ERROR_JOINT_LIMIT)):
+        if isinstance(err, cls):
+            return code
+    return R.ERROR_UNREACHABLE
+
+
+def pose_msg(T) -> Pose:
+    x, y, z, w = quaternion_xyzw(T[:3, :3])
+    return Pose(position=Point(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
+                orientation=Quaternion(x=x, y=y, z=z, w=w))
+
+
+class PumaSimNode(Node):
+    def __init__(self):
+        super().__init__('puma_sim_node')
+        self.params = self._declare_parameters()
+        self.world = SimWorld(self.params)
+        p = self.params
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.motion = MotionState(self.world.q, self._tip_of)
+        self._step = 0
+        self._dt = 1.0 / p.sim_rate_hz
+        self._js_every = round(p.sim_rate_hz / p.joint_state_rate_hz)
+        self._cam_every = round(p.sim_rate_hz / p.camera_rate_hz)
+        self.pacer = Pacer(p.real_time_factor)
+
+        self._clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, 10)
+        self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES_TOPIC, 10)
+        self._image_pub = self.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_sensor_data)
+        group = ReentrantCallbackGroup()
+        self._action = ActionServer(self, MoveTo, names.MOVE_TO_ACTION, execute_callback=self._execute,
+                                    goal_callback=lambda _goal: GoalResponse.ACCEPT,
+                                    cancel_callback=lambda _handle: CancelResponse.ACCEPT,
+                                    callback_group=group)
+        self.create_service(GetSimTruth, names.GET_TRUTH_SERVICE, self._get_truth, callback_group=group)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._thread = threading.Thread(target=self._run, name='puma_sim_step', daemon=True)
+        self._thread.start()
+        tip = self.world.start_tip()
+        m = self.world.mount
+        self.get_logger().info(
+            f'puma_sim ready: {len(p.holes())} holes, target {p.target_hole}, start tip '
+            f'({tip[0]:.3f}, {tip[1]:.3f}, {tip[2]:.3f}) m, camera {p.image_width}x{p.image_height} '
+            f'at {p.camera_rate_hz:g} Hz, mount {"seed " + str(p.seed) if p.seed >= 0 else "default"} '
+            f'(offset {m.offset_m * 1e3:.0f} mm, tilt {math.degrees(m.tilt_rad):.1f} deg), '
+            f'real-time factor {p.real_time_factor:g}')
+
+    # --- parameters ---
+    def _declare_parameters(self) -> SimParams:
+        defaults = SimParams()
+        values = {}
+        for f in PARAM_FIELDS:
+            meta, default = f.metadata, getattr(defaults, f.name)
+            desc = ParameterDescriptor(description=meta['description'], read_only=meta['read_only'])
+            if isinstance(default, float):
+                desc.floating_point_range = [FloatingPointRange(from_value=float(meta['lo']),
+                                                                to_value=float(meta['hi']))]
+                self._coerce_override(f.name)
+            elif isinstance(default, int):
+                desc.integer_range = [IntegerRange(from_value=int(meta['lo']), to_value=int(meta['hi']),
+                                                   step=1)]
+            value = self.declare_parameter(f.name, default, desc).value
+            values[f.name] = list(value) if isinstance(default, list) else value
+        params = SimParams(**values)
+        problems = params.problems()
+        if problems:
+            raise ValueError('bad puma_sim parameters: ' + '; '.join(problems))
+        return params
+
+    def _coerce_override(self, name: str) -> None:
+        # A YAML `5` for a double parameter would otherwise abort start-up with a type error.
+        override = self._parameter_overrides.get(name)
+        if override is not None and override.type_ == Parameter.Type.INTEGER:
+            self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(override.value))
+
+    def _on_set_parameters(self, changes) -> SetParametersResult:
+        known = {f.name: f for f in fields(SimParams)}
+        updates = {}
+        for change in changes:
+            if change.name not in known:
+                return SetParametersResult(successful=False, reason=f'unknown parameter {change.name}')
+            value = change.value
+            default = getattr(self.params, change.name)
+            if isinstance(default, float) and isinstance(value, int):
+                value = float(value)
+            updates[change.name] = list(value) if isinstance(default, list) else value
+        candidate = self.params.with_updates(**updates)
+        problems = candidate.problems()
+        if problems:
+            return SetParametersResult(successful=False, reason='; '.join(problems))
+        with self._lock:
+            self.params = candidate
+            self.world.render_settings = RenderSettings(
+                full_ss=candidate.full_supersampling, window_ss=candidate.window_supersampling,
+                window_px=candidate.window_px, blur_sigma_px=candidate.blur_sigma_px,
+                noise_sigma=candidate.noise_sigma)
+            if 'real_time_factor' in updates:
+                self.pacer.set_rate(candidate.real_time_factor, self._step * self._dt)
+        return SetParametersResult(successful=True)
+
+    # --- the simulation thread ---
+    def _tip_of(self, q) -> TipPose:
+        T = tip_pose(q, self.params.probe_length_m)
+        return TipPose(float(T[0, 3]), float(T[1, 3]), float(T[2, 3]), float(q[5]))
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set() and rclpy.ok(context=self.context):
+                self._one_step()
+        except Exception as err:
+            if self._stop.is_set() or not rclpy.ok(context=self.context):
+                return  # shutting down: publishers may already be gone
+            self.get_logger().error(f'simulation thread failed: {err!r}')
+            raise
+
+    def _one_step(self) -> None:
+        with self._lock:
+            self._step += 1
+            now = self._step * self._dt
+            self.motion.advance(now)
+            q = self.motion.q.copy()
+            self.world.set_joints(q)
+        t = stamp(now)
+        self._clock_pub.publish(Clock(clock=t))
+        if self._step % self._js_every == 0:
+            self._joint_pub.publish(JointState(header=self._header(t, names.BASE_FRAME),
+                                               name=list(names.JOINT_NAMES), position=q.tolist()))
+        if self._step % self._cam_every == 0:
+            image = self.world.render()
+            h, w = image.shape
+            msg = Image(header=self._header(t, names.CAMERA_OPTICAL_FRAME), height=h, width=w,
+                        encoding='mono8', is_bigendian=0, step=w)
+            msg.data = image.tobytes()
+            self._image_pub.publish(msg)
+        self.pacer.wait(now)
+
+    @staticmethod
+    def _header(t: Time, frame_id: str) -> Header:
+        return Header(stamp=t, frame_id=frame_id)
+
+    # --- move_to ---
+    def _execute(self, goal_handle):
+        goal = goal_handle.request
+        p = self.params
+        target = TipPose(goal.x, goal.y, goal.z, goal.theta6)
+        speed = goal.max_linear_speed if goal.max_linear_speed != 0 else p.max_linear_speed
+        rate = goal.max_turn_rate if goal.max_turn_rate != 0 else p.max_turn_rate
+        refusal = None
+        with self._lock:  # plan from where the arm is and start at once: no jump on preemption
+            try:
+                move = plan_move(self.motion.tip(), target, speed, rate,
+                                 (p.workspace_min, p.workspace_max), self.world.tool_down_joints)
+                my_id = self.motion.start(move, self._step * self._dt)
+            except KinematicsError as err:
+                refusal = err
+        if refusal is not None:
+            self.get_logger().warn(f'move_to refused: {refusal}')
+            goal_handle.abort()
+            return self._result(False, error_code(refusal), f'refused: {refusal}')
+        self.get_logger().debug(f'move_to {target} over {move.duration_s:.2f} s sim')
+        feedback = MoveTo.Feedback()
+        while True:
+            with self._lock:
+                mine = self.motion.move_id == my_id
+                done = mine and self.motion.move is None
+                progress = self.motion.progress(self._step * self._dt)
+                tip = self.motion.tip()
+            if self._stop.is_set() or not rclpy.ok(context=self.context):
+                goal_handle.abort()
+                return self._result(False, MoveTo.Result.ERROR_CANCELED, 'the simulator is shutting down')
+            if not mine:
+                goal_handle.abort()
+                return self._result(False, MoveTo.Result.ERROR_CANCELED, 'preempted by a newer goal')
+            if goal_handle.is_cancel_requested:
+                with self._lock:
+                    if self.motion.move_id == my_id:
+                        self.motion.stop()
+                    tip = self.motion.tip()
+                goal_handle.canceled()
+                return self._result(False, MoveTo.Result.ERROR_CANCELED, 'canceled: stopped where it was')
+            if done:
+                goal_handle.succeed()
+                return self._result(True, MoveTo.Result.ERROR_NONE, 'reached')
+            feedback.progress, feedback.x, feedback.y, feedback.z, feedback.theta6 = (
+                progress, tip.x, tip.y, tip.z, tip.theta6)
+            goal_handle.publish_feedback(feedback)
+            time.sleep(FEEDBACK_PERIOD_S)
+
+    def _result(self, success: bool, code: int, message: str) -> MoveTo.Result:
+        with self._lock:
+            tip = self.motion.tip()
+        return MoveTo.Result(success=success, error_code=code, message=message,
+                             x=tip.x, y=tip.y, z=tip.z, theta6=tip.theta6)
+
+    # --- ground truth (evaluation only) ---
+    def _get_truth(self, request, response):
+        with self._lock:
+            now = self._step * self._dt
+            try:
+                truth = self.world.truth(request.target_hole)
+            except ValueError as err:
+                response.verdict = f'error: {err}'
+                response.target_hole = request.target_hole
+                return response
+        diameter = self.world.geometry.hole_diameter_m
+        response.stamp = stamp(now)
+        response.holes = [HoleTruth(center=Point(x=h.x, y=h.y, z=h.z), diameter=diameter, in_view=h.in_view,
+                                    u=h.u if h.in_view else math.nan, v=h.v if h.in_view else math.nan)
+                          for h in truth.holes]
+        response.peg_tip = pose_msg(truth.tip_pose)
+        response.camera_mount = pose_msg(truth.camera_mount)
+        response.focal_length_px = float(truth.focal_length_px)
+        ins = truth.insertion
+        response.lateral_error = ins.lateral_error_m
+        response.target_hole = ins.hole
+        response.inserted = bool(ins.in_hole and not truth.collided)
+        response.collided = bool(truth.collided or ins.penetrating)
+        response.insertion_depth = ins.depth_m if response.inserted else 0.0
+        state = ('inserted' if response.inserted else 'collided' if response.collided
+                 else 'above the block' if ins.depth_m == 0 and not ins.in_hole else 'not inserted')
+        response.verdict = (f'{state}: lateral error {ins.lateral_error_m * 1e3:.3f} mm from hole '
+                            f'{ins.hole}, depth {response.insertion_depth * 1e3:.2f} mm')
+        return response
+
+    def shutdown(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
+        self.world.close()
