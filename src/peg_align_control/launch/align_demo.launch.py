@@ -18,7 +18,7 @@ from launch_ros.actions import Node
 def generate_launch_description():
     default = os.path.join(get_package_share_directory('peg_align_control'), 'config', 'align_demo.yaml')
     config = LaunchConfiguration('config')
-    nodes = [('puma_sim', 'puma_sim_node', 'puma_sim'),
+    nodes = [('puma_sim', 'puma_sim_node', 'puma_sim_node'),
              ('peg_align_vision', 'tracker_node', 'tracker'),
              ('peg_align_vision', 'ellipse_fitter_node', 'ellipse_fitter'),
              ('peg_align_control', 'align_server', 'align_server')]

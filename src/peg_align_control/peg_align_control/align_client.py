@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import Log
+from rcl_interfaces.srv import GetParameters
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -36,6 +37,7 @@ from peg_align_vision import names as vision_names
 from puma_sim import names as sim_names
 
 GOAL = Align.Goal()  # the interface's defaults, shown in --help
+SIM_NODE = 'puma_sim_node'
 
 
 def parse_args(argv):
@@ -45,6 +47,9 @@ def parse_args(argv):
     target.add_argument('--pixel', nargs=2, type=float, metavar=('U', 'V'), help='feature pixel (u = column)')
     target.add_argument('--hole', type=int, metavar='N', help='the N-th candidate of /tracker/detect')
     target.add_argument('--list', action='store_true', help='list the candidates and exit')
+    target.add_argument('--sim-target', action='store_true',
+                        help="demo/evaluation: click where the simulator's target hole is (its true image "
+                             "position), as an operator would")
     ap.add_argument('--sweep-deg', type=float, default=math.degrees(GOAL.sweep_angle))
     ap.add_argument('--probe-mm', type=float, default=GOAL.probe_step * 1e3)
     ap.add_argument('--tolerance', type=float, default=GOAL.size_tolerance_px2, help='size tolerance, px^2')
@@ -56,6 +61,7 @@ def parse_args(argv):
     ap.add_argument('--timeout', type=float, default=600.0, help='s (wall), for the whole goal')
     ap.add_argument('--sim-truth', action='store_true', help='evaluation: report simulator ground truth')
     ap.add_argument('--json', type=Path, help='also write the result as JSON here')
+    ap.set_defaults(truth_hole=-1)
     return ap.parse_args(argv)
 
 
@@ -122,11 +128,20 @@ class AlignClient:
             print(f'  [position {fb.position}] {fb.phase_name:<9s} X {fb.x * 1e3:8.2f} mm  '
                   f'Y {fb.y * 1e3:8.2f} mm{size}', flush=True)
 
-    def sim_truth(self):
+    def sim_truth(self, hole: int = -1):
         client = self.node.create_client(GetSimTruth, sim_names.GET_TRUTH_SERVICE)
         if not client.wait_for_service(timeout_sec=5.0):
             return None
-        return self.wait(client.call_async(GetSimTruth.Request(target_hole=-1)), 10.0, 'get_truth')
+        return self.wait(client.call_async(GetSimTruth.Request(target_hole=hole)), 10.0, 'get_truth')
+
+    def sim_target_hole(self) -> int:
+        """The simulator's `target_hole` parameter (the hole its start pose is placed from)."""
+        client = self.node.create_client(GetParameters, f'/{SIM_NODE}/get_parameters')
+        if not client.wait_for_service(timeout_sec=10.0):
+            raise TimeoutError(f'{SIM_NODE} parameters are not available: is the simulator running?')
+        response = self.wait(client.call_async(GetParameters.Request(names=['target_hole'])), 10.0,
+                             'get_parameters')
+        return int(response.values[0].integer_value)
 
 
 def build_goal(args, pixel) -> Align.Goal:
@@ -150,7 +165,12 @@ def run(client: AlignClient, args) -> int:
         if not 0 <= args.hole < len(candidates):
             print(f'no candidate {args.hole}: {len(candidates)} found', file=sys.stderr)
             return 2
-    pixel = candidates[args.hole] if args.hole is not None else tuple(args.pixel)
+    if args.sim_target:
+        args.truth_hole = client.sim_target_hole()
+        hole = client.sim_truth(args.truth_hole).holes[args.truth_hole]
+        pixel = (hole.u, hole.v)
+    else:
+        pixel = candidates[args.hole] if args.hole is not None else tuple(args.pixel)
     if not client.action.wait_for_server(timeout_sec=10.0):
         print(f'{names.ALIGN_ACTION} is not available: is align_server running?', file=sys.stderr)
         return 2
@@ -197,7 +217,7 @@ def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int
                    final_y=result.final_y, sim_s=sim_s, wall_s=wall_s)
     hole_xy = None
     if args.sim_truth:
-        truth = client.sim_truth()
+        truth = client.sim_truth(args.truth_hole)
         if truth is None:
             print('simulator ground truth: not available')
         else:

@@ -7,6 +7,10 @@ Per position, at the base point (X, Y) and fixed Z:
     resume, finish the sweep, fit the image-ellipse
     test the alignment condition; if not aligned, step by J^-1((C, F) - p) and go on
 
+One departure from the paper, on by default (`projective_centre`): for a large ellipse the
+step aims at the projective estimate of the axis image instead of (C, F) (axis_image.py),
+which removes the perspective bias of the first, ~100 mm steps.
+
 Successive sweeps alternate direction so joint 6 swings between two angles and stays within
 its limits. Once aligned, optionally insert by moving straight down.
 
@@ -24,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from peg_align_control.alignment_condition import AlignmentCondition, StopRule
+from peg_align_control.axis_image import AxisImage, axis_image
 from peg_align_control.image_jacobian import ImageJacobian, JacobianSingularError
 from peg_align_control.protocols import (
     AlignmentFailure,
@@ -54,6 +59,13 @@ class AlignmentSettings:
     insert: bool = True
     insertion_drop_m: float = 0.0  # m, straight down from the alignment height when inserting
     theta6_limits_rad: tuple[float, float] = (-THETA6_LIMIT_RAD, THETA6_LIMIT_RAD)
+    # Step towards the projective axis image for large ellipses (axis_image.py); False = the
+    # paper's affine centre (C, F) always.
+    projective_centre: bool = True
+    # After a step, re-probe where the feature landed and step again while it is more than
+    # step_tolerance_px from the axis image, at most max_step_corrections times (0 = the paper).
+    max_step_corrections: int = 2
+    step_tolerance_px: float = 3.0
 
     def problems(self) -> list[str]:
         """What is wrong with these settings, in words; empty when they are usable."""
@@ -105,7 +117,11 @@ class PositionRow:
     feature_u: float = math.nan  # p, where J was measured
     feature_v: float = math.nan
     jacobian: tuple[float, float, float, float] = (math.nan,) * 4
-    step_x: float = 0.0  # m, step commanded after this position (0 when none)
+    target_u: float = math.nan  # px, axis image the step aimed at (= centre unless projective)
+    target_v: float = math.nan
+    target_model: str = ''
+    corrections: int = 0  # extra probe-and-step rounds after this position's step
+    step_x: float = 0.0  # m, translation made after this position (0 when none)
     step_y: float = 0.0
     sweep_id: int = 0
     sweep: Sweep | None = field(default=None, repr=False)  # the samples, for figures
@@ -205,10 +221,14 @@ class _Procedure:
                 return Outcome.ALIGNED, f'aligned at position {self.position}: {verdict.reason}'
             if isinstance(jacobian, JacobianSingularError):
                 raise jacobian
-            step = jacobian.step_to(fit.center, p)
-            row.step_x, row.step_y = float(step[0]), float(step[1])
+            target = axis_image(row.sweep) if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
+            row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
+            step = jacobian.step_to((target.u, target.v), p)
             self._phase(Phase.STEPPING)
             self._move(base.x + step[0], base.y + step[1], base.z, theta_b)
+            if not verdict.aligned:
+                self._correct_step(row, np.array([target.u, target.v]))
+            row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
             if verdict.aligned:
                 return Outcome.ALIGNED, (f'aligned at position {self.position}: {verdict.reason}; '
                                          f'last step ({step[0] * 1e3:.3f}, {step[1] * 1e3:.3f}) mm applied')
@@ -221,21 +241,13 @@ class _Procedure:
         Returns (J or the JacobianSingularError, p): the error is raised only when a step is
         needed, so a position already aligned under the paper's rule never fails on it.
         """
-        d = self.settings.probe_step_m
         theta_mid = (theta_a + theta_b) / 2
         self._phase(Phase.SWEEPING)
         row.sweep_id = self.vision.start_sweep()
         self._move(base.x, base.y, base.z, theta_mid)
         self.vision.pause_sweep()
         self._phase(Phase.PROBING)
-        at_base = [self._feature()]
-        probed = []
-        for dx, dy in ((d, 0.0), (0.0, d)):
-            self._move(base.x + dx, base.y + dy, base.z, theta_mid)
-            self.probe_moves += 1
-            probed.append(self._feature())
-            self._move(base.x, base.y, base.z, theta_mid)
-            at_base.append(self._feature())  # also lets frames from the probe pose drain away
+        jacobian, p = self._probe(Pose(base.x, base.y, base.z, theta_mid))
         self.vision.resume_sweep()
         self._phase(Phase.SWEEPING)
         self._move(base.x, base.y, base.z, theta_b)
@@ -243,18 +255,51 @@ class _Procedure:
         sweep = self.vision.stop_sweep()
         row.sweep = sweep
         fit = sweep.fit
-        p = np.mean(at_base, axis=0)
-        # Each probe against the base measurement just before it: slow drift cancels.
-        du1, du2 = probed[0] - at_base[0], probed[1] - at_base[1]
         row.size_px2, row.area_px2, row.rms_px = fit.size_px2, fit.area_px2, fit.rms_px
         row.center_u, row.center_v = fit.c, fit.f
         row.feature_u, row.feature_v = float(p[0]), float(p[1])
+        if not isinstance(jacobian, JacobianSingularError):
+            row.jacobian = jacobian.row_major()
+        return jacobian, p
+
+    def _probe(self, base: Pose):
+        """Probe +dX and +dY from `base` and back: (J or the JacobianSingularError, p)."""
+        d = self.settings.probe_step_m
+        at_base = [self._feature()]
+        probed = []
+        for dx, dy in ((d, 0.0), (0.0, d)):
+            self._move(base.x + dx, base.y + dy, base.z, base.theta6)
+            self.probe_moves += 1
+            probed.append(self._feature())
+            self._move(base.x, base.y, base.z, base.theta6)
+            at_base.append(self._feature())  # also lets frames from the probe pose drain away
+        p = np.mean(at_base, axis=0)
+        # Each probe against the base measurement just before it: slow drift cancels.
+        du1, du2 = probed[0] - at_base[0], probed[1] - at_base[1]
         try:
-            jacobian = ImageJacobian.from_probes(du1, du2, d, d)
+            return ImageJacobian.from_probes(du1, du2, d, d), p
         except JacobianSingularError as singular:
             return singular, p
-        row.jacobian = jacobian.row_major()
-        return jacobian, p
+
+    def _correct_step(self, row: PositionRow, target: np.ndarray):
+        """Close the loop on a step at the frozen end angle: the axis image does not move with
+        theta6 or with translations, so where the feature lands after the step shows the step's
+        error directly. Over a ~100 mm first step the perspective makes J, measured at the
+        start, wrong by tens of percent; a fresh J where the feature landed and a second step
+        remove most of that, with no extra sweep. (The paper steps once and relies on the next
+        position.)"""
+        for _ in range(self.settings.max_step_corrections):
+            landed = self._feature()
+            if np.hypot(*(target - landed)) <= self.settings.step_tolerance_px:
+                return
+            self._phase(Phase.PROBING)
+            jacobian, p = self._probe(self.pose)
+            if isinstance(jacobian, JacobianSingularError):
+                raise jacobian
+            step = jacobian.step_to(target, p)
+            self._phase(Phase.STEPPING)
+            self._move(self.pose.x + step[0], self.pose.y + step[1], self.pose.z, self.pose.theta6)
+            row.corrections += 1
 
     def _insert(self) -> str:
         pose = self.pose

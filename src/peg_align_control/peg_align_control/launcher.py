@@ -1,7 +1,7 @@
 """launcher: start the whole graph (simulator, tracker, fitter, align server) from one YAML.
 
     launcher                                  run until Ctrl-C
-    launcher -p puma_sim.seed=3 -- align_client --hole 0 --sim-truth
+    launcher -p puma_sim_node.seed=3 -- align_client --sim-target --sim-truth
                                               run a command against the graph, then stop it
 
 Each node is a separate process (its installed executable, as `ros2 run` starts it) in its
@@ -35,6 +35,7 @@ from peg_align_vision import names as vision_names
 from puma_sim import names as sim_names
 
 CONFIG_NAME = 'align_demo.yaml'
+SIM_NODE = 'puma_sim_node'
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,8 @@ class NodeSpec:
 
 
 GRAPH = (
-    NodeSpec('puma_sim', 'puma_sim', 'puma_sim_node', getattr(sim_names, 'SIM_READY', 'puma_sim ready')),
+    # puma_sim's names module has no constant for its ready line (yet): its log text is used.
+    NodeSpec('puma_sim_node', 'puma_sim', 'puma_sim_node', getattr(sim_names, 'SIM_READY', 'puma_sim ready')),
     NodeSpec('tracker', 'peg_align_vision', 'tracker_node', vision_names.TRACKER_READY),
     NodeSpec('ellipse_fitter', 'peg_align_vision', 'ellipse_fitter_node', vision_names.ELLIPSE_FITTER_READY),
     NodeSpec(control_names.ALIGN_SERVER_NODE, 'peg_align_control', 'align_server',
@@ -71,7 +73,7 @@ def load_config(path: Path, overrides=()) -> dict:
         if node not in {spec.name for spec in GRAPH}:
             raise ValueError(f"override '{item}': no node '{node}' (nodes: {[s.name for s in GRAPH]})")
         config.setdefault(node, {}).setdefault('ros__parameters', {})[param] = yaml.safe_load(text)
-    sim = config.get('puma_sim', {}).get('ros__parameters', {})
+    sim = config.get(SIM_NODE, {}).get('ros__parameters', {})
     server = config.setdefault(control_names.ALIGN_SERVER_NODE, {}).setdefault('ros__parameters', {})
     if 'hole_top_z_m' not in server and {'table_height_m', 'block_height_m'} <= sim.keys():
         server['hole_top_z_m'] = float(sim['table_height_m']) + float(sim['block_height_m'])

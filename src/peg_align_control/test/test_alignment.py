@@ -34,7 +34,8 @@ def test_converges_from_100_mm_to_under_0_2_mm(seed):
     # the sizes fall as in the paper's Table I, the last below the tolerance
     sizes = [row.size_px2 for row in result.positions]
     assert sizes[0] > 1e3 and sizes[-1] <= 1.0
-    assert result.final_pose == cell.state and result.probe_moves == 2 * len(result.positions)
+    assert result.final_pose == cell.state
+    assert result.probe_moves == 2 * sum(1 + row.corrections for row in result.positions)
 
 
 def test_noisier_tracking_still_converges_within_the_centre_noise():
@@ -125,15 +126,17 @@ def test_no_feature_near_the_operators_pixel():
 
 def test_cancel_ends_the_goal_at_once():
     cell = random_cell(5, noise_px=0.05)
-    phases = []
+    phases, moves_at_request = [], []
 
     def record(fb):
         phases.append((fb.position, fb.phase))
+        if (fb.position, fb.phase) == (2, Phase.SWEEPING):
+            moves_at_request.append(len(cell.moves))
 
-    result = align(cell, on_feedback=record, should_cancel=lambda: (2, Phase.SWEEPING) in phases)
-    assert result.outcome == Outcome.CANCELED
+    result = align(cell, on_feedback=record, should_cancel=lambda: bool(moves_at_request))
+    assert result.outcome == Outcome.CANCELED and result.message == 'canceled by request'
     assert phases[-1] == (2, Phase.SWEEPING)
-    assert len(cell.moves) == 7  # 6 in position 1, then its step; none after the request
+    assert len(cell.moves) == moves_at_request[0]  # nothing moved after the request
 
 
 def test_feedback_reports_every_phase_in_the_papers_order():
