@@ -178,3 +178,9 @@ def test_sigterm_exits_cleanly(sim):
     sim.proc.send_signal(signal.SIGTERM)
     assert sim.proc.wait(timeout=3.0) == 0
     assert 'Traceback' not in sim.output()
+
+
+def test_inconsistent_start_parameters_exit_with_a_reason(launch):
+    node = launch('puma_sim', 'puma_sim_node', {'camera_rate_hz': 7.0})
+    assert node.proc.wait(timeout=30) == 2
+    assert 'whole multiple of camera_rate_hz' in node.output() and 'Traceback' not in node.output()

@@ -16,6 +16,7 @@ def main(args=None):
     signal.signal(signal.SIGINT, _exit_quietly)
     signal.signal(signal.SIGTERM, _exit_quietly)
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
     from puma_sim.sim_node import PumaSimNode
@@ -23,7 +24,7 @@ def main(args=None):
     signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy installs its own handlers
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     rclpy.init(args=args)
-    node = None
+    node, code = None, 0
     try:
         node = PumaSimNode()
         executor = MultiThreadedExecutor(num_threads=3)
@@ -31,11 +32,15 @@ def main(args=None):
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except (ValueError, ParameterException) as err:  # bad parameters: say which, no traceback
+        print(f'[puma_sim_node] ERROR: {err}', file=sys.stderr)
+        code = 2
     finally:
         if node is not None:
             node.shutdown()
             node.destroy_node()
         rclpy.try_shutdown()
+    sys.exit(code)
 
 
 if __name__ == '__main__':
