@@ -157,7 +157,9 @@ def render_grey(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics,
                                renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
                                physicsClientId=client, **LIGHT)
     rgb = np.asarray(result[2], dtype=np.uint8).reshape(h * ss, w * ss, 4)
-    grey = rgb[:, :, :3].mean(axis=2, dtype=np.float32) * SENSOR_GAIN
+    # Every surface and the light are grey, so R = G = B: one channel is the grey level (and
+    # averaging three costs more than the rest of the conversion).
+    grey = rgb[:, :, 0].astype(np.float32) * SENSOR_GAIN
     if ss > 1:
         grey = grey.reshape(h, ss, w, ss).mean(axis=(1, 3))
     return grey
