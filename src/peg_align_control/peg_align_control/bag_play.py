@@ -135,6 +135,7 @@ class BagPlayer(Node):
         for msg in self._reader.messages(self._topics):
             while pauses and msg.timestamp_ns > pauses[0]:
                 at_ns, k = pauses.pop(0), len(self._options.pause_at) - len(pauses)
+                self._resume.clear()
                 wall0 += self._wait_paused(f'at {at_ns} ns ({k}/{len(self._options.pause_at)})')
                 next_clock = time.monotonic()
             due = wall0 + (msg.timestamp_ns - start_ns) * 1e-9 / rate

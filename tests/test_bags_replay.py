@@ -1,0 +1,250 @@
+"""CI replay of the recorded alignment (tests/data/alignment_default, see tests/data/README.md).
+
+1. Offline, no ROS running: the pure modules (peg_align_vision.tracker, .sweep, .image_ellipse)
+   run over the bag's images and joint states and must give the recorded features and the
+   recorded final image-ellipses.
+2. Live: bag_play replays camera, joint states and clock into freshly started tracker_node and
+   ellipse_fitter_node processes; the test makes the select and sweep calls the align server
+   made, at the same points of the stream; the fitter's final ellipses must match the bag's.
+
+Reconstructing the calls from the bag. The fitter copies every sample's (u, v) from a
+FeaturePoint, so each final ellipse's samples are found, exactly, among the recorded
+/tracker/feature messages: that gives the stamps it used. A sweep collects over intervals
+(START..PAUSE, RESUME..STOP) judged by feature stamp, so the used stamps form runs of
+consecutive processed frames, one run per interval: a run's first stamp is where START/RESUME
+took effect, its last where PAUSE/STOP did. The selection is the frame before the first
+recorded feature (the tracker publishes from the frame after select on), at the hole nearest
+that feature.
+
+Live timing. The fitter reads its (sim) clock when a call arrives, so the test pauses the player
+(bag_play --pause-at) just before the first frame of a run, or just after the last frame of a
+run and the joint state that brackets it, publishes /clock = that frame's stamp -/+ 1 ms (the
+player is paused, so it is the only clock), makes the call, and resumes the player. The
+interval boundaries then equal the original ones exactly.
+
+Tolerance. With the same frames, selection and boundaries the computation is the same floating
+point sequence, so the ellipses agree to ~1e-12. The one thing DDS can change is a camera frame
+lost on the best-effort topic (replay on a loaded machine). Dropping k of n samples moves a
+least-squares coefficient by about sigma_coef * sqrt(k/n) <= sigma_coef for k << n; the
+recorded ellipse carries its centre's 1-sigma (center_sigma_px, from the fit residual), and the
+A, B, D, E coefficients have the same order of uncertainty on a quarter-turn arc. So the live
+tolerance is 3 * center_sigma_px + 1e-6 px for every coefficient, with at most MAX_LOST_FRAMES
+samples missing. The offline pass sees every frame and must agree to 1e-6 px: its tracked
+positions equal the recorded ones bit for bit, and theta, interpolated between joint states in
+float seconds, differs by ~1e-10 rad from the node's (observed 4e-9 px on the coefficients).
+"""
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+from harness import spin_until, wait_future
+from peg_align_control import bag_io
+from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
+from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
+from peg_align_vision import image_ellipse, tracker
+from peg_align_vision import names as vision_names
+from peg_align_vision.sweep import JointAngleBuffer, SweepCollector
+from puma_sim import names as sim_names
+
+BAG = Path(os.environ.get('PEG_ALIGN_REPLAY_BAG', Path(__file__).parent / 'data' / 'alignment_default'))
+COEFFICIENTS = ('a', 'b', 'c', 'd', 'e', 'f')
+OFFLINE_TOL_PX = 1e-6
+MAX_LOST_FRAMES = 3
+# Interval edges are put this far outside the run's first and last frame (well under the
+# camera's frame period): robust to either convention of the fitter's interval ends.
+EDGE_NS = 1_000_000
+THETA = vision_names.THETA_JOINT
+
+
+@dataclass
+class Recording:
+    images: list  # (bag ns, stamp ns, Image)
+    joints: list  # (bag ns, stamp ns, theta6)
+    features: list  # (bag ns, stamp ns, FeaturePoint), in stamp order
+    finals: list  # final, valid ImageEllipse messages
+
+
+def load(path=BAG) -> Recording:
+    with bag_io.BagReader(path) as reader:
+        def stamped(topic):
+            return sorted(((t, bag_io.stamp_ns(m.header.stamp), m) for t, m in reader.decoded(topic)),
+                          key=lambda x: (x[1], x[0]))
+        joints = [(t, s, float(m.position[list(m.name).index(THETA)]))
+                  for t, s, m in stamped(sim_names.JOINT_STATES_TOPIC)]
+        finals = [m for _, m in reader.decoded(vision_names.ELLIPSE_TOPIC) if m.final and m.valid]
+        return Recording(stamped(sim_names.IMAGE_TOPIC), joints, stamped(vision_names.FEATURE_TOPIC), finals)
+
+
+def seconds(ns: int) -> float:
+    """ns -> s the way the fitter converts a stamp (sec + nanosec * 1e-9): same floats."""
+    return ns // 10**9 + (ns % 10**9) * 1e-9
+
+
+def pixels(msg) -> np.ndarray:
+    rows = np.frombuffer(bytes(msg.data), np.uint8, count=msg.step * msg.height).reshape(msg.height, msg.step)
+    return rows[:, :msg.width]
+
+
+def sweep_runs(rec: Recording, ellipse) -> list[tuple[int, int]]:
+    """(first, last) stamp ns of each collecting interval of the sweep, from its samples.
+
+    The samples are found in the feature stream as the longest in-order blocks of equal (u, v).
+    A stationary camera gives identical (u, v) on consecutive frames, so a block's end can be
+    ambiguous by a few such frames; any choice gives the same samples, hence the same fit.
+    """
+    feats = [(s, (m.u, m.v) if m.state == FeaturePoint.STATE_TRACKING else None) for _, s, m in rec.features]
+    samples = list(zip(ellipse.sample_u, ellipse.sample_v))
+    runs, i, start = [], 0, 0
+    while i < len(samples):
+        best_len, best_p = 0, None
+        for p in range(start, len(feats)):
+            n = 0
+            while i + n < len(samples) and p + n < len(feats) and feats[p + n][1] == samples[i + n]:
+                n += 1
+            if n > best_len:
+                best_len, best_p = n, p
+        assert best_len, f'sample {i} of sweep {ellipse.sweep_id} is not among the recorded features'
+        runs.append((feats[best_p][0], feats[best_p + best_len - 1][0]))
+        i, start = i + best_len, best_p + best_len
+    return runs
+
+
+def selection(rec: Recording):
+    """(select frame's image message, pixel of the tracked hole) as the original run had them."""
+    first = rec.features[0]
+    before = [img for img in rec.images if img[1] < first[1]]
+    return before[-1][2], (first[2].u, first[2].v)
+
+
+def test_bag_holds_what_a_replay_needs():
+    assert BAG.is_dir(), f'{BAG} is missing: see tests/data/README.md'
+    with bag_io.BagReader(BAG) as reader:
+        reader.verify()
+        for topic in (sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
+                      vision_names.FEATURE_TOPIC, vision_names.ELLIPSE_TOPIC):
+            assert topic in reader.topics
+    assert sum(p.stat().st_size for p in BAG.iterdir()) <= 10 * 2**20
+    assert len(load().finals) >= 2
+
+
+def test_offline_pure_modules_reproduce_the_recorded_features_and_ellipses():
+    rec = load()
+    frame_msg, (u0, v0) = selection(rec)
+    config = tracker.TrackerConfig()
+    best, _ = tracker.nearest(tracker.detect(pixels(frame_msg), config), u0, v0)
+    track = tracker.WindowTracker(config)
+    assert track.start(pixels(frame_msg), best.u, best.v).state is tracker.TrackState.TRACKING
+    processed = {s for _, s, _ in rec.features}  # the frames the original tracker saw
+    offline = {}
+    for _, stamp, img in rec.images:
+        if stamp in processed:
+            result = track.update(pixels(img))
+            offline[stamp] = (result.u, result.v, result.state is tracker.TrackState.TRACKING)
+    for _, stamp, m in rec.features:
+        if m.state == FeaturePoint.STATE_TRACKING:
+            assert offline[stamp] == (m.u, m.v, True)
+    joints = JointAngleBuffer(horizon_s=1e6)
+    for _, stamp, theta in rec.joints:
+        joints.add(seconds(stamp), theta)
+    collector = SweepCollector(joints)
+    for recorded in rec.finals:
+        runs = sweep_runs(rec, recorded)
+        collector.start(seconds(runs[0][0] - EDGE_NS))
+        for (_, end), (begin, _) in zip(runs, runs[1:]):
+            collector.pause(0, seconds(end + EDGE_NS))
+            collector.resume(0, seconds(begin - EDGE_NS))
+        for stamp, (u, v, tracking) in offline.items():
+            if runs[0][0] <= stamp <= runs[-1][1]:
+                collector.add_feature(seconds(stamp), u, v, tracking)
+        sweep = collector.stop(0, seconds(runs[-1][1] + EDGE_NS))
+        fit = image_ellipse.fit(*sweep.arrays())
+        assert fit.n_samples == recorded.n_samples
+        for name in COEFFICIENTS:
+            assert getattr(fit, name) == pytest.approx(getattr(recorded, name), abs=OFFLINE_TOL_PX), name
+
+
+def stamp_msg(ns):
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = divmod(ns, 10**9)
+    return msg
+
+
+def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch, ros_node):
+    rec = load()
+    frame_msg, (u0, v0) = selection(rec)
+    select_stamp = bag_io.stamp_ns(frame_msg.header.stamp)
+    bag_ns_of_image = {s: t for t, s, _ in rec.images}
+
+    def after_frame(stamp):  # bag time by which frame `stamp` and a joint state at/after it are out
+        joint = min(t for t, s, _ in rec.joints if s >= stamp)
+        return max(bag_ns_of_image[stamp], joint)
+
+    # Events, in bag order: (pause after bag ns, what to do then).
+    events = [(bag_ns_of_image[select_stamp], ('select', select_stamp))]
+    for recorded in rec.finals:
+        runs = sweep_runs(rec, recorded)
+        for i, (first, last) in enumerate(runs):
+            events.append((bag_ns_of_image[first] - 1, ('start' if i == 0 else 'resume', first - EDGE_NS)))
+            events.append((after_frame(last), ('stop' if i == len(runs) - 1 else 'pause', last + EDGE_NS)))
+    pause_at = [ns for ns, _ in events]
+    assert pause_at == sorted(pause_at)
+
+    vision_params = {'use_sim_time': True}
+    track = launch('peg_align_vision', 'tracker_node', vision_params)
+    fitter = launch('peg_align_vision', 'ellipse_fitter_node', vision_params)
+    track.wait_for_output(vision_names.TRACKER_READY)
+    fitter.wait_for_output(vision_names.ELLIPSE_FITTER_READY)
+    features, ellipses = [], []
+    ros_node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC,
+                                 lambda m: features.append(bag_io.stamp_ns(m.header.stamp)), 1000)
+    ros_node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC,
+                                 lambda m: ellipses.append(m) if m.final else None, 10)
+    clock = ros_node.create_publisher(Clock, sim_names.CLOCK_TOPIC, 10)
+    detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
+    select = ros_node.create_client(SelectFeature, vision_names.SELECT_SERVICE)
+    sweep = ros_node.create_client(SweepControl, vision_names.SWEEP_SERVICE)
+    assert detect.wait_for_service(10) and sweep.wait_for_service(10)
+
+    play = launch('peg_align_control', 'bag_play', args=[
+        str(BAG), '--topics', sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
+        '--pause-at', *map(str, pause_at)])
+    commands = {'start': SweepControl.Request.START, 'pause': SweepControl.Request.PAUSE,
+                'resume': SweepControl.Request.RESUME, 'stop': SweepControl.Request.STOP}
+    resume = ros_node.create_client(Trigger, '/bag_play/resume')
+    assert resume.wait_for_service(30)
+    for n, (_, (what, stamp)) in enumerate(events, start=1):
+        assert spin_until(ros_node, lambda n=n: f'({n}/{len(events)})' in play.output(), timeout=120), \
+            play.output()
+        if what == 'select':
+            def latest_is_select_frame(stamp=stamp):
+                answer = wait_future(ros_node, detect.call_async(DetectFeatures.Request()))
+                return answer.candidates and bag_io.stamp_ns(answer.candidates[0].header.stamp) == stamp
+            assert spin_until(ros_node, latest_is_select_frame, timeout=10)
+            answer = wait_future(ros_node, select.call_async(SelectFeature.Request(u=u0, v=v0)))
+            assert answer.success, answer.message
+        else:
+            if what in ('pause', 'stop'):  # the run's last frame has been tracked and delivered
+                spin_until(ros_node, lambda s=stamp - EDGE_NS: s in features, timeout=5)
+            clock.publish(stamp_msg(stamp))
+            spin_until(ros_node, lambda: False, timeout=0.3)  # the fitter takes the clock first
+            answer = wait_future(ros_node, sweep.call_async(SweepControl.Request(command=commands[what])),
+                                 timeout=10)
+            assert answer.success, answer.message
+        wait_future(ros_node, resume.call_async(Trigger.Request()))
+    assert spin_until(ros_node, lambda: 'bag_play done' in play.output(), timeout=120), play.output()
+    spin_until(ros_node, lambda: len(ellipses) >= len(rec.finals), timeout=5)
+
+    assert [e.sweep_id for e in ellipses] == list(range(1, len(rec.finals) + 1))
+    for got, recorded in zip(ellipses, rec.finals):
+        assert got.valid, got.message
+        assert recorded.n_samples - MAX_LOST_FRAMES <= got.n_samples <= recorded.n_samples
+        tol = 3.0 * recorded.center_sigma_px + 1e-6
+        for name in COEFFICIENTS:
+            assert getattr(got, name) == pytest.approx(getattr(recorded, name), abs=tol), \
+                (name, got.sweep_id, tol)
