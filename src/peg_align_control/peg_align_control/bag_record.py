@@ -20,13 +20,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from peg_align_control import bag_io
 from peg_align_control import names as control_names
@@ -128,15 +131,24 @@ def main(args=None):
     except bag_io.BagError as err:
         print(f'bag_record: error: {err}', file=sys.stderr)
         return 2
-    rclpy.init(args=args)
+    # Own SIGINT/SIGTERM handling: the signal only ends the spin loop, and the bag is closed
+    # while the context is still valid (rclpy's handlers shut the context down under a running
+    # spin, which can end it in an RCLError instead of a clean exit).
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = BagRecorder(writer, options.topics)
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        writer.close()  # before anything else can fail: the bag is what the user wants
+        writer.close()  # first: the bag is what the user wants
         if node is not None:
             print(node.summary(), flush=True)
             node.destroy_node()
