@@ -94,8 +94,8 @@ def executable_path(package: str, executable: str) -> Path:
 class Graph:
     """The running processes; a context manager that always stops them."""
 
-    def __init__(self, config: dict, log_dir: Path, echo: bool = False):
-        self.config, self.log_dir, self.echo = config, log_dir, echo
+    def __init__(self, config: dict, log_dir: Path, quiet: bool = False):
+        self.config, self.log_dir, self.quiet = config, log_dir, quiet
         self.procs: list[tuple[NodeSpec, subprocess.Popen, Path]] = []
         log_dir.mkdir(parents=True, exist_ok=True)
         self.params_file = log_dir / 'parameters.yaml'
@@ -117,7 +117,8 @@ class Graph:
                                         start_new_session=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'})
             self.procs.append((spec, proc, log))
             self._wait_ready(spec, proc, log, ready_timeout_s)
-            say(f'{spec.name} ready (pid {proc.pid}, log {log})')
+            if not self.quiet:
+                say(f'{spec.name} ready (pid {proc.pid}, log {log})')
 
     @staticmethod
     def _wait_ready(spec, proc, log, timeout_s):

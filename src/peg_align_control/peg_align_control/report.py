@@ -62,7 +62,7 @@ def plot_image_ellipses(ellipses, path, image_size=None) -> Path:
         axis.set_aspect('equal', adjustable='box')
         axis.grid(alpha=0.3)
     ax.legend(fontsize=8, loc='best')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_positions(rows, path, hole_xy=None) -> Path:
@@ -87,7 +87,7 @@ def plot_positions(rows, path, hole_xy=None) -> Path:
     ax.set_aspect('equal', adjustable='datalim')
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_first_frame(image, candidates_uv, path_uv, path, selected=None) -> Path:
@@ -107,10 +107,10 @@ def plot_first_frame(image, candidates_uv, path_uv, path, selected=None) -> Path
     ax.set_ylabel('v (px)')
     if len(path_uv) or selected is not None:
         ax.legend(fontsize=8, loc='lower right')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
