@@ -29,9 +29,16 @@ least-squares coefficient by about sigma_coef * sqrt(k/n) <= sigma_coef for k <<
 recorded ellipse carries its centre's 1-sigma (center_sigma_px, from the fit residual), and the
 A, B, D, E coefficients have the same order of uncertainty on a quarter-turn arc. So the live
 tolerance is 3 * center_sigma_px + 1e-6 px for every coefficient, with at most MAX_LOST_FRAMES
-samples missing. The offline pass sees every frame and must agree to 1e-6 px: its tracked
-positions equal the recorded ones bit for bit, and theta, interpolated between joint states in
-float seconds, differs by ~1e-10 rad from the node's (observed 4e-9 px on the coefficients).
+samples missing.
+
+Offline. The tracked positions must equal the recorded ones bit for bit, and fitting them with
+the fitter's own theta (sample_theta) must give the recorded coefficients to 1e-6 px (theta
+interpolated in float seconds differs by ~1e-10 rad between paths: 4e-9 px observed). The join
+with the bag's joint states is held to the live tolerance instead: the fitter takes /joint_states
+best effort, and in the committed run it missed some that the recorder got (sweep 1: one
+sample's theta interpolated across a gap, 0.007 rad off, 0.11 px on A with center_sigma_px
+0.64; sweep 3: a 0.45 s gap, 13 samples up to 0.043 rad off, negligible on a 0.01 px
+ellipse), so there the offline join is the more exact one.
 """
 
 import os
@@ -163,10 +170,18 @@ def test_offline_pure_modules_reproduce_the_recorded_features_and_ellipses():
             if runs[0][0] <= stamp <= runs[-1][1]:
                 collector.add_feature(seconds(stamp), u, v, tracking)
         sweep = collector.stop(0, seconds(runs[-1][1] + EDGE_NS))
-        fit = image_ellipse.fit(*sweep.arrays())
-        assert fit.n_samples == recorded.n_samples
+        theta, u, v = sweep.arrays()
+        assert len(theta) == recorded.n_samples
+        # Tracker + fit exactly: the offline (u, v) with the fitter's own theta.
+        assert np.array_equal(u, recorded.sample_u) and np.array_equal(v, recorded.sample_v)
+        exact = image_ellipse.fit(recorded.sample_theta, u, v)
         for name in COEFFICIENTS:
-            assert getattr(fit, name) == pytest.approx(getattr(recorded, name), abs=OFFLINE_TOL_PX), name
+            assert getattr(exact, name) == pytest.approx(getattr(recorded, name), abs=OFFLINE_TOL_PX), name
+        # The join with the bag's joint states: equal where the original fitter got them all.
+        fit = image_ellipse.fit(theta, u, v)
+        tol = 3.0 * recorded.center_sigma_px + OFFLINE_TOL_PX
+        for name in COEFFICIENTS:
+            assert getattr(fit, name) == pytest.approx(getattr(recorded, name), abs=tol), name
 
 
 def stamp_msg(ns):
