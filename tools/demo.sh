@@ -5,6 +5,7 @@
 # verdict and where the figures are. Everything it starts is stopped when it ends (Ctrl-C too).
 #   bash tools/demo.sh                      the default scene
 #   bash tools/demo.sh -p puma_sim_node.seed=3 [-- align_client options...]
+#   bash tools/demo.sh --record run1        also record the run into the rosbag2 bag run1/
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$ROOT/tools/setup.sh"
@@ -18,9 +19,27 @@ unset ROS_LOCALHOST_ONLY
 OUT="$ROOT/out/demo"
 rm -rf "$OUT" && mkdir -p "$OUT"
 launcher_args=()
-while [ $# -gt 0 ] && [ "$1" != -- ]; do launcher_args+=("$1"); shift; done
+record=""
+while [ $# -gt 0 ] && [ "$1" != -- ]; do
+  if [ "$1" = --record ]; then
+    [ $# -ge 2 ] || { echo "[demo] ERROR: --record needs a bag path" >&2; exit 2; }
+    record=$(realpath -m "$2"); shift 2; continue
+  fi
+  launcher_args+=("$1"); shift
+done
+if [ -n "$record" ] && [ -e "$record" ]; then
+  echo "[demo] ERROR: $record exists already: choose a new bag path" >&2; exit 2
+fi
 [ "${1:-}" = -- ] && shift
 BIN="$ROOT/ros_ws/install/peg_align_control/lib/peg_align_control"
 echo "[demo] starting the graph (logs in $OUT/logs) and aligning with the target hole"
-exec "$BIN/launcher" --log-dir "$OUT/logs" "${launcher_args[@]}" -- \
-  "$BIN/align_client" --sim-target --sim-truth --figures "$OUT/figures" --json "$OUT/result.json" "$@"
+client=("$BIN/align_client" --sim-target --sim-truth --figures "$OUT/figures" --json "$OUT/result.json" "$@")
+if [ -z "$record" ]; then
+  exec "$BIN/launcher" --log-dir "$OUT/logs" "${launcher_args[@]}" -- "${client[@]}"
+fi
+# The recorder is one more process against the graph: started first (topic discovery takes a
+# second or two), stopped with SIGINT after the client, which closes the bag complete.
+echo "[demo] recording the run into $record"
+exec "$BIN/launcher" --log-dir "$OUT/logs" "${launcher_args[@]}" -- bash -c \
+  '"$1" -o "$2" & rec=$!; sleep 3; "${@:3}"; code=$?; kill -INT $rec; wait $rec; exit $code' \
+  _ "$BIN/bag_record" "$record" "${client[@]}"
