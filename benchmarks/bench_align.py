@@ -133,7 +133,11 @@ def plot(rows, rules, path):
     for k, rule in enumerate(rules):
         err = [next((r.get('lateral_error_m', math.nan) * 1e3 for r in rows
                      if r['trial'] == t and r['rule'] == rule), math.nan) for t in trials]
-        ax.bar(np.array(trials) + (k - 0.5 * (len(rules) - 1)) * 0.38, err, width=0.38, label=rule)
+        x = np.array(trials) + (k - 0.5 * (len(rules) - 1)) * 0.38
+        ax.bar(x, err, width=0.38, label=rule)
+        for xi, e in zip(x, err):
+            if not np.isfinite(e):
+                ax.text(xi, 0.01, 'failed', rotation=90, ha='center', va='bottom', fontsize=8, color='C3')
         for r in rows:
             if r['rule'] == rule and r.get('sizes_px2'):
                 sizes.semilogy(range(1, len(r['sizes_px2']) + 1), r['sizes_px2'], '.-', color=f'C{k}',
@@ -144,6 +148,7 @@ def plot(rows, rules, path):
     ax.set_title('Final error per trial')
     ax.legend(fontsize=8)
     sizes.axhline(1.0, color='0.4', lw=0.8, ls='--')
+    sizes.xaxis.get_major_locator().set_params(integer=True)
     sizes.set_xlabel('position')
     sizes.set_ylabel('image-ellipse size S (px$^2$)')
     sizes.set_title('Sizes by position (the paper\'s Table I)')

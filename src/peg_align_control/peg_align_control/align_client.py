@@ -50,13 +50,16 @@ def parse_args(argv):
     target.add_argument('--sim-target', action='store_true',
                         help="demo/evaluation: click where the simulator's target hole is (its true image "
                              "position), as an operator would")
-    ap.add_argument('--sweep-deg', type=float, default=math.degrees(GOAL.sweep_angle))
-    ap.add_argument('--probe-mm', type=float, default=GOAL.probe_step * 1e3)
+    ap.add_argument('--sweep-deg', type=float, default=math.degrees(GOAL.sweep_angle),
+                    help='joint-6 sweep, deg')
+    ap.add_argument('--probe-mm', type=float, default=GOAL.probe_step * 1e3, help='probe move, mm')
     ap.add_argument('--tolerance', type=float, default=GOAL.size_tolerance_px2, help='size tolerance, px^2')
-    ap.add_argument('--max-positions', type=int, default=GOAL.max_positions)
-    ap.add_argument('--stop-rule', choices=('paper', 'noise-aware'), default='noise-aware')
-    ap.add_argument('--no-insert', action='store_true')
-    ap.add_argument('--depth-mm', type=float, default=GOAL.insertion_depth * 1e3)
+    ap.add_argument('--max-positions', type=int, default=GOAL.max_positions, help='position budget')
+    ap.add_argument('--stop-rule', choices=('paper', 'noise-aware'), default='noise-aware',
+                    help='paper: S <= tolerance; noise-aware: also within the fit noise, last step applied')
+    ap.add_argument('--no-insert', action='store_true', help='align only')
+    ap.add_argument('--depth-mm', type=float, default=GOAL.insertion_depth * 1e3,
+                    help='insertion depth below the hole top, mm')
     ap.add_argument('--figures', type=Path, default=Path('align_figures'), help='folder for the PNGs')
     ap.add_argument('--timeout', type=float, default=600.0, help='s (wall), for the whole goal')
     ap.add_argument('--sim-truth', action='store_true', help='evaluation: report simulator ground truth')

@@ -21,6 +21,7 @@ failure of the robot, the vision or the maths, it reports it. No ROS here.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -203,6 +204,9 @@ class _Procedure:
                 message += self._insert()
         except AlignmentFailure as failure:
             outcome, message = failure.outcome, str(failure)
+            if self.pose is not None:  # a move may have ended part-way: ask where the arm is
+                with contextlib.suppress(AlignmentFailure):
+                    self.pose = self.robot.pose()
         return AlignmentResult(outcome, message, self.pose, self.positions, self.probe_moves)
 
     def _align(self) -> tuple[Outcome, str]:
