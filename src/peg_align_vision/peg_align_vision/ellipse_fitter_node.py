@@ -17,7 +17,6 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
@@ -27,6 +26,7 @@ from peg_align_vision import image_ellipse, names
 from peg_align_vision.node_support import Spec, ThrottledWarnings, declare
 from peg_align_vision.sweep import JointAngleBuffer, SweepCollector, SweepError
 
+JOINT_STATES_DEPTH = 200  # > 3 s of joint states at 60 Hz
 THROTTLE_S = 5.0
 
 PARAMS = (
@@ -91,8 +91,10 @@ class EllipseFitterNode(Node):
         self._frame_id = ''
         self._publisher = self.create_publisher(ImageEllipse, names.ELLIPSE_TOPIC, 10)
         streams = MutuallyExclusiveCallbackGroup()
+        # Reliable and deep (as robot drivers publish it): a dropped joint state under load is a
+        # gap in theta6, and features inside a gap are dropped.
         self.create_subscription(JointState, names.JOINT_STATES_TOPIC, self._on_joints,
-                                 qos_profile_sensor_data, callback_group=streams)
+                                 JOINT_STATES_DEPTH, callback_group=streams)
         self.create_subscription(FeaturePoint, names.FEATURE_TOPIC, self._on_feature, 100,
                                  callback_group=streams)
         self.create_service(SweepControl, names.SWEEP_SERVICE, self._on_sweep,

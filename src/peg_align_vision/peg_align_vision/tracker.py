@@ -142,7 +142,10 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
     if total <= 0.0:
         raise MeasureFailed('the dark region has no net darkness (noise only)')
     mu_x, mu_y = moments['m10'] / total, moments['m01'] / total
-    sxx, syy, sxy = moments['mu20'] / total, moments['mu02'] / total, moments['mu11'] / total
+    # The shape comes from the dark part alone: brighter-than-surround rim pixels would make
+    # the signed second moments negative (and the roundness below meaningless or 0/0).
+    shape = cv2.moments(np.maximum(weights, 0.0))
+    sxx, syy, sxy = shape['mu20'] / shape['m00'], shape['mu02'] / shape['m00'], shape['mu11'] / shape['m00']
     spread = math.hypot(sxx - syy, 2.0 * sxy)
     lmax, lmin = (sxx + syy + spread) / 2, max((sxx + syy - spread) / 2, 0.0)
     # Pixel quantisation alone makes a 2 px disc on a pixel corner up to 0.25 px^2 wider one

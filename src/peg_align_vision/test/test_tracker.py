@@ -101,6 +101,26 @@ def test_a_scratch_is_not_a_point_feature():
     assert not tracker.detect(scratch)
 
 
+def test_a_bright_rim_around_a_one_pixel_dot_does_not_break_the_shape():
+    # Signed darkness makes the rim count negative; with these levels the signed second moments
+    # are exactly -0.25 px^2, which once divided the roundness by zero (a tracker_node crash).
+    image = np.full((60, 60), 100, np.uint8)
+    image[29:32, 29:32] = 102
+    image[30, 30] = 36
+    m = tracker.measure(image, 30.0, 30.0, TrackerConfig())
+    assert (m.u, m.v) == pytest.approx((30.0, 30.0), abs=1e-6)
+    assert m.roundness == pytest.approx(1.0) and 0.0 < m.quality <= 1.0
+    rng = np.random.default_rng(3)
+    for _ in range(300):  # dim dots in noise: measured or refused with a reason, nothing else
+        noisy = np.clip(rng.normal(100, 6, (30, 30)), 0, 255).astype(np.uint8)
+        noisy[15, 15] = rng.integers(40, 90)
+        try:
+            m = tracker.measure(noisy, 15.0, 15.0, TrackerConfig())
+        except tracker.MeasureFailed:
+            continue
+        assert 0.0 < m.roundness <= 1.0 and math.isfinite(m.quality)
+
+
 def test_start_refuses_nothing_there():
     track = WindowTracker()
     result = track.start(frame((80.0, 90.0)), 30, 30)

@@ -34,7 +34,7 @@ puma_sim_node:
     seed: -1
     # m, optical centre distance from the joint-6 axis
     camera_offset_m: 0.055
-    # rad, optical axis tilt away from the joint-6 axis
+    # rad, optical axis tilt towards the joint-6 axis
     camera_tilt_rad: 0.20943951023931956
     # rad, roll about the optical axis
     camera_roll_rad: 0.3490658503988659

@@ -36,8 +36,9 @@ class CameraMount:
 
     The optical centre sits `offset_m` from the joint-6 axis in direction `azimuth_rad` (about
     flange z, from flange x) and `drop_m` along flange z (below the flange in the working
-    posture). The optical axis starts along flange z, is tilted by `tilt_rad` away from the
-    axis (outward), then rolled by `roll_rad` about itself.
+    posture). The optical axis starts along flange z, is tilted by `tilt_rad` towards the
+    axis (so the peg's neighbourhood stays in view, as on the paper's rig), then rolled by
+    `roll_rad` about itself.
     """
 
     offset_m: float
@@ -49,7 +50,7 @@ class CameraMount:
     def transform(self) -> np.ndarray:
         """4x4 flange -> optical frame."""
         T = np.eye(4)
-        T[:3, :3] = rot_z(self.azimuth_rad) @ rot_y(self.tilt_rad) @ rot_z(self.roll_rad)
+        T[:3, :3] = rot_z(self.azimuth_rad) @ rot_y(-self.tilt_rad) @ rot_z(self.roll_rad)
         T[:3, 3] = rot_z(self.azimuth_rad) @ np.array([self.offset_m, 0.0, self.drop_m])
         return T
 

@@ -44,7 +44,7 @@ class SimParams:
     seed: int = _p(-1, 'camera mount: -1 = the camera_* parameters; >= 0 draws offset (30-80 mm), '
                        'tilt (0-25 deg) and roll (any) from this seed', -1, 2**31 - 1)
     camera_offset_m: float = _p(0.055, 'm, optical centre distance from the joint-6 axis', 0.0, 0.15)
-    camera_tilt_rad: float = _p(math.radians(12.0), 'rad, optical axis tilt away from the joint-6 axis',
+    camera_tilt_rad: float = _p(math.radians(12.0), 'rad, optical axis tilt towards the joint-6 axis',
                                 -0.8, 0.8)
     camera_roll_rad: float = _p(math.radians(20.0), 'rad, roll about the optical axis', -math.pi, math.pi)
     camera_azimuth_rad: float = _p(math.radians(-142.0), 'rad, direction of the camera from the '
