@@ -10,7 +10,8 @@ and the paper's rule.
 
 Scenes that no controller could align are drawn again and counted, not run: the simulator's
 mount range can put the image of the rotation axis (where the hole must end up) outside the
-image or at its border, and the start can leave the hole out of view during the first sweep.
+image or at its border, the start can leave the hole out of view during the first sweep, and
+the probe (in view: the camera tilts towards it) can cross the hole's path in the image.
 
 Targets (issue 5): 100% success, median error <= 0.2 mm, max <= 0.5 mm, median positions <= 4.
 
@@ -25,12 +26,19 @@ import math
 import os
 import platform
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from peg_align_control.launcher import Graph, default_config, executable_path, load_config
+from peg_align_control.launcher import (
+    Graph,
+    default_config,
+    executable_path,
+    interrupt_on_signals,
+    load_config,
+)
 from peg_align_control.report import save_figure
 from puma_sim import camera
 from puma_sim.params import SimParams
@@ -39,6 +47,7 @@ from puma_sim.world import SimWorld
 ROOT = Path(__file__).resolve().parents[1]
 AXIS_MARGIN_PX = 25.0  # the tracker's window must fit around the aligned hole
 VIEW_MARGIN_PX = 10.0
+PROBE_MARGIN_PX = 10.0  # more than half the tracker's 15 px window
 
 
 def machine() -> str:
@@ -49,6 +58,24 @@ def machine() -> str:
     except (OSError, StopIteration):
         pass
     return f'{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}'
+
+
+def probe_clearance_px(world: SimWorld, hole) -> float:
+    """Image distance from the hole to the probe's silhouette (negative: hidden behind it).
+
+    The camera tilts towards the joint-6 axis, so the probe is often in view; an operator would
+    not start where it crosses the hole's path, and the tracker's window must stay clear of it.
+    """
+    probe = world.probe
+    heights = np.arange(0.0, probe.tip_length_m + probe.taper_length_m + 0.02, 0.001)
+    # The tip frame's z is the tool direction (down): the probe rises along -z.
+    points = (world.tip_pose() @ np.column_stack([np.zeros((len(heights), 2)), -heights,
+                                                   np.ones(len(heights))]).T).T[:, :3]
+    u, v, front = camera.project(world.camera_pose(), world.intrinsics, points)
+    depth = (points - world.camera_pose()[:3, 3]) @ world.camera_pose()[:3, 2]
+    radius_px = world.intrinsics.focal_px * probe.radius_at(heights) / depth
+    gaps = np.hypot(u - hole.u, v - hole.v) - radius_px
+    return float(np.min(gaps[front])) if front.any() else math.inf
 
 
 def feasible(params: SimParams) -> str:
@@ -67,11 +94,18 @@ def feasible(params: SimParams) -> str:
         u, v, front = camera.project(world.camera_pose(), world.intrinsics, axis)
         if not front[0] or min(u[0], w - 1 - u[0], v[0], h - 1 - v[0]) < AXIS_MARGIN_PX:
             return 'axis image outside or at the border of the image'
-        for theta in theta0 + np.linspace(0, math.pi / 2, 10):
-            world.set_joints(world.tool_down_joints(x, y, z, theta))
+        # The first sweep, then the ideal first step (straight to the hole, turned as it ends).
+        hx, hy = params.holes()[params.target_hole]
+        theta1 = theta0 + math.pi / 2
+        poses = [(x, y, theta) for theta in theta0 + np.linspace(0, math.pi / 2, 10)]
+        poses += [(x + s * (hx - x), y + s * (hy - y), theta1) for s in np.linspace(0, 1, 15)]
+        for px, py, theta in poses:
+            world.set_joints(world.tool_down_joints(px, py, z, theta))
             hole = world.hole_truth()[params.target_hole]
             if not hole.in_view or min(hole.u, w - 1 - hole.u, hole.v, h - 1 - hole.v) < VIEW_MARGIN_PX:
-                return 'hole leaves the image during the first sweep'
+                return 'the hole leaves the image in the first sweep or step'
+            if probe_clearance_px(world, hole) < PROBE_MARGIN_PX:
+                return 'the probe hides the hole in the first sweep or step'
         return ''
     except ValueError as err:
         return f'unreachable: {err}'
@@ -164,6 +198,7 @@ def main(argv=None):
     ap.add_argument('--rtf', type=float, default=2.0, help='simulator real-time factor')
     ap.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_align')
     args = ap.parse_args(argv)
+    interrupt_on_signals()  # Ctrl-C or SIGTERM ends the benchmark with the trial's graph stopped
     os.environ.setdefault('ROS_DOMAIN_ID', '126')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     rules = ('noise-aware', 'paper') if args.stop_rule == 'both' else (args.stop_rule,)
@@ -206,4 +241,7 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:
+        sys.exit(130)

@@ -12,6 +12,7 @@ import math
 import pytest
 from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
+from rclpy.qos import DurabilityPolicy, QoSProfile
 
 from harness import spin_until, wait_future
 from peg_align_control import names
@@ -64,7 +65,12 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole):
     client = align_client(ros_node)
     handle = send(ros_node, client, feature_u=hole.u, feature_v=hole.v)
     assert handle.accepted
+    published = []
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    ros_node.create_subscription(Align.Result, names.RESULT_TOPIC, published.append, latched)
     result = wait_future(ros_node, handle.get_result_async(), 240.0).result
+    assert spin_until(ros_node, lambda: published, timeout=5.0)
+    assert published[-1] == result  # the same result, on the topic bags record
     assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
     assert 1 <= len(result.positions) <= 6
     assert result.positions[0].size_px2 > 1e4 and result.final_size_px2 <= 1.0

@@ -8,22 +8,25 @@ Bad goals are REJECTED in goal_callback, as ROS users expect from `ros2 action s
 and from every action client (a goal that can never run should not be accepted), with the
 reason logged at WARN, and so on /rosout, where `align_client` picks it up and prints it. A
 problem found only after acceptance (e.g. the feature gone by the time it is selected) ends the
-goal aborted with its outcome code and message.
+goal aborted with its outcome code and message. Every finished goal's result is also
+published, latched, on /align/result, so `ros2 topic echo` and bag_record see it.
 """
 
 from __future__ import annotations
 
 import math
 import threading
+from dataclasses import replace
 
 import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from peg_align_control import names
-from peg_align_control.alignment import AlignmentResult, Feedback, run_alignment
+from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feedback, run_alignment
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
 from peg_align_control.protocols import AlignmentFailure, Outcome
 from peg_align_control.ros_adapters import RosRobot, RosVision
@@ -44,9 +47,18 @@ PARAMS = (
     Spec('probe_frames', 5, 'tracked frames averaged at each probe stop', 1, 100),
     Spec('settle_frames', 1, 'tracked frames skipped after each stop before averaging', 0, 30),
     Spec('select_radius_px', 10.0, 'px, a goal pixel must be this close to a detected feature', 0.5, 100.0),
+    Spec('projective_centre', AlignmentSettings.projective_centre,
+         'step towards the projective axis image for large ellipses (false = the paper\'s (C, F))'),
+    Spec('max_step_corrections', AlignmentSettings.max_step_corrections,
+         're-probe and step again after a step that missed the axis image (0 = the paper)', 0, 10),
+    Spec('step_tolerance_px', AlignmentSettings.step_tolerance_px,
+         'px, a step that lands further than this from the axis image is corrected', 0.1, 50.0),
     Spec('timeout_s', 10.0, 's (wall clock), bound on every service call, goal acceptance and sensor '
          'wait; moves get their commanded duration twice plus this', 0.5, 600.0),
 )
+
+
+LOOP_PARAMS = ('projective_centre', 'max_step_corrections', 'step_tolerance_px')  # -> AlignmentSettings
 
 
 def position_record(row) -> PositionRecord:
@@ -77,6 +89,9 @@ class AlignServer(Node):
         self.vision = RosVision(self, group, probe_frames=self.p['probe_frames'],
                                 settle_frames=self.p['settle_frames'], timeout_s=self.p['timeout_s'],
                                 select_radius_px=self.p['select_radius_px'])
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._result_pub = self.create_publisher(Align.Result, names.RESULT_TOPIC, latched)
         self._busy_lock = threading.Lock()
         self._busy = False
         self._server = ActionServer(self, Align, names.ALIGN_ACTION, execute_callback=self._execute,
@@ -140,7 +155,9 @@ class AlignServer(Node):
             goal_handle.canceled()
         else:
             goal_handle.abort()
-        return result_message(result)
+        message = result_message(result)
+        self._result_pub.publish(message)
+        return message
 
     def _align(self, goal_handle, goal) -> AlignmentResult:
         self.robot.begin()
@@ -158,8 +175,10 @@ class AlignServer(Node):
                 position=fb.position, phase=int(fb.phase), phase_name=fb.phase.name.lower(), x=fb.x, y=fb.y,
                 last_size_px2=fb.last_size_px2))
 
+        settings = replace(settings_from_goal(goal, drop),
+                           **{name: self.p[name] for name in LOOP_PARAMS})
         return run_alignment(self.robot, self.vision, goal.feature_u, goal.feature_v,
-                             settings_from_goal(goal, drop), on_feedback=feedback,
+                             settings, on_feedback=feedback,
                              should_cancel=lambda: goal_handle.is_cancel_requested)
 
 

@@ -8,8 +8,9 @@ radius R, parameter theta) maps to the image by a plane homography,
     v = (h21 cos + h22 sin + h23) / (h31 cos + h32 sin + 1)
 
 and O itself (cos = sin = 0) images at exactly (h13, h23). The affine centre is off by a
-perspective bias that grows with the ellipse: measured on the simulator's camera, 8 to 37 px
-for the first ~100 mm ellipse, where (h13, h23) is within 0.3 px. Multiplying out gives a
+perspective bias that grows with the ellipse: on the simulator's camera, 5 to 34 px for the
+first ~100 mm ellipse, where (h13, h23) is within 1.6 px (median 0.5 px) with 0.1 px tracking
+noise (benchmarks/bench_axis_image.py). Multiplying out gives a
 linear least-squares problem in the eight h (the DLT), solved here on centred, scaled data.
 
 For a small ellipse the two extra parameters are not determined (the samples hardly move),

@@ -11,9 +11,9 @@ transient local only if all are). Bag timestamps are the receive time on the sys
 (`ros2 bag record`'s default); sim time is in the recorded /clock and the header stamps.
 SIGINT or SIGTERM closes the bag, complete and readable, and exits 0.
 
-The alignment's result is the reply of the action's get_result service, not a topic, and
-align_server publishes no result topic: the defaults record its feedback and its goal status
-(the final status says succeeded/aborted/canceled); the result's content is not in the bag.
+The alignment's defaults are its feedback, its goal status, and /align/result, where
+align_server publishes (latched) every finished goal's result, the action's get_result reply
+being a service, not a topic.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ DEFAULT_TOPICS = (
     sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
     vision_names.FEATURE_TOPIC, vision_names.ELLIPSE_TOPIC,
     control_names.ALIGN_ACTION + '/_action/feedback', control_names.ALIGN_ACTION + '/_action/status',
+    control_names.RESULT_TOPIC,
 )
 SUBSCRIPTION_DEPTH = 100
 DISCOVERY_PERIOD_S = 0.2

@@ -186,13 +186,20 @@ def _raise_interrupt(_signum, _frame):
     raise KeyboardInterrupt
 
 
+def interrupt_on_signals() -> None:
+    """SIGINT and SIGTERM raise KeyboardInterrupt, so `with Graph(...)` stops the nodes.
+
+    Started from a non-interactive shell's background, SIGINT arrives ignored, and the nodes
+    would inherit that: handling it makes Ctrl-C work here and SIGINT reach the nodes.
+    """
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     command = args.command[1:] if args.command[:1] == ['--'] else args.command
-    signal.signal(signal.SIGTERM, _raise_interrupt)  # stop the graph on SIGTERM as on Ctrl-C
-    # Started from a non-interactive shell's background, SIGINT arrives ignored, and the nodes
-    # would inherit that: handle it, so that Ctrl-C works here and SIGINT stops the nodes.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    interrupt_on_signals()
     code = 0
     try:
         config = load_config(args.config or default_config(), args.param)
