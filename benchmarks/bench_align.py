@@ -8,10 +8,11 @@ product's launcher (simulator, tracker, fitter, align server as processes over D
 truth. With `--stop-rule both` every scene is run under the noise-aware rule (the default)
 and the paper's rule.
 
-Scenes that no controller could align are drawn again and counted, not run: the simulator's
-mount range can put the image of the rotation axis (where the hole must end up) outside the
-image or at its border, the start can leave the hole out of view during the first sweep, and
-the probe (in view: the camera tilts towards it) can cross the hole's path in the image.
+Scenes outside the method's premise (the operator starts where the hole stays in view, as in
+the paper) are drawn again and counted, not run: the start can leave the hole out of view
+during the first sweep or the first step, the probe (in view: the camera tilts towards it) can
+cross the hole's path in the image, and the image of the rotation axis (where the hole must end
+up) must be clear of the image border.
 
 Targets (issue 5): 100% success, median error <= 0.2 mm, max <= 0.5 mm, median positions <= 4.
 
@@ -230,7 +231,7 @@ def main(argv=None):
                   f'{err:7.3f}m {"yes" if r.get("inserted") else "no":>3} {r.get("sim_s", math.nan):6.1f} '
                   f'{r.get("wall_s", math.nan):6.1f}', flush=True)
     print('\n(start: mm from the target hole; error: mm, simulator ground truth; noise: grey levels)')
-    print('scenes drawn again (no controller could align them): '
+    print('scenes drawn again (outside the method\'s premise, see the docstring): '
           + (', '.join(f'{n} x {why}' for why, n in skipped.items()) or 'none'))
     print()
     for rule in rules:

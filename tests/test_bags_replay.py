@@ -34,11 +34,13 @@ samples missing.
 Offline. The tracked positions must equal the recorded ones bit for bit, and fitting them with
 the fitter's own theta (sample_theta) must give the recorded coefficients to 1e-6 px (theta
 interpolated in float seconds differs by ~1e-10 rad between paths: 4e-9 px observed). The join
-with the bag's joint states is held to the live tolerance instead: the fitter takes /joint_states
-best effort, and in the committed run it missed some that the recorder got (sweep 1: one
-sample's theta interpolated across a gap, 0.007 rad off, 0.11 px on A with center_sigma_px
-0.64; sweep 3: a 0.45 s gap, 13 samples up to 0.043 rad off, negligible on a 0.01 px
-ellipse), so there the offline join is the more exact one.
+with the bag's joint states is held to the live tolerance instead: DDS may deliver the recorder
+and the fitter different joint states at the edges (in the committed run the join is exact for
+sweeps 1 and 2; in sweep 3 one sample's theta is one simulator step, 0.004 rad, off: 3e-5 px on
+the coefficients).
+
+The bag also holds the alignment's result (/align/result): its positions' sizes must be the
+recorded final ellipses' sizes.
 """
 
 import os
@@ -52,6 +54,7 @@ from std_srvs.srv import Trigger
 
 from harness import spin_until, wait_future
 from peg_align_control import bag_io
+from peg_align_control import names as control_names
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
 from peg_align_vision import image_ellipse, tracker
@@ -136,8 +139,12 @@ def test_bag_holds_what_a_replay_needs():
         for topic in (sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
                       vision_names.FEATURE_TOPIC, vision_names.ELLIPSE_TOPIC):
             assert topic in reader.topics
+        results = [m for _, m in reader.decoded(control_names.RESULT_TOPIC)]
     assert sum(p.stat().st_size for p in BAG.iterdir()) <= 10 * 2**20
-    assert len(load().finals) >= 2
+    finals = load().finals
+    assert len(finals) >= 2
+    assert len(results) == 1 and results[0].success, results
+    assert [p.size_px2 for p in results[0].positions] == [e.size_px2 for e in finals]
 
 
 def test_offline_pure_modules_reproduce_the_recorded_features_and_ellipses():
