@@ -15,13 +15,12 @@ published, latched, on /align/result, so `ros2 topic echo` and bag_record see it
 from __future__ import annotations
 
 import math
+import sys
 import threading
 from dataclasses import replace
 
-import rclpy
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -32,7 +31,7 @@ from peg_align_control.protocols import AlignmentFailure, Outcome
 from peg_align_control.ros_adapters import RosRobot, RosVision
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import PositionRecord
-from peg_align_vision.node_support import Spec, declare
+from peg_align_vision.node_support import Spec, declare, run_node
 from puma_sim.params import SimParams
 
 _SIM = SimParams()
@@ -183,19 +182,7 @@ class AlignServer(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = AlignServer()
-        executor = MultiThreadedExecutor(num_threads=6)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    sys.exit(run_node(AlignServer, args, threads=6))
 
 
 if __name__ == '__main__':

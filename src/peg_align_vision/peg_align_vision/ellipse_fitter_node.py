@@ -8,14 +8,13 @@ sweeps; STOP publishes the final ImageEllipse on /ellipse_fitter/ellipse and ret
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
@@ -23,7 +22,7 @@ from sensor_msgs.msg import JointState
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import SweepControl
 from peg_align_vision import image_ellipse, names
-from peg_align_vision.node_support import Spec, ThrottledWarnings, declare
+from peg_align_vision.node_support import Spec, ThrottledWarnings, declare, run_node
 from peg_align_vision.sweep import JointAngleBuffer, SweepCollector, SweepError
 
 JOINT_STATES_DEPTH = 200  # > 3 s of joint states at 60 Hz
@@ -197,19 +196,7 @@ class EllipseFitterNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = EllipseFitterNode()
-        executor = MultiThreadedExecutor(num_threads=3)
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    sys.exit(run_node(EllipseFitterNode, args, threads=3))
 
 
 if __name__ == '__main__':

@@ -1,12 +1,15 @@
-"""Wiring shared by both nodes: parameters with descriptors and ranges, throttled warnings."""
+"""Wiring shared by the nodes: parameters with descriptors and ranges, throttled warnings, main()."""
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+BAD_PARAMETERS_EXIT = 2
 
 
 @dataclass(frozen=True)
@@ -59,3 +62,33 @@ class ThrottledWarnings:
         repeats = self._suppressed.pop(key, 0)
         note = f' ({repeats} more like this since the last report)' if repeats else ''
         self._logger.warning(reason + note)
+
+
+def run_node(make_node, args=None, threads: int = 1) -> int:
+    """A node's main(): init, construct, spin until Ctrl-C or shutdown, clean up; the exit code.
+
+    A parameter refused at start-up (out of range, wrong type, inconsistent) is one line on
+    stderr and exit code 2, not a traceback.
+    """
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    node, code = None, 0
+    try:
+        try:
+            node = make_node()
+        except (ParameterException, ValueError) as err:
+            print(f'ERROR: bad parameter: {err}', file=sys.stderr)
+            return BAD_PARAMETERS_EXIT
+        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -8,12 +8,11 @@ for every processed frame, stamped with the frame's stamp, TRACKING or LOST.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import fields
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -21,7 +20,7 @@ from sensor_msgs.msg import Image
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature
 from peg_align_vision import names, tracker
-from peg_align_vision.node_support import Spec, ThrottledWarnings, declare
+from peg_align_vision.node_support import Spec, ThrottledWarnings, declare, run_node
 
 MONO8_ENCODINGS = ('mono8', '8UC1')
 THROTTLE_S = 5.0
@@ -176,17 +175,7 @@ class TrackerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TrackerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    sys.exit(run_node(TrackerNode, args))
 
 
 if __name__ == '__main__':

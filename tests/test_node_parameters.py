@@ -1,0 +1,26 @@
+"""A bad start-up parameter is refused: one line saying which and why, exit code 2, no traceback.
+
+The simulator has its own test (test_puma_sim.py); these are the vision and control nodes,
+started as their installed executables with a parameters file, as `ros2 run` would.
+"""
+
+import pytest
+
+from peg_align_vision.node_support import BAD_PARAMETERS_EXIT
+
+CASES = [
+    ('peg_align_vision', 'tracker_node', {'window_px': 4}, 'window_px'),               # out of range
+    ('peg_align_vision', 'tracker_node', {'max_jump_px': 20.0}, 'max_jump_px'),        # > window / 2
+    ('peg_align_vision', 'ellipse_fitter_node', {'joint_name': 3.5}, 'joint_name'),    # wrong type
+    ('peg_align_control', 'align_server', {'timeout_s': 0.0}, 'timeout_s'),            # out of range
+    ('peg_align_control', 'align_server', {'max_step_corrections': 'many'}, 'max_step_corrections'),
+]
+
+
+@pytest.mark.parametrize('package, executable, parameters, name', CASES,
+                         ids=[f'{c[1]}-{c[3]}' for c in CASES])
+def test_bad_parameter_is_refused_with_a_reason(launch, package, executable, parameters, name):
+    node = launch(package, executable, parameters)
+    assert node.proc.wait(timeout=30) == BAD_PARAMETERS_EXIT, node.output()
+    output = node.output()
+    assert 'Traceback' not in output and 'ERROR: bad parameter' in output and name in output, output
