@@ -51,7 +51,36 @@ class CameraMount:
                    focal_px=121 / math.tan(math.radians(rng.uniform(22, 28))))
 
 
-class SyntheticCell:
+class SweepSamples:
+    """The sweep half of a test Vision: (theta6, u, v) collected while a sweep runs, fitted on stop."""
+
+    def __init__(self):
+        self._sweep_id = 0
+        self._collecting = False
+        self._samples: list[tuple[float, float, float]] = []
+
+    def start_sweep(self, first=()) -> int:
+        self._sweep_id += 1
+        self._samples, self._collecting = list(first), True
+        return self._sweep_id
+
+    def pause_sweep(self):
+        self._collecting = False
+
+    def resume_sweep(self):
+        self._collecting = True
+
+    def stop_sweep(self) -> Sweep:
+        self._collecting = False
+        theta, u, v = (tuple(c) for c in zip(*self._samples)) if self._samples else ((), (), ())
+        try:
+            result = fit(theta, u, v)
+        except FitRefused as refused:
+            raise FitFailed(f'fit refused: {refused}') from refused
+        return Sweep(self._sweep_id, result, theta, u, v)
+
+
+class SyntheticCell(SweepSamples):
     """Implements both the Robot and the Vision protocol over one shared geometric state."""
 
     def __init__(self, hole_xy, start: Pose, mount: CameraMount, noise_px: float, seed: int = 0,
@@ -68,9 +97,7 @@ class SyntheticCell:
         self.ignore_translation = False  # a robot that reports success but does not translate
         self.occluded = False
         self.moves: list[Pose] = []
-        self._sweep_id = 0
-        self._collecting = False
-        self._samples: list[tuple[float, float, float]] = []
+        super().__init__()
 
     # --- geometry -------------------------------------------------------------------------
     def project(self, pose: Pose) -> np.ndarray | None:
@@ -134,26 +161,8 @@ class SyntheticCell:
         return tuple(np.mean(frames, axis=0))
 
     def start_sweep(self) -> int:
-        self._sweep_id += 1
-        self._collecting = True
         uv = self._observe(self.state)
-        self._samples = [(self.state.theta6, uv[0], uv[1])]
-        return self._sweep_id
-
-    def pause_sweep(self):
-        self._collecting = False
-
-    def resume_sweep(self):
-        self._collecting = True
-
-    def stop_sweep(self) -> Sweep:
-        self._collecting = False
-        theta, u, v = (tuple(c) for c in zip(*self._samples)) if self._samples else ((), (), ())
-        try:
-            result = fit(theta, u, v)
-        except FitRefused as refused:
-            raise FitFailed(f'fit refused: {refused}') from refused
-        return Sweep(self._sweep_id, result, theta, u, v)
+        return super().start_sweep(first=[(self.state.theta6, uv[0], uv[1])])
 
 
 def default_cell(noise_px=0.1, seed=0, mount=None, start_offset_m=0.1, direction_rad=2.0):
