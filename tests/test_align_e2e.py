@@ -18,15 +18,17 @@ from harness import spin_until, wait_future
 from peg_align_control import names
 from peg_align_control.launcher import GRAPH, default_config, load_config
 from peg_align_interfaces.action import Align
-from peg_align_interfaces.srv import GetSimTruth
+from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
+from peg_align_vision import names as vision_names
 from puma_sim import names as sim_names
 
 REAL_TIME_FACTOR = 2.0  # the simulator is kinematic; faster than real time keeps the test short
 
 
 @pytest.fixture
-def graph(launch):
-    """start(**sim_overrides): the four nodes, each waited for until it logged its ready line."""
+def graph(launch, ros_node):
+    """start(**sim_overrides): the four nodes, each waited for until it logged its ready line,
+    then until the tracker has camera images (before that the server rejects every goal)."""
 
     def start(**sim):
         sim = {'real_time_factor': REAL_TIME_FACTOR, **sim}
@@ -35,6 +37,10 @@ def graph(launch):
         for spec in GRAPH:
             node = launch(spec.package, spec.executable, config[spec.name]['ros__parameters'], name=spec.name)
             node.wait_for_output(spec.ready, timeout=90.0)
+        detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
+        assert detect.wait_for_service(timeout_sec=10.0)
+        assert spin_until(ros_node, lambda: wait_future(ros_node, detect.call_async(
+            DetectFeatures.Request()), 10.0).success, timeout=30.0), 'no camera images at the tracker'
 
     return start
 
@@ -70,7 +76,8 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole):
     ros_node.create_subscription(Align.Result, names.RESULT_TOPIC, published.append, latched)
     result = wait_future(ros_node, handle.get_result_async(), 240.0).result
     assert spin_until(ros_node, lambda: published, timeout=5.0)
-    assert published[-1] == result  # the same result, on the topic bags record
+    # The same result, on the topic bags record (compared as text: unmeasured fields are NaN).
+    assert str(published[-1]) == str(result)
     assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
     assert 1 <= len(result.positions) <= 6
     assert result.positions[0].size_px2 > 1e4 and result.final_size_px2 <= 1.0

@@ -11,7 +11,9 @@ surface) from frame to frame. Inside the window:
   one pixel (which holds the partially covered edge pixels). For an antialiased render or a
   real sensor, darkness is proportional to the covered fraction, so this is the disc's centroid.
 
-The window is then re-centred on the estimate (plus the last frame's motion). The track is
+The window is then re-centred on the estimate plus the motion expected by the next frame: the
+last frame-to-frame motion, or, given frame times, the last velocity times the time elapsed
+(so a frame dropped upstream, under load, does not leave the feature outside the window). The track is
 LOST, never moved to another hole, when the feature leaves the image, disappears (no dark
 region above the contrast floor), jumps further than a bound from the prediction (which is
 what a neighbouring hole inside the window would look like), or its quality (contrast x
@@ -159,6 +161,9 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
                        radius_px=float(radius), contrast=contrast, roundness=float(roundness))
 
 
+MAX_EXTRAPOLATION_INTERVALS = 4
+
+
 class WindowTracker:
     """Follows one feature with a moving window; see the module docstring."""
 
@@ -167,7 +172,9 @@ class WindowTracker:
         self.config.validate()
         self.state = TrackState.IDLE
         self._last: TrackResult = TrackResult(TrackState.IDLE, reason='no feature selected')
-        self._velocity = np.zeros(2)
+        self._velocity = np.zeros(2)  # px per frame, or px/s when frames come with times
+        self._t: float | None = None  # time of the last processed frame (s), when given
+        self._dt: float | None = None  # the interval before it
 
     def reconfigure(self, config: TrackerConfig) -> None:
         config.validate()
@@ -177,9 +184,12 @@ class WindowTracker:
     def last(self) -> TrackResult:
         return self._last
 
-    def start(self, image: np.ndarray, u: float, v: float) -> TrackResult:
-        """Start tracking the feature nearest (u, v); TRACKING, or LOST with the reason."""
-        self._velocity = np.zeros(2)
+    def start(self, image: np.ndarray, u: float, v: float, t: float | None = None) -> TrackResult:
+        """Start tracking the feature nearest (u, v); TRACKING, or LOST with the reason.
+
+        `t` (s), here and in `update`, is the frame's time: give it for every frame or never.
+        """
+        self._velocity, self._t, self._dt = np.zeros(2), t, None
         try:
             m = measure(image, u, v, self.config)
         except MeasureFailed as err:
@@ -190,12 +200,13 @@ class WindowTracker:
             return self._lose(f'quality {m.quality:.2f} below {self.config.min_quality:g}')
         return self._track(m)
 
-    def update(self, image: np.ndarray) -> TrackResult:
+    def update(self, image: np.ndarray, t: float | None = None) -> TrackResult:
         """Process one frame: the new position (TRACKING) or LOST with the reason."""
         if self.state is not TrackState.TRACKING:
             return self._last
         prev = np.array([self._last.u, self._last.v])
-        predicted = prev + (self._velocity if self.config.predict_motion else 0.0)
+        dt = None if t is None or self._t is None else t - self._t
+        predicted = prev + (self._expected_motion(dt) if self.config.predict_motion else 0.0)
         try:
             m = measure(image, float(predicted[0]), float(predicted[1]), self.config)
         except MeasureFailed as err:
@@ -207,8 +218,21 @@ class WindowTracker:
         if m.quality < self.config.min_quality:
             return self._lose(f'quality {m.quality:.2f} below {self.config.min_quality:g} '
                               f'(contrast {m.contrast:.0f}, roundness {m.roundness:.2f})')
-        self._velocity = np.array([m.u, m.v]) - prev
+        motion = np.array([m.u, m.v]) - prev
+        if dt is None:
+            self._velocity = motion
+        else:
+            self._velocity = motion / dt if dt > 0 else np.zeros(2)
+            self._t, self._dt = t, (dt if dt > 0 else None)
         return self._track(m)
+
+    def _expected_motion(self, dt: float | None) -> np.ndarray:
+        if dt is None:
+            return self._velocity  # per frame
+        if dt <= 0 or self._dt is None:
+            return np.zeros(2)  # time went back (a replay restarted) or no velocity yet
+        # Extrapolate over a few dropped frames at most: the arm may have stopped meanwhile.
+        return self._velocity * min(dt, MAX_EXTRAPOLATION_INTERVALS * self._dt)
 
     def _track(self, m: Measurement) -> TrackResult:
         self.state = TrackState.TRACKING

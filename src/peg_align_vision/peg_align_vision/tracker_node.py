@@ -60,6 +60,11 @@ def image_to_array(msg: Image) -> np.ndarray:
     return rows[:, :msg.width]
 
 
+def stamp_s(header) -> float:
+    """A header's stamp in seconds: the frame time the tracker's motion prediction uses."""
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
 class TrackerNode(Node):
     def __init__(self):
         super().__init__('tracker')
@@ -112,7 +117,7 @@ class TrackerNode(Node):
         if self._tracker.state is tracker.TrackState.IDLE:
             return
         was_tracking = self._tracker.state is tracker.TrackState.TRACKING
-        result = self._tracker.update(frame)
+        result = self._tracker.update(frame, stamp_s(msg.header))
         if was_tracking and result.state is tracker.TrackState.LOST:
             self.get_logger().warning(f'track lost: {result.reason}')
         self._publisher.publish(self._feature(result, msg.header))
@@ -162,7 +167,7 @@ class TrackerNode(Node):
                 f'the nearest candidate is {distance:.1f} px away at ({best.u:.1f}, {best.v:.1f})'
             response.message = f'no feature within {radius:g} px of ({u:.1f}, {v:.1f}): {where}'
             return response
-        result = self._tracker.start(self._frame, best.u, best.v)
+        result = self._tracker.start(self._frame, best.u, best.v, stamp_s(self._header))
         response.feature = self._feature(result, self._header)
         if result.state is not tracker.TrackState.TRACKING:
             response.message = f'cannot track the candidate at ({best.u:.1f}, {best.v:.1f}): {result.reason}'

@@ -49,6 +49,31 @@ def test_follows_a_moving_hole_and_ignores_a_neighbour_nearby():
     assert np.median(errors) < 0.05 and max(errors) < 0.2
 
 
+def _fast_arc(n=90, step_px=3.0):
+    """A hole moving 3 px per frame at 30 Hz on a 170 px arc, as in the first sweep."""
+    centre, radius = np.array([60.0, 200.0]), 170.0
+    angles = -0.2 - np.arange(n) * step_px / radius
+    return [centre + radius * np.array([math.cos(a), math.sin(a)]) for a in angles], 1.0 / 30.0
+
+
+@pytest.mark.parametrize('timed', [True, False])
+def test_dropped_frames_are_bridged_when_frames_carry_their_times(timed):
+    # Every third frame reaches the tracker, as when an overloaded subscriber drops frames: the
+    # hole moves 9 px between them, past the 7 px half-window. Per-frame prediction (3 px per
+    # frame seen earlier) misses it; prediction from velocity and frame time does not.
+    path, dt = _fast_arc()
+    track = WindowTracker()
+    seen = [(k * dt, p) for k, p in enumerate(path) if k < 3 or k % 3 == 0]
+    t0, p0 = seen[0]
+    assert track.start(frame(p0), *p0, t=t0 if timed else None).state is TrackState.TRACKING
+    states = [track.update(frame(p), t if timed else None).state for t, p in seen[1:]]
+    if timed:
+        assert all(s is TrackState.TRACKING for s in states)
+        assert math.hypot(track.last.u - path[-3][0], track.last.v - path[-3][1]) < 0.2
+    else:
+        assert TrackState.LOST in states
+
+
 def test_lost_when_the_hole_disappears_with_a_neighbour_in_the_window():
     track = WindowTracker()
     assert track.start(frame((100.0, 100.0), (105.5, 101.0)), 100, 100).state is TrackState.TRACKING

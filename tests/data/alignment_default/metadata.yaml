@@ -3,22 +3,45 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 34451549853
+    nanoseconds: 34511058977
   files:
   - duration:
-      nanoseconds: 34451549853
-    message_count: 8205
+      nanoseconds: 34511058977
+    message_count: 8204
     path: alignment_default.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797158339313118374
-  message_count: 8205
+      nanoseconds_since_epoch: 1797159251768268885
+  message_count: 8204
   relative_file_paths:
   - alignment_default.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797158339313118374
+    nanoseconds_since_epoch: 1797159251768268885
   storage_identifier: mcap
   topics_with_message_count:
+  - message_count: 21
+    topic_metadata:
+      name: /ellipse_fitter/ellipse
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: peg_align_interfaces/msg/ImageEllipse
+      type_description_hash: 
+        RIHS01_f19289d8078aafa9e9bbb4edc3db63dfb938d68c2b3222da1c80735c31fa6a81
   - message_count: 19
     topic_metadata:
       name: /align/_action/feedback
@@ -88,7 +111,7 @@ rosbag2_bagfile_information:
       type: peg_align_interfaces/action/Align_Result
       type_description_hash: 
         RIHS01_dc7d4cb35ba94ffc1c1c68f3b14c14185ff15e37be01bdef788441d162547868
-  - message_count: 1034
+  - message_count: 1036
     topic_metadata:
       name: /wrist_camera/image_raw
       offered_qos_profiles:
@@ -111,7 +134,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 2068
+  - message_count: 2072
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:
@@ -134,7 +157,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4133
+  - message_count: 4145
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -157,7 +180,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 924
+  - message_count: 907
     topic_metadata:
       name: /tracker/feature
       offered_qos_profiles:
@@ -180,27 +203,4 @@ rosbag2_bagfile_information:
       type: peg_align_interfaces/msg/FeaturePoint
       type_description_hash: 
         RIHS01_a12800a7e966d3f817e941b9a227fed311f11e1676476a6cb1392015daed1a02
-  - message_count: 23
-    topic_metadata:
-      name: /ellipse_fitter/ellipse
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 854775807
-          sec: 9223372036
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 854775807
-          sec: 9223372036
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 854775807
-          sec: 9223372036
-        reliability: reliable
-      serialization_format: cdr
-      type: peg_align_interfaces/msg/ImageEllipse
-      type_description_hash: 
-        RIHS01_f19289d8078aafa9e9bbb4edc3db63dfb938d68c2b3222da1c80735c31fa6a81
   version: 9
