@@ -68,7 +68,7 @@ def probe_clearance_px(world: SimWorld, hole) -> float:
     not start where it crosses the hole's path, and the tracker's window must stay clear of it.
     """
     probe = world.probe
-    heights = np.arange(0.0, probe.tip_length_m + probe.taper_length_m + 0.02, 0.001)
+    heights = np.arange(0.0, world.probe_top_m, 0.001)  # as far up as the simulator models it
     # The tip frame's z is the tool direction (down): the probe rises along -z.
     points = (world.tip_pose() @ np.column_stack([np.zeros((len(heights), 2)), -heights,
                                                    np.ones(len(heights))]).T).T[:, :3]

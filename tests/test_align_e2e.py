@@ -71,10 +71,10 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole):
     client = align_client(ros_node)
     handle = send(ros_node, client, feature_u=hole.u, feature_v=hole.v)
     assert handle.accepted
-    published = []
+    result = wait_future(ros_node, handle.get_result_async(), 240.0).result
+    published = []  # subscribed after the fact: the result topic is latched
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     ros_node.create_subscription(Align.Result, names.RESULT_TOPIC, published.append, latched)
-    result = wait_future(ros_node, handle.get_result_async(), 240.0).result
     assert spin_until(ros_node, lambda: published, timeout=5.0)
     # The same result, on the topic bags record (compared as text: unmeasured fields are NaN).
     assert str(published[-1]) == str(result)

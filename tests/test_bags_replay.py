@@ -36,9 +36,9 @@ Offline. The tracked positions must equal the recorded ones bit for bit, and fit
 the fitter's own theta (sample_theta) must give the recorded coefficients to 1e-6 px (theta
 interpolated in float seconds differs by ~1e-10 rad between paths: 4e-9 px observed). The join
 with the bag's joint states is held to the live tolerance instead: DDS may deliver the recorder
-and the fitter different joint states at the edges (in the committed run the join is exact for
-sweeps 1 and 2; in sweep 3 one sample's theta is one simulator step, 0.004 rad, off: 2e-5 px on
-the coefficients).
+and the fitter different joint states at the edges (in the committed run the join is exact;
+in two earlier recordings one sample of the last sweep was one simulator step, 0.004 rad, off:
+2e-5 px on the coefficients).
 
 The bag also holds the alignment's result (/align/result): its positions' sizes must be the
 recorded final ellipses' sizes.
@@ -224,9 +224,14 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
     fitter = launch('peg_align_vision', 'ellipse_fitter_node', vision_params)
     track.wait_for_output(vision_names.TRACKER_READY)
     fitter.wait_for_output(vision_names.ELLIPSE_FITTER_READY)
-    features, ellipses = [], []
-    ros_node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC,
-                                 lambda m: features.append(bag_io.stamp_ns(m.header.stamp)), 1000)
+    features, ellipses, lost = [], [], []
+
+    def on_feature(m):
+        features.append(bag_io.stamp_ns(m.header.stamp))
+        if m.state == FeaturePoint.STATE_LOST:
+            lost.append(m.message)
+
+    ros_node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, on_feature, 1000)
     ros_node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC,
                                  lambda m: ellipses.append(m) if m.final else None, 10)
     clock = ros_node.create_publisher(Clock, sim_names.CLOCK_TOPIC, 10)
@@ -264,6 +269,7 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
     assert spin_until(ros_node, lambda: 'bag_play done' in play.output(), timeout=120), play.output()
     spin_until(ros_node, lambda: len(ellipses) >= len(rec.finals), timeout=5)
 
+    assert not lost, lost[:1]  # frames may drop under load; the track may not
     assert [e.sweep_id for e in ellipses] == list(range(1, len(rec.finals) + 1))
     for got, recorded in zip(ellipses, rec.finals):
         assert got.valid, got.message

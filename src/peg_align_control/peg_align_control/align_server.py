@@ -80,7 +80,8 @@ def result_message(result: AlignmentResult) -> Align.Result:
 class AlignServer(Node):
     def __init__(self):
         super().__init__('align_server')
-        self.p = declare(self, PARAMS)
+        # Read once, at start-up: read-only, so that a `ros2 param set` is refused, not ignored.
+        self.p = declare(self, [replace(spec, read_only=True) for spec in PARAMS])
         group = ReentrantCallbackGroup()
         self.robot = RosRobot(self, group, probe_length_m=self.p['probe_length_m'],
                               linear_speed=self.p['linear_speed_m_s'], turn_rate=self.p['turn_rate_rad_s'],
@@ -148,14 +149,14 @@ class AlignServer(Node):
                                    f'size {row.size_px2:.3f} px^2, step ({row.step_x * 1e3:.3f}, '
                                    f'{row.step_y * 1e3:.3f}) mm')
         self.get_logger().info(f'{result.outcome.name}: {result.message}')
+        message = result_message(result)
+        self._result_pub.publish(message)  # before the terminal status, which clients react to
         if result.outcome == Outcome.ALIGNED:
             goal_handle.succeed()
         elif result.outcome == Outcome.CANCELED and goal_handle.is_cancel_requested:
             goal_handle.canceled()
         else:
             goal_handle.abort()
-        message = result_message(result)
-        self._result_pub.publish(message)
         return message
 
     def _align(self, goal_handle, goal) -> AlignmentResult:

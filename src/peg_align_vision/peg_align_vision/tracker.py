@@ -11,9 +11,10 @@ surface) from frame to frame. Inside the window:
   one pixel (which holds the partially covered edge pixels). For an antialiased render or a
   real sensor, darkness is proportional to the covered fraction, so this is the disc's centroid.
 
-The window is then re-centred on the estimate plus the motion expected by the next frame: the
-last frame-to-frame motion, or, given frame times, the last velocity times the time elapsed
-(so a frame dropped upstream, under load, does not leave the feature outside the window). The track is
+The window is then re-centred on the estimate plus the last frame-to-frame motion. Given frame
+times, a gap of dropped frames (an overloaded subscriber) is bridged: the feature is looked for
+at both ends of the path the motion allows (the arm stopped at once, or kept going), and LOST
+if those show two different features. The track is
 LOST, never moved to another hole, when the feature leaves the image, disappears (no dark
 region above the contrast floor), jumps further than a bound from the prediction (which is
 what a neighbouring hole inside the window would look like), or its quality (contrast x
@@ -172,9 +173,9 @@ class WindowTracker:
         self.config.validate()
         self.state = TrackState.IDLE
         self._last: TrackResult = TrackResult(TrackState.IDLE, reason='no feature selected')
-        self._velocity = np.zeros(2)  # px per frame, or px/s when frames come with times
-        self._t: float | None = None  # time of the last processed frame (s), when given
-        self._dt: float | None = None  # the interval before it
+        self._velocity = np.zeros(2)  # px per frame interval
+        self._t: float | None = None  # time of the last processed frame (s), when frames have times
+        self._period: float | None = None  # shortest interval seen between frames (s): the frame period
 
     def reconfigure(self, config: TrackerConfig) -> None:
         config.validate()
@@ -187,9 +188,10 @@ class WindowTracker:
     def start(self, image: np.ndarray, u: float, v: float, t: float | None = None) -> TrackResult:
         """Start tracking the feature nearest (u, v); TRACKING, or LOST with the reason.
 
-        `t` (s), here and in `update`, is the frame's time: give it for every frame or never.
+        `t` (s), here and in `update`, is the frame's time, optional: with times, a gap of
+        dropped frames is bridged; without (or when they do not increase), frame by frame.
         """
-        self._velocity, self._t, self._dt = np.zeros(2), t, None
+        self._velocity, self._t, self._period = np.zeros(2), t, None
         try:
             m = measure(image, u, v, self.config)
         except MeasureFailed as err:
@@ -205,34 +207,48 @@ class WindowTracker:
         if self.state is not TrackState.TRACKING:
             return self._last
         prev = np.array([self._last.u, self._last.v])
-        dt = None if t is None or self._t is None else t - self._t
-        predicted = prev + (self._expected_motion(dt) if self.config.predict_motion else 0.0)
-        try:
-            m = measure(image, float(predicted[0]), float(predicted[1]), self.config)
-        except MeasureFailed as err:
-            return self._lose(str(err))
-        jump = math.hypot(m.u - predicted[0], m.v - predicted[1])
-        if jump > self.config.max_jump_px:
-            return self._lose(f'the feature jumped {jump:.1f} px from the prediction '
-                              f'(limit {self.config.max_jump_px:g} px): lost, not following a neighbour')
+        intervals = self._intervals(t)
+        step = self._velocity if self.config.predict_motion else np.zeros(2)
+        # After dropped frames the feature is somewhere between one frame's motion ahead (the arm
+        # stopped at once) and `intervals` frames' ahead (it kept moving): look at both ends.
+        near, far = prev + step, prev + intervals * step
+        found = [self._measure_near(image, p, near, far) for p in ((far, near) if intervals > 1 else (near,))]
+        good = [m for m in found if isinstance(m, Measurement)]
+        if not good:
+            return self._lose(found[0])
+        if len(good) == 2 and math.hypot(good[0].u - good[1].u, good[0].v - good[1].v) > 1.0:
+            return self._lose('two features along the predicted path after dropped frames: '
+                              'lost, not guessing which')
+        m = good[0]
         if m.quality < self.config.min_quality:
             return self._lose(f'quality {m.quality:.2f} below {self.config.min_quality:g} '
                               f'(contrast {m.contrast:.0f}, roundness {m.roundness:.2f})')
-        motion = np.array([m.u, m.v]) - prev
-        if dt is None:
-            self._velocity = motion
-        else:
-            self._velocity = motion / dt if dt > 0 else np.zeros(2)
-            self._t, self._dt = t, (dt if dt > 0 else None)
+        self._velocity = (np.array([m.u, m.v]) - prev) / intervals
         return self._track(m)
 
-    def _expected_motion(self, dt: float | None) -> np.ndarray:
-        if dt is None:
-            return self._velocity  # per frame
-        if dt <= 0 or self._dt is None:
-            return np.zeros(2)  # time went back (a replay restarted) or no velocity yet
-        # Extrapolate over a few dropped frames at most: the arm may have stopped meanwhile.
-        return self._velocity * min(dt, MAX_EXTRAPOLATION_INTERVALS * self._dt)
+    def _intervals(self, t: float | None) -> int:
+        """Frame intervals since the last processed frame: 1, or more after dropped frames."""
+        if t is None or self._t is None or not t > self._t:
+            self._t = t if t is not None else self._t
+            return 1  # no times, or not increasing (a replay restarted, stamps left at 0)
+        dt, self._t = t - self._t, t
+        if self._period is None or dt < self._period:
+            self._period = dt
+        # A few dropped frames at most: beyond that the motion is not worth extrapolating.
+        return int(min(max(round(dt / self._period), 1), MAX_EXTRAPOLATION_INTERVALS))
+
+    def _measure_near(self, image, centre, near, far) -> Measurement | str:
+        """The feature measured in a window at `centre`, if within max_jump of the segment
+        near..far (where the motion model puts it); else the reason it is not."""
+        try:
+            m = measure(image, float(centre[0]), float(centre[1]), self.config)
+        except MeasureFailed as err:
+            return str(err)
+        jump = _distance_to_segment(np.array([m.u, m.v]), near, far)
+        if jump > self.config.max_jump_px:
+            return (f'the feature jumped {jump:.1f} px from the prediction '
+                    f'(limit {self.config.max_jump_px:g} px): lost, not following a neighbour')
+        return m
 
     def _track(self, m: Measurement) -> TrackResult:
         self.state = TrackState.TRACKING
@@ -243,6 +259,13 @@ class WindowTracker:
         self.state = TrackState.LOST
         self._last = replace(self._last, state=TrackState.LOST, reason=reason, quality=0.0)
         return self._last
+
+
+def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    denom = float(ab @ ab)
+    k = 0.0 if denom == 0.0 else min(max(float((p - a) @ ab) / denom, 0.0), 1.0)
+    return float(np.hypot(*(p - a - k * ab)))
 
 
 def detect(image: np.ndarray, config: TrackerConfig | None = None) -> list[Measurement]:

@@ -74,6 +74,38 @@ def test_dropped_frames_are_bridged_when_frames_carry_their_times(timed):
         assert TrackState.LOST in states
 
 
+def _stop_in_a_gap(neighbour=None):
+    """3 px per frame along u, frames 7-9 dropped, the hole stopped at frame 7 (u = 81)."""
+    positions = [60.0 + 3 * min(k, 7) for k in range(12)]
+    track = WindowTracker()
+    extra = [(neighbour, 100.0)] if neighbour else []
+    track.start(frame((positions[0], 100.0), *extra), positions[0], 100.0, t=0.0)
+    results = [track.update(frame((positions[k], 100.0), *extra), t=k / 30.0)
+               for k in range(1, 12) if not 7 <= k <= 9]
+    return results, positions
+
+
+def test_a_stop_during_dropped_frames_keeps_the_track():
+    results, positions = _stop_in_a_gap()
+    assert all(r.state is TrackState.TRACKING for r in results), [r.reason for r in results]
+    assert results[-1].u == pytest.approx(positions[-1], abs=0.2)
+
+
+def test_a_stop_during_dropped_frames_never_hops_to_a_neighbour():
+    # The extrapolated window (u = 90) holds a neighbour, the stopped hole is at 81: two
+    # features along the predicted path is LOST, never the neighbour.
+    results, _ = _stop_in_a_gap(neighbour=90.0)
+    assert all(r.u < 85.0 for r in results if r.state is TrackState.TRACKING)
+    assert results[-1].state is TrackState.LOST and 'two features' in results[-1].reason
+
+
+def test_stamps_that_do_not_increase_fall_back_to_frame_by_frame():
+    path, _ = _fast_arc(n=30)
+    track = WindowTracker()
+    track.start(frame(path[0]), *path[0], t=0.0)
+    assert all(track.update(frame(p), t=0.0).state is TrackState.TRACKING for p in path[1:])
+
+
 def test_lost_when_the_hole_disappears_with_a_neighbour_in_the_window():
     track = WindowTracker()
     assert track.start(frame((100.0, 100.0), (105.5, 101.0)), 100, 100).state is TrackState.TRACKING

@@ -159,8 +159,9 @@ class SceneBodies:
 
 
 def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
-                probe: ProbeGeometry) -> SceneBodies:
-    """Create the bodies; the probe is placed later with `place_probe`."""
+                probe: ProbeGeometry, probe_top_m: float) -> SceneBodies:
+    """Create the bodies; the probe (up to `probe_top_m` above its tip) is placed later with
+    `place_probe`."""
     problems = g.problems()
     if problems:
         raise ValueError('; '.join(problems))
@@ -182,7 +183,7 @@ def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
                                     rgbaColor=list(HOLE_DARK), physicsClientId=rc)
     plugs = [pb.createMultiBody(0.0, -1, plug_vis, [x, y, g.block_top_z + PLUG_ABOVE_TOP_M],
                                 physicsClientId=rc) for x, y in g.holes_xy]
-    sections = _probe_sections(probe)
+    sections = _probe_sections(probe, probe_top_m)
     probe_visual = pb.createMultiBody(0.0, -1, _probe_shape(pb, rc, sections, visual=True), [0, 0, -1],
                                       physicsClientId=rc)
     pb.changeVisualShape(probe_visual, -1, rgbaColor=list(PROBE_GREY), physicsClientId=rc)
@@ -191,13 +192,23 @@ def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
     return SceneBodies(rc, cc, block_parts, plugs, probe_visual, probe_collision)
 
 
-def _probe_sections(probe: ProbeGeometry, steps: int = 5):
-    """(radius, z0, z1) cylinders, z up from the tip, approximating the probe's lower part.
+def probe_top_in_front_of(probe: ProbeGeometry, T_flange_cam: np.ndarray, clearance_m: float) -> float:
+    """How far up from the tip (m) the probe stays `clearance_m` in front of the camera plane.
 
-    Only the part well below the camera: TinyRenderer does not clip triangles that cross the
-    camera plane, and the probe's upper part is never in view.
+    TinyRenderer does not clip triangles that cross the camera plane, so the probe is modelled
+    (and drawn) up to there: a camera tilted towards the axis sees most of it.
     """
-    top = min(probe.length_m * 0.6, probe.tip_length_m + probe.taper_length_m + 0.02)
+    heights = np.arange(probe.tip_length_m + probe.taper_length_m, probe.length_m, 0.001)
+    axis_points = np.column_stack([np.zeros((len(heights), 2)), probe.length_m - heights])  # flange frame
+    depth = (axis_points - T_flange_cam[:3, 3]) @ T_flange_cam[:3, 2] - probe.shank_diameter_m / 2
+    in_front = depth >= clearance_m
+    if in_front.all():
+        return float(probe.length_m)
+    return float(heights[np.argmin(in_front)] - 0.001) if in_front[0] else float(heights[0])
+
+
+def _probe_sections(probe: ProbeGeometry, top: float, steps: int = 5):
+    """(radius, z0, z1) cylinders, z up from the tip, approximating the probe up to `top`."""
     sections = [(probe.tip_diameter_m / 2, 0.0, probe.tip_length_m)]
     for k in range(steps):
         z0 = probe.tip_length_m + probe.taper_length_m * k / steps

@@ -40,6 +40,10 @@ class Truth:
     collided: bool              # the probe entered solid material since it last left the block
 
 
+# The modelled probe ends this far in front of the camera plane (TinyRenderer does not clip).
+PROBE_CLEARANCE_M = 2 * camera.NEAR_M
+
+
 class SimWorld:
     def __init__(self, params: SimParams | None = None):
         import pybullet as pb
@@ -58,17 +62,19 @@ class SimWorld:
             block_center_xy=tuple(p.block_center_xy), block_size_xy=tuple(p.block_size_xy))
         self.probe = scene.ProbeGeometry(length_m=p.probe_length_m, tip_diameter_m=p.probe_tip_diameter_m,
                                          tip_length_m=p.probe_tip_length_m)
-        try:
-            self.bodies = scene.build_scene(pb, self.client, self.collision_client, self.geometry, self.probe)
-        except Exception:
-            self.close()
-            raise
         if p.seed >= 0:
             self.mount = camera.random_mount(p.seed, p.camera_azimuth_rad, p.camera_drop_m)
         else:
             self.mount = camera.CameraMount(p.camera_offset_m, p.camera_tilt_rad, p.camera_roll_rad,
                                             p.camera_azimuth_rad, p.camera_drop_m)
         self.T_flange_cam = self.mount.transform()
+        self.probe_top_m = scene.probe_top_in_front_of(self.probe, self.T_flange_cam, PROBE_CLEARANCE_M)
+        try:
+            self.bodies = scene.build_scene(pb, self.client, self.collision_client, self.geometry, self.probe,
+                                            self.probe_top_m)
+        except Exception:
+            self.close()
+            raise
         self.intrinsics = camera.Intrinsics.from_fov(p.image_width, p.image_height, p.camera_fov_rad)
         self.render_settings = camera.RenderSettings(
             full_ss=p.full_supersampling, window_ss=p.window_supersampling, window_px=p.window_px,

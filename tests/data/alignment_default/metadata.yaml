@@ -3,45 +3,22 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 34511058977
+    nanoseconds: 36534065462
   files:
   - duration:
-      nanoseconds: 34511058977
-    message_count: 8204
+      nanoseconds: 36534065462
+    message_count: 8676
     path: alignment_default.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797159251768268885
-  message_count: 8204
+      nanoseconds_since_epoch: 1797160257649126222
+  message_count: 8676
   relative_file_paths:
   - alignment_default.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797159251768268885
+    nanoseconds_since_epoch: 1797160257649126222
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 21
-    topic_metadata:
-      name: /ellipse_fitter/ellipse
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 854775807
-          sec: 9223372036
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 854775807
-          sec: 9223372036
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 854775807
-          sec: 9223372036
-        reliability: reliable
-      serialization_format: cdr
-      type: peg_align_interfaces/msg/ImageEllipse
-      type_description_hash: 
-        RIHS01_f19289d8078aafa9e9bbb4edc3db63dfb938d68c2b3222da1c80735c31fa6a81
   - message_count: 19
     topic_metadata:
       name: /align/_action/feedback
@@ -111,7 +88,7 @@ rosbag2_bagfile_information:
       type: peg_align_interfaces/action/Align_Result
       type_description_hash: 
         RIHS01_dc7d4cb35ba94ffc1c1c68f3b14c14185ff15e37be01bdef788441d162547868
-  - message_count: 1036
+  - message_count: 1097
     topic_metadata:
       name: /wrist_camera/image_raw
       offered_qos_profiles:
@@ -134,7 +111,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 2072
+  - message_count: 2192
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:
@@ -157,7 +134,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4145
+  - message_count: 4382
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -180,7 +157,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 907
+  - message_count: 962
     topic_metadata:
       name: /tracker/feature
       offered_qos_profiles:
@@ -203,4 +180,27 @@ rosbag2_bagfile_information:
       type: peg_align_interfaces/msg/FeaturePoint
       type_description_hash: 
         RIHS01_a12800a7e966d3f817e941b9a227fed311f11e1676476a6cb1392015daed1a02
+  - message_count: 20
+    topic_metadata:
+      name: /ellipse_fitter/ellipse
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: peg_align_interfaces/msg/ImageEllipse
+      type_description_hash: 
+        RIHS01_f19289d8078aafa9e9bbb4edc3db63dfb938d68c2b3222da1c80735c31fa6a81
   version: 9
