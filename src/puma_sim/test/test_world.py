@@ -9,7 +9,7 @@ import pytest
 
 from puma_sim import camera, driver, scene
 from puma_sim.params import SimParams, defaults_yaml
-from puma_sim.world import SimWorld
+from puma_sim.world import PROBE_CLEARANCE_M, SimWorld
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'puma_sim.yaml'
 
@@ -91,6 +91,25 @@ def test_aligned_hole_is_well_inside_the_image_for_every_mount():
             x, y, z, th = w.start_tip()
             hx, hy = w.params.holes()[w.params.target_hole]
             assert _target_hole_margins(w, hx, hy, z, th) > 40, seed
+        finally:
+            w.close()
+
+
+def _shank_depth(probe, T_flange_cam, height_m):
+    """Depth along the optical axis of the shank's near edge, height_m above the tip."""
+    point = np.array([0.0, 0.0, probe.length_m - height_m])  # flange frame, on the axis
+    return (point - T_flange_cam[:3, 3]) @ T_flange_cam[:3, 2] - probe.shank_diameter_m / 2
+
+
+def test_probe_is_modelled_up_to_just_in_front_of_the_camera():
+    for seed in (-1, 0, 7):
+        w = SimWorld(SimParams(seed=seed))
+        try:
+            probe, top = w.probe, w.probe_top_m
+            assert top > probe.tip_length_m + probe.taper_length_m + 0.02  # most of it
+            assert _shank_depth(probe, w.T_flange_cam, top) >= PROBE_CLEARANCE_M
+            higher = _shank_depth(probe, w.T_flange_cam, top + 0.002)
+            assert top == probe.length_m or higher < PROBE_CLEARANCE_M
         finally:
             w.close()
 
