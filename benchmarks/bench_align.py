@@ -179,6 +179,7 @@ def plot(rows, rules, path):
                                alpha=0.6, label=rule if r['trial'] == trials[0] else None)
     ax.axhline(0.5, color='C3', lw=0.8, ls='--', label='0.5 mm')
     ax.set_xlabel('trial')
+    ax.xaxis.get_major_locator().set_params(integer=True)
     ax.set_ylabel('final lateral error (mm, simulator truth)')
     ax.set_title('Final error per trial')
     ax.legend(fontsize=8)
