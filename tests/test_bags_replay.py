@@ -273,8 +273,9 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
     assert [e.sweep_id for e in ellipses] == list(range(1, len(rec.finals) + 1))
     for got, recorded in zip(ellipses, rec.finals):
         assert got.valid, got.message
-        assert (1 - MAX_LOST_FRACTION) * recorded.n_samples <= got.n_samples <= recorded.n_samples
+        assert (1 - MAX_LOST_FRACTION) * recorded.n_samples <= got.n_samples <= recorded.n_samples, \
+            (got.n_samples, got.n_dropped, fitter.output()[-2000:])
         tol = 3.0 * recorded.center_sigma_px + 1e-6
         for name in COEFFICIENTS:
             assert getattr(got, name) == pytest.approx(getattr(recorded, name), abs=tol), \
-                (name, got.sweep_id, tol)
+                (name, got.sweep_id, tol, fitter.output()[-2000:])

@@ -39,6 +39,7 @@ from peg_align_control.bag_record import message_class, qos_profile
 from puma_sim import names as sim_names
 
 READY = 'bag_play ready'
+PLAYBACK_MIN_DEPTH = 200
 CLOCK_TOPIC = sim_names.CLOCK_TOPIC
 
 
@@ -75,10 +76,8 @@ class BagPlayer(Node):
                                   f'{", ".join(sorted(reader.topics))})')
         reader.resolve_types(topics)
         self._topics = topics
-        self._outputs = {
-            t: self.create_publisher(message_class(reader.topics[t]), t,
-                                     qos_profile(bag_io.playback_qos(reader.qos(t))))
-            for t in topics}
+        self._outputs = {t: self.create_publisher(message_class(reader.topics[t]), t, self._qos(t))
+                         for t in topics}
         has_clock = CLOCK_TOPIC in topics
         self._synthesize = options.clock == 'synthesize' or (options.clock == 'auto' and not has_clock)
         if self._synthesize:
@@ -89,6 +88,14 @@ class BagPlayer(Node):
         self.create_service(Trigger, '~/pause', self._on_pause)
         self.create_service(Trigger, '~/resume', self._on_resume)
         self.published = 0
+
+    def _qos(self, topic: str):
+        offered = bag_io.playback_qos(self._reader.qos(topic))
+        if offered.transient_local:
+            return qos_profile(offered)  # the latched state: as recorded
+        # A deep history: a reliable subscriber that falls behind under load gets every message
+        # late rather than losing some (a keep-last writer overwrites what is not yet acked).
+        return qos_profile(offered, depth=max(offered.depth, PLAYBACK_MIN_DEPTH))
 
     def wait_for_subscribers(self, timeout_s: float) -> list[str]:
         """Wait until each publisher has a subscriber (or timeout); returns those still without."""

@@ -188,7 +188,7 @@ class EllipseFitterNode(Node):
         word = {0: 'started', 1: 'paused', 2: 'resumed', 3: 'stopped'}[command]
         text = f'sweep {sweep.sweep_id} {word}'
         if command == SweepControl.Request.STOP:
-            text += (f': {ellipse.n_samples} samples, {ellipse.n_dropped} dropped, '
+            text += (f': {ellipse.n_samples} samples, {ellipse.n_dropped} dropped{_dropped_note(sweep)}, '
                      + (f'centre ({ellipse.center_u:.2f}, {ellipse.center_v:.2f}) px, '
                         f'size {ellipse.size_px2:.2f} px^2, rms {ellipse.rms_px:.3f} px'
                         if ellipse.valid else ellipse.message))

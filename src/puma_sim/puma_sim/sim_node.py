@@ -85,7 +85,9 @@ class PumaSimNode(Node):
         self.pacer = Pacer(p.real_time_factor)
 
         self._clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, 10)
-        self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES_TOPIC, 10)
+        # Deep: a reliable subscriber that falls behind under load (the ellipse fitter) gets every
+        # joint state late rather than a gap in theta6.
+        self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES_TOPIC, 100)
         self._image_pub = self.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_sensor_data)
         group = ReentrantCallbackGroup()
         self._action = ActionServer(self, MoveTo, names.MOVE_TO_ACTION, execute_callback=self._execute,
