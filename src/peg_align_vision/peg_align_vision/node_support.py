@@ -75,7 +75,7 @@ def run_node(make_node, args=None, threads: int = 1) -> int:
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
     rclpy.init(args=args)
-    node, code = None, 0
+    node = None
     try:
         try:
             node = make_node()
@@ -91,4 +91,4 @@ def run_node(make_node, args=None, threads: int = 1) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return code
+    return 0
