@@ -72,8 +72,9 @@ def probe_clearance_px(world: SimWorld, hole) -> float:
     # The tip frame's z is the tool direction (down): the probe rises along -z.
     points = (world.tip_pose() @ np.column_stack([np.zeros((len(heights), 2)), -heights,
                                                    np.ones(len(heights))]).T).T[:, :3]
-    u, v, front = camera.project(world.camera_pose(), world.intrinsics, points)
-    depth = (points - world.camera_pose()[:3, 3]) @ world.camera_pose()[:3, 2]
+    T_cam = world.camera_pose()
+    u, v, front = camera.project(T_cam, world.intrinsics, points)
+    depth = (points - T_cam[:3, 3]) @ T_cam[:3, 2]
     radius_px = world.intrinsics.focal_px * probe.radius_at(heights) / depth
     gaps = np.hypot(u - hole.u, v - hole.v) - radius_px
     return float(np.min(gaps[front])) if front.any() else math.inf

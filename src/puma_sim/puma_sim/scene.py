@@ -204,7 +204,8 @@ def probe_top_in_front_of(probe: ProbeGeometry, T_flange_cam: np.ndarray, cleara
     in_front = depth >= clearance_m
     if in_front.all():
         return float(probe.length_m)
-    return float(heights[np.argmin(in_front)] - 0.001) if in_front[0] else float(heights[0])
+    first_behind = int(np.argmin(in_front))
+    return float(heights[max(first_behind - 1, 0)])
 
 
 def _probe_sections(probe: ProbeGeometry, top: float, steps: int = 5):
