@@ -52,12 +52,32 @@ PARAMS = (
          're-probe and step again after a step that missed the axis image (0 = the paper)', 0, 10),
     Spec('step_tolerance_px', AlignmentSettings.step_tolerance_px,
          'px, a step that lands further than this from the axis image is corrected', 0.1, 50.0),
+    Spec('planned_sweeps', AlignmentSettings.planned_sweeps,
+         'probe at the sweep start, plan sweeps to keep the hole in view and clear of the peg, check '
+         'that the axis image is in view (false = the paper\'s mid-sweep probes and fixed sweeps)'),
+    Spec('workspace_min_m', [float(x) for x in _SIM.workspace_min],
+         'm, peg-tip box lower corner X, Y, Z (base_link) that probes and steps stay inside: the '
+         'robot\'s workspace, a fact of the cell'),
+    Spec('workspace_max_m', [float(x) for x in _SIM.workspace_max], 'm, peg-tip box upper corner X, Y, Z'),
     Spec('timeout_s', 10.0, 's (wall clock), bound on every service call, goal acceptance and sensor '
          'wait; moves get their commanded duration twice plus this', 0.5, 600.0),
 )
 
 
-LOOP_PARAMS = ('projective_centre', 'max_step_corrections', 'step_tolerance_px')  # -> AlignmentSettings
+LOOP_PARAMS = ('projective_centre', 'max_step_corrections', 'step_tolerance_px',
+               'planned_sweeps')  # -> AlignmentSettings
+
+
+def workspace_box(low, high) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The workspace parameters as a box; ValueError (a bad start parameter) saying what is wrong."""
+    low, high = tuple(float(x) for x in low), tuple(float(x) for x in high)
+    if len(low) != 3 or len(high) != 3:
+        raise ValueError(f'workspace_min_m and workspace_max_m need 3 values (X, Y, Z), got {len(low)} and '
+                         f'{len(high)}')
+    if not all(math.isfinite(x) for x in low + high) or any(a >= b for a, b in zip(low, high)):
+        raise ValueError(f'workspace_min_m {list(low)} must be finite and below workspace_max_m {list(high)} '
+                         f'on every axis')
+    return low, high
 
 
 def position_record(row) -> PositionRecord:
@@ -82,6 +102,7 @@ class AlignServer(Node):
         super().__init__('align_server')
         # Read once, at start-up: read-only, so that a `ros2 param set` is refused, not ignored.
         self.p = declare(self, [replace(spec, read_only=True) for spec in PARAMS])
+        self._workspace = workspace_box(self.p['workspace_min_m'], self.p['workspace_max_m'])
         group = ReentrantCallbackGroup()
         self.robot = RosRobot(self, group, probe_length_m=self.p['probe_length_m'],
                               linear_speed=self.p['linear_speed_m_s'], turn_rate=self.p['turn_rate_rad_s'],
@@ -173,10 +194,12 @@ class AlignServer(Node):
         def feedback(fb: Feedback):
             goal_handle.publish_feedback(Align.Feedback(
                 position=fb.position, phase=int(fb.phase), phase_name=fb.phase.name.lower(), x=fb.x, y=fb.y,
-                last_size_px2=fb.last_size_px2))
+                last_size_px2=fb.last_size_px2, message=fb.message))
+            if fb.message:
+                self.get_logger().info(f'position {fb.position}: {fb.message}')
 
         settings = replace(settings_from_goal(goal, drop),
-                           **{name: self.p[name] for name in LOOP_PARAMS})
+                           workspace_m=self._workspace, **{name: self.p[name] for name in LOOP_PARAMS})
         return run_alignment(self.robot, self.vision, goal.feature_u, goal.feature_v,
                              settings, on_feedback=feedback,
                              should_cancel=lambda: goal_handle.is_cancel_requested)

@@ -1,15 +1,24 @@
 """The alignment loop of Yoshimi and Allen 1995 (DESIGN section 1), as a plain procedure.
 
-Per position, at the base point (X, Y) and fixed Z:
+Per position, at the base point (X, Y) and fixed Z, the paper's loop (`planned_sweeps` off):
 
     sweep joint 6 by half the sweep angle (the fitter collecting (theta6, u, v) samples)
     freeze, pause the collection, measure p, probe +dX and back, probe +dY and back
     resume, finish the sweep, fit the image-ellipse
     test the alignment condition; if not aligned, step by J^-1((C, F) - p) and go on
 
-One departure from the paper, on by default (`projective_centre`): for a large ellipse the
-step aims at the projective estimate of the axis image instead of (C, F) (axis_image.py),
-which removes the perspective bias of the first, ~100 mm steps.
+Departures from the paper, on by default:
+- `projective_centre`: for a large ellipse the step aims at the projective estimate of the
+  axis image instead of (C, F) (axis_image.py), which removes the perspective bias of the
+  first, ~100 mm steps; `max_step_corrections` closes the loop on a step that missed.
+- `planned_sweeps`: the operating envelope. The probes are made at the sweep's start angle,
+  where the feature is known to be in view; the sweep is planned chunk by chunk to keep the
+  hole inside the image and clear of the peg's image (sweep_plan.py), turning the other way
+  from the start when one side is blocked. The first sweep's axis image must lie inside the
+  image, or the goal ends AXIS_NOT_VISIBLE: the camera cannot see where the peg will go.
+- Always: a probe whose target lies outside the robot's workspace (known from the settings, or
+  from the robot's refusal) is made in the opposite direction, and a step that would leave the
+  workspace is clipped to it; the feedback says so.
 
 Successive sweeps alternate direction so joint 6 swings between two angles and stays within
 its limits. Once aligned, optionally insert by moving straight down.
@@ -33,10 +42,13 @@ from peg_align_control.axis_image import AxisImage, axis_image
 from peg_align_control.image_jacobian import ImageJacobian, JacobianSingularError
 from peg_align_control.protocols import (
     AlignmentFailure,
+    AxisNotVisible,
     Canceled,
     FeatureLost,
+    FeatureOccluded,
     InvalidGoal,
     Outcome,
+    OutsideWorkspace,
     Phase,
     Pose,
     Robot,
@@ -44,6 +56,7 @@ from peg_align_control.protocols import (
     Sweep,
     Vision,
 )
+from peg_align_control.sweep_plan import Look, SweepLimits, next_chunk
 
 THETA6_LIMIT_RAD = math.radians(266.0)  # Puma 560 joint 6 (DESIGN section 4)
 
@@ -67,6 +80,15 @@ class AlignmentSettings:
     # step_tolerance_px from the axis image, at most max_step_corrections times (0 = the paper).
     max_step_corrections: int = 2
     step_tolerance_px: float = 3.0
+    # Probes at the sweep's start, sweeps planned to stay in view, the axis image checked
+    # (module docstring); False = the paper's mid-sweep probes and fixed quarter turns.
+    planned_sweeps: bool = True
+    view_margin_px: float = 10.0  # the hole stays this far inside the image during planned sweeps
+    mask_margin_px: float = 6.0  # ... and this far from the peg's self-mask
+    axis_margin_px: float = 8.0  # the axis image must be this far inside: the tracker's half window
+    # Peg-tip box (min XYZ, max XYZ) in m that probes and steps stay inside; None = only the
+    # robot's own refusals tell.
+    workspace_m: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
 
     def problems(self) -> list[str]:
         """What is wrong with these settings, in words; empty when they are usable."""
@@ -101,6 +123,7 @@ class Feedback:
     x: float  # m
     y: float  # m
     last_size_px2: float  # NaN before the first fit
+    message: str = ''  # what the loop just decided (a probe reversed, a sweep cut short, ...)
 
 
 @dataclass
@@ -122,6 +145,8 @@ class PositionRow:
     target_v: float = math.nan
     target_model: str = ''
     corrections: int = 0  # extra probe-and-step rounds after this position's step
+    swept_rad: float = 0.0  # joint-6 turn covered by this position's sweep
+    notes: list[str] = field(default_factory=list)  # probes reversed, sweep sides cut short, step clipped
     step_x: float = 0.0  # m, translation made after this position (0 when none)
     step_y: float = 0.0
     sweep_id: int = 0
@@ -172,12 +197,18 @@ class _Procedure:
         if self._should_cancel():
             raise Canceled('canceled by request')
 
-    def _phase(self, phase: Phase):
+    def _phase(self, phase: Phase, message: str = ''):
         self._check_cancel()
         last = self.positions[-1].size_px2 if self.positions else math.nan
         pose = self.pose
         self._on_feedback(Feedback(self.position, phase, pose.x if pose else math.nan,
-                                   pose.y if pose else math.nan, last))
+                                   pose.y if pose else math.nan, last, message))
+
+    def _note(self, phase: Phase, message: str):
+        """A decision the operator should hear of: in the feedback and the row's notes."""
+        if self.positions:
+            self.positions[-1].notes.append(message)
+        self._phase(phase, message)
 
     def _move(self, x, y, z, theta6) -> Pose:
         self._check_cancel()
@@ -217,20 +248,27 @@ class _Procedure:
             base = self.pose
             row = PositionRow(self.position, base.x, base.y)
             self.positions.append(row)
-            theta_b = theta_a + direction * s.sweep_angle_rad
-            jacobian, p = self._sweep_and_probe(row, base, theta_a, theta_b)
+            if s.planned_sweeps:
+                jacobian, p = self._probe_at(row, base)
+                direction = self._planned_sweep(row, base, direction)
+            else:
+                theta_b = theta_a + direction * s.sweep_angle_rad
+                jacobian, p = self._sweep_and_probe(row, base, theta_a, theta_b)
+            theta_b = self.pose.theta6
             fit = row.sweep.fit
+            target = axis_image(row.sweep) if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
+            if self.position == 1:
+                self._check_axis_in_view(axis_image(row.sweep))
             verdict = self.condition.check(fit.size_px2, fit.size_noise_px2, fit.size_sigma_px2)
             if verdict.aligned and not verdict.apply_last_step:
                 return Outcome.ALIGNED, f'aligned at position {self.position}: {verdict.reason}'
             if isinstance(jacobian, JacobianSingularError):
                 raise jacobian
-            target = axis_image(row.sweep) if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
             row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
-            step = jacobian.step_to((target.u, target.v), p)
+            step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
             self._phase(Phase.STEPPING)
             self._move(base.x + step[0], base.y + step[1], base.z, theta_b)
-            if not verdict.aligned:
+            if not verdict.aligned and not clipped:
                 self._correct_step(row, np.array([target.u, target.v]))
             row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
             if verdict.aligned:
@@ -240,7 +278,7 @@ class _Procedure:
         return Outcome.NOT_CONVERGED, f'not aligned within {s.max_positions} positions: last {verdict.reason}'
 
     def _sweep_and_probe(self, row: PositionRow, base: Pose, theta_a: float, theta_b: float):
-        """One sweep from theta_a to theta_b, frozen mid-way for the two probe moves.
+        """The paper's position: one sweep from theta_a to theta_b, frozen mid-way for the probes.
 
         Returns (J or the JacobianSingularError, p): the error is raised only when a step is
         needed, so a position already aligned under the paper's rule never fails on it.
@@ -250,40 +288,158 @@ class _Procedure:
         row.sweep_id = self.vision.start_sweep()
         self._move(base.x, base.y, base.z, theta_mid)
         self.vision.pause_sweep()
-        self._phase(Phase.PROBING)
-        jacobian, p = self._probe(Pose(base.x, base.y, base.z, theta_mid))
+        jacobian, p = self._probe_at(row, Pose(base.x, base.y, base.z, theta_mid))
         self.vision.resume_sweep()
         self._phase(Phase.SWEEPING)
         self._move(base.x, base.y, base.z, theta_b)
+        self._finish_sweep(row)
+        row.swept_rad = abs(theta_b - theta_a)
+        return jacobian, p
+
+    def _finish_sweep(self, row: PositionRow):
         self._phase(Phase.FITTING)
-        sweep = self.vision.stop_sweep()
-        row.sweep = sweep
-        fit = sweep.fit
+        row.sweep = self.vision.stop_sweep()
+        fit = row.sweep.fit
         row.size_px2, row.area_px2, row.rms_px = fit.size_px2, fit.area_px2, fit.rms_px
         row.center_u, row.center_v = fit.c, fit.f
+
+    def _probe_at(self, row: PositionRow, base: Pose):
+        """Probe at `base` (J or the JacobianSingularError, p), recorded in the row."""
+        self._phase(Phase.PROBING)
+        jacobian, p = self._probe(base)
         row.feature_u, row.feature_v = float(p[0]), float(p[1])
         if not isinstance(jacobian, JacobianSingularError):
             row.jacobian = jacobian.row_major()
         return jacobian, p
 
+    def _planned_sweep(self, row: PositionRow, base: Pose, direction: int) -> int:
+        """A sweep of up to the sweep angle from the base pose's theta6, planned chunk by chunk
+        (sweep_plan.py): first in `direction`, then, if that side was cut short, on the other side
+        of the start angle. Returns the direction of the last side turned."""
+        s = self.settings
+        width, height = self.vision.image_size()
+        limits = SweepLimits(width, height, border_margin_px=s.view_margin_px,
+                             mask_margin_px=s.mask_margin_px)
+        low, high = s.theta6_limits_rad
+        self._phase(Phase.SWEEPING)
+        row.sweep_id = self.vision.start_sweep()
+        start = self._look()
+        turned, last_direction = 0.0, direction
+        for side in (direction, -direction):
+            if turned >= s.sweep_angle_rad - math.radians(0.1):
+                break
+            if side != direction:
+                if turned > 0:  # back to the start angle, not collecting the same arc twice
+                    self.vision.pause_sweep()
+                    self._move(base.x, base.y, base.z, base.theta6)
+                    self.vision.resume_sweep()
+            looks, arc = [start], 0.0
+            while True:
+                chunk = next_chunk(looks, s.sweep_angle_rad - turned - arc, limits)
+                theta = base.theta6 + side * (arc + chunk.turn_rad)
+                reason = chunk.reason
+                if chunk.turn_rad > 0 and not low <= theta <= high:
+                    reason = 'joint 6 would pass its limit'
+                if chunk.turn_rad <= 0 or reason:
+                    break
+                self._move(base.x, base.y, base.z, theta)
+                arc += chunk.turn_rad
+                looks.append(self._look())
+            if arc > 0:
+                turned, last_direction = turned + arc, side
+            if reason:
+                sign = '+' if side > 0 else '-'
+                self._note(Phase.SWEEPING, f'sweep side {sign}theta6 stopped after '
+                                           f'{math.degrees(arc):.0f} deg: {reason}')
+        self._finish_sweep(row)
+        row.swept_rad = turned
+        return last_direction
+
+    def _look(self) -> Look:
+        view = self.vision.peek()
+        if view.state == 'lost':
+            raise FeatureLost(f'feature lost: {view.message or "the tracker reports LOST"}')
+        return Look(self.pose.theta6, view.u, view.v, view.mask_clearance_px, view.state == 'occluded')
+
+    def _check_axis_in_view(self, axis: AxisImage):
+        """The point under the peg must be where the tracker can follow the hole to."""
+        width, height = self.vision.image_size()
+        margin = self.settings.axis_margin_px
+        inside = min(axis.u, width - 1 - axis.u, axis.v, height - 1 - axis.v)
+        if not (math.isfinite(inside) and inside >= margin):
+            where = 'outside' if not inside >= 0 else f'{inside:.0f} px from the border of'
+            raise AxisNotVisible(
+                f'the axis image (the point under the peg, from the first sweep) is at ({axis.u:.0f}, '
+                f'{axis.v:.0f}) px, {where} the {width}x{height} image (at least {margin:g} px inside is '
+                f'needed): the camera mount cannot see where the peg will go; re-mount or tilt the camera '
+                f'so that the point under the peg is in view')
+
     def _probe(self, base: Pose):
-        """Probe +dX and +dY from `base` and back: (J or the JacobianSingularError, p)."""
+        """Probe dX and dY from `base` and back: (J or the JacobianSingularError, p).
+
+        Each probe goes the + way unless that would leave the workspace (as known, or as the
+        robot answers), or loses the feature (planned sweeps only); then the - way."""
         d = self.settings.probe_step_m
         at_base = [self._feature()]
-        probed = []
-        for dx, dy in ((d, 0.0), (0.0, d)):
-            self._move(base.x + dx, base.y + dy, base.z, base.theta6)
-            self.probe_moves += 1
-            probed.append(self._feature())
+        probed, signed = [], []
+        for axis in (0, 1):
+            sign = -1.0 if self._outside_workspace(base, axis, d) else 1.0
+            if sign < 0:
+                self._note(Phase.PROBING, f'probe -{"XY"[axis]}: +{"XY"[axis]} would leave the workspace')
+            for attempt in (0, 1):
+                offset = np.zeros(2)
+                offset[axis] = sign * d
+                try:
+                    self._move(base.x + offset[0], base.y + offset[1], base.z, base.theta6)
+                    self.probe_moves += 1
+                    probed.append(self._feature())
+                    break
+                except OutsideWorkspace as refused:
+                    if attempt:
+                        raise
+                    why = f'the robot refused +{"XY"[axis]} ({refused})'
+                except FeatureOccluded as hidden:
+                    if attempt or not self.settings.planned_sweeps:
+                        raise
+                    why = f'the feature was hidden there ({hidden})'
+                    self._move(base.x, base.y, base.z, base.theta6)
+                sign = -sign
+                self._note(Phase.PROBING, f'probe {"-+"[sign > 0]}{"XY"[axis]} instead: {why}')
+            signed.append(sign * d)
             self._move(base.x, base.y, base.z, base.theta6)
             at_base.append(self._feature())  # also lets frames from the probe pose drain away
         p = np.mean(at_base, axis=0)
         # Each probe against the base measurement just before it: slow drift cancels.
         du1, du2 = probed[0] - at_base[0], probed[1] - at_base[1]
         try:
-            return ImageJacobian.from_probes(du1, du2, d, d), p
+            return ImageJacobian.from_probes(du1, du2, signed[0], signed[1]), p
         except JacobianSingularError as singular:
             return singular, p
+
+    def _outside_workspace(self, base: Pose, axis: int, d: float) -> bool:
+        box = self.settings.workspace_m
+        return box is not None and (base.x, base.y)[axis] + d > box[1][axis]
+
+    def _inside_workspace(self, base: Pose, step: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The step, shortened along its own direction to end inside the workspace; clipped?"""
+        box = self.settings.workspace_m
+        if box is None:
+            return step, False
+        scale = 1.0
+        for axis in (0, 1):
+            here, lo, hi = (base.x, base.y)[axis], box[0][axis], box[1][axis]
+            end = here + step[axis]
+            if end > hi and step[axis] > 0:
+                scale = min(scale, max(hi - here, 0.0) / step[axis])
+            elif end < lo and step[axis] < 0:
+                scale = min(scale, max(here - lo, 0.0) / -step[axis])
+        if scale >= 1.0:
+            return step, False
+        clipped = step * scale
+        self._note(Phase.STEPPING, f'step ({step[0] * 1e3:.1f}, {step[1] * 1e3:.1f}) mm would leave the '
+                                   f'workspace: clipped to ({clipped[0] * 1e3:.1f}, '
+                                   f'{clipped[1] * 1e3:.1f}) mm; going on from there')
+        return clipped, True
 
     def _correct_step(self, row: PositionRow, target: np.ndarray):
         """Close the loop on a step at the frozen end angle: the axis image does not move with
@@ -300,10 +456,12 @@ class _Procedure:
             jacobian, p = self._probe(self.pose)
             if isinstance(jacobian, JacobianSingularError):
                 raise jacobian
-            step = jacobian.step_to(target, p)
+            step, clipped = self._inside_workspace(self.pose, jacobian.step_to(target, p))
             self._phase(Phase.STEPPING)
             self._move(self.pose.x + step[0], self.pose.y + step[1], self.pose.z, self.pose.theta6)
             row.corrections += 1
+            if clipped:
+                return
 
     def _insert(self) -> str:
         pose = self.pose
@@ -331,5 +489,5 @@ def run_alignment(robot: Robot, vision: Vision, feature_u: float, feature_v: flo
         feature_u, feature_v)
 
 
-__all__ = ['AlignmentResult', 'AlignmentSettings', 'Feedback', 'FeatureLost', 'PositionRow',
+__all__ = ['AlignmentResult', 'AlignmentSettings', 'AxisNotVisible', 'Feedback', 'FeatureLost', 'PositionRow',
            'first_sweep_direction', 'run_alignment']

@@ -29,6 +29,7 @@ class Outcome(IntEnum):
     CANCELED = 7
     FIT_FAILED = 8
     INSERTION_FAILED = 9
+    AXIS_NOT_VISIBLE = 10
 
 
 class Phase(IntEnum):
@@ -52,8 +53,16 @@ class FeatureLost(AlignmentFailure):
     outcome = Outcome.FEATURE_LOST
 
 
+class FeatureOccluded(FeatureLost):
+    """The tracker reports the feature hidden for now (OCCLUDED): it may reappear, unlike LOST."""
+
+
 class RobotRefused(AlignmentFailure):
     outcome = Outcome.ROBOT_REFUSED
+
+
+class OutsideWorkspace(RobotRefused):
+    """The robot refused a move because its target lies outside the robot's workspace."""
 
 
 class WaitTimeout(AlignmentFailure):
@@ -70,6 +79,10 @@ class FitFailed(AlignmentFailure):
 
 class InvalidGoal(AlignmentFailure):
     outcome = Outcome.INVALID_GOAL
+
+
+class AxisNotVisible(AlignmentFailure):
+    outcome = Outcome.AXIS_NOT_VISIBLE
 
 
 @dataclass(frozen=True)
@@ -97,6 +110,17 @@ class Sweep:
     v: tuple[float, ...] = field(default=(), repr=False)  # px
 
 
+@dataclass(frozen=True)
+class FeatureView:
+    """The tracker's latest word on the feature, without waiting (`Vision.peek`)."""
+
+    state: str  # 'tracking', 'occluded' or 'lost'
+    u: float  # px, measured, or predicted while occluded
+    v: float
+    mask_clearance_px: float  # px to the peg's self-mask (inf: none learned)
+    message: str = ''
+
+
 class Robot(Protocol):
     def pose(self) -> Pose:
         """The robot's own idea of where the peg tip is now (never ground truth)."""
@@ -104,7 +128,8 @@ class Robot(Protocol):
     def move_to(self, x: float, y: float, z: float, theta6: float) -> Pose:
         """Move in a straight line and turn joint 6; return the pose reached.
 
-        Raises RobotRefused (rejected or failed), WaitTimeout, Canceled.
+        Raises RobotRefused (rejected or failed; OutsideWorkspace when the target is outside the
+        robot's workspace), WaitTimeout, Canceled.
         """
 
 
@@ -114,7 +139,15 @@ class Vision(Protocol):
 
     def feature(self) -> tuple[float, float]:
         """The tracked feature's image position (px), settled and averaged over a few frames
-        captured after this call began. Raises FeatureLost, WaitTimeout."""
+        captured after this call began. Raises FeatureOccluded (hidden for now), FeatureLost,
+        WaitTimeout."""
+
+    def peek(self) -> FeatureView:
+        """The newest tracked frame's view of the feature, from a frame captured after the robot's
+        last move ended. Raises FeatureLost (never tracked), WaitTimeout."""
+
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) of the camera image, px."""
 
     def start_sweep(self) -> int:
         """Begin collecting (theta6, u, v) samples for a new image-ellipse; returns its id."""

@@ -26,7 +26,10 @@ from sensor_msgs.msg import JointState
 from peg_align_control.protocols import (
     Canceled,
     FeatureLost,
+    FeatureOccluded,
+    FeatureView,
     FitFailed,
+    OutsideWorkspace,
     Pose,
     RobotRefused,
     Sweep,
@@ -130,6 +133,8 @@ class RosRobot:
         result = response.result
         if response.status == GoalStatus.STATUS_CANCELED or result.error_code == MoveTo.Result.ERROR_CANCELED:
             raise Canceled('canceled by request: the arm stopped where it was')
+        if result.error_code == MoveTo.Result.ERROR_OUTSIDE_WORKSPACE:
+            raise OutsideWorkspace(f'move refused: {result.message}')
         if not result.success:
             raise RobotRefused(f'move refused or failed: {result.message}')
         return Pose(result.x, result.y, result.z, result.theta6)
@@ -158,6 +163,7 @@ class RosVision:
         self._features: deque[FeaturePoint] = deque(maxlen=200)
         self._arrived = threading.Condition()
         self._sweep_id = 0
+        self._image_size: tuple[int, int] | None = None
         node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, self._on_feature, 50,
                                  callback_group=group)
 
@@ -170,7 +176,13 @@ class RosVision:
         response = call_service(self._detect, DetectFeatures.Request(), self._timeout_s, 'tracker detect')
         if not response.success:
             raise FeatureLost(f'the tracker cannot list features: {response.message}')
+        self._image_size = (response.image_width, response.image_height)
         return response
+
+    def image_size(self) -> tuple[int, int]:
+        if self._image_size is None:
+            self.detect()
+        return self._image_size
 
     def select(self, u, v):
         request = SelectFeature.Request(u=float(u), v=float(v), max_distance_px=self._select_radius_px)
@@ -179,27 +191,41 @@ class RosVision:
             raise FeatureLost(f'feature not selected: {response.message}')
         return response.feature.u, response.feature.v
 
-    def feature(self):
-        """Mean of `probe_frames` tracked positions from frames captured after this call began,
-        the first `settle_frames` of them skipped."""
+    def _fresh(self, need: int) -> list[FeaturePoint]:
+        """`need` features from frames captured after this call began (bounded wait)."""
         since = Time.from_msg(self._node.get_clock().now().to_msg()).nanoseconds * 1e-9
-        need = self._settle + self._frames
         deadline = time.monotonic() + self._timeout_s
         with self._arrived:
             while True:
                 fresh = [f for f in self._features if stamp_s(f.header.stamp) >= since]
-                lost = [f for f in fresh if f.state != FeaturePoint.STATE_TRACKING]
-                if lost:
-                    raise FeatureLost(f'feature lost: {lost[0].message or "the tracker reports LOST"}')
-                if len(fresh) >= need:
-                    break
+                if len(fresh) >= need or any(f.state == FeaturePoint.STATE_LOST for f in fresh):
+                    return fresh
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise WaitTimeout(f'timeout: {len(fresh)} of {need} tracked frames on '
                                       f'{vision_names.FEATURE_TOPIC} within {self._timeout_s:g} s')
                 self._arrived.wait(min(left, 0.1))
+
+    def feature(self):
+        """Mean of `probe_frames` tracked positions from frames captured after this call began,
+        the first `settle_frames` of them skipped."""
+        need = self._settle + self._frames
+        fresh = self._fresh(need)
+        for state, error in ((FeaturePoint.STATE_LOST, FeatureLost),
+                             (FeaturePoint.STATE_OCCLUDED, FeatureOccluded)):
+            bad = [f for f in fresh if f.state == state]
+            if bad:
+                raise error(f'feature {"lost" if error is FeatureLost else "occluded"}: '
+                            f'{bad[0].message or "the tracker says so"}')
         used = fresh[self._settle:need]
         return (sum(f.u for f in used) / len(used), sum(f.v for f in used) / len(used))
+
+    def peek(self) -> FeatureView:
+        """The feature in the newest frame captured after this call began (one settle frame skipped)."""
+        latest = self._fresh(self._settle + 1)[-1]
+        state = {FeaturePoint.STATE_TRACKING: 'tracking', FeaturePoint.STATE_OCCLUDED: 'occluded'}.get(
+            latest.state, 'lost')
+        return FeatureView(state, latest.u, latest.v, latest.mask_clearance_px, latest.message)
 
     def _command(self, command: int) -> SweepControl.Response:
         names = {0: 'START', 1: 'PAUSE', 2: 'RESUME', 3: 'STOP'}

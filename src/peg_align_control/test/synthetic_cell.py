@@ -15,7 +15,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from peg_align_control.alignment import first_sweep_direction
-from peg_align_control.protocols import FeatureLost, FitFailed, Pose, RobotRefused, Sweep
+from peg_align_control.protocols import (
+    FeatureLost,
+    FeatureOccluded,
+    FeatureView,
+    FitFailed,
+    OutsideWorkspace,
+    Pose,
+    RobotRefused,
+    Sweep,
+)
 from peg_align_vision.image_ellipse import FitRefused, fit
 
 IMAGE_W, IMAGE_H = 256, 242
@@ -95,7 +104,10 @@ class SyntheticCell(SweepSamples):
         self.workspace = ((0.2, 0.8), (-0.3, 0.3))
         self.theta6_limit = math.radians(266)
         self.ignore_translation = False  # a robot that reports success but does not translate
-        self.occluded = False
+        self.occluded = False  # the feature is hidden everywhere (a tracker that lost it for good)
+        # The peg's image as a thick segment ((u0, v0), (u1, v1), half-width px): the hole is
+        # occluded behind it, as the tracker would report; None = the peg is out of view.
+        self.peg_image: tuple | None = None
         self.moves: list[Pose] = []
         super().__init__()
 
@@ -118,10 +130,20 @@ class SyntheticCell(SweepSamples):
     def lateral_error_m(self) -> float:
         return float(math.hypot(self.state.x - self.hole[0], self.state.y - self.hole[1]))
 
+    def peg_clearance_px(self, uv) -> float:
+        """Image distance from uv to the peg's image (inf when none; < 0 behind it)."""
+        if self.peg_image is None:
+            return math.inf
+        a, b, half = np.array(self.peg_image[0]), np.array(self.peg_image[1]), self.peg_image[2]
+        k = min(max(float((uv - a) @ (b - a)) / float((b - a) @ (b - a)), 0.0), 1.0)
+        return float(np.hypot(*(uv - a - k * (b - a)))) - half
+
     def _observe(self, pose: Pose) -> np.ndarray:
         uv = None if self.occluded else self.project(pose)
         if uv is None:
             raise FeatureLost('feature lost: the hole left the image')
+        if self.peg_clearance_px(uv) < 0:
+            raise FeatureOccluded('feature occluded: behind the peg')
         return uv + self.rng.normal(0.0, self.noise_px, 2)
 
     # --- Robot ----------------------------------------------------------------------------
@@ -131,7 +153,7 @@ class SyntheticCell(SweepSamples):
     def move_to(self, x, y, z, theta6) -> Pose:
         (x0, x1), (y0, y1) = self.workspace
         if not (x0 <= x <= x1 and y0 <= y <= y1):
-            raise RobotRefused(f'({x:.3f}, {y:.3f}) m is outside the workspace box')
+            raise OutsideWorkspace(f'({x:.3f}, {y:.3f}) m is outside the workspace box')
         if abs(theta6) > self.theta6_limit:
             raise RobotRefused(f'theta6 {math.degrees(theta6):.0f} deg is past the joint limit')
         start = self.state
@@ -143,7 +165,10 @@ class SyntheticCell(SweepSamples):
             for t in np.linspace(0.0, 1.0, n + 1)[1:]:
                 p = Pose(*(a + t * (b - a) for a, b in zip(
                     (start.x, start.y, start.z, start.theta6), (x, y, z, theta6))))
-                uv = self._observe(p)
+                try:
+                    uv = self._observe(p)
+                except FeatureOccluded:
+                    continue  # the fitter drops occluded samples
                 self._samples.append((p.theta6, uv[0], uv[1]))
         self.state = target
         self.moves.append(target)
@@ -159,6 +184,16 @@ class SyntheticCell(SweepSamples):
     def feature(self):
         frames = [self._observe(self.state) for _ in range(self.frames_per_feature)]
         return tuple(np.mean(frames, axis=0))
+
+    def peek(self) -> FeatureView:
+        uv = None if self.occluded else self.project(self.state)
+        if uv is None:
+            return FeatureView('lost', math.nan, math.nan, math.inf, 'the hole left the image')
+        clearance = self.peg_clearance_px(uv)
+        return FeatureView('occluded' if clearance < 0 else 'tracking', float(uv[0]), float(uv[1]), clearance)
+
+    def image_size(self) -> tuple[int, int]:
+        return IMAGE_W, IMAGE_H
 
     def start_sweep(self) -> int:
         uv = self._observe(self.state)
@@ -178,11 +213,15 @@ def default_cell(noise_px=0.1, seed=0, mount=None, start_offset_m=0.1, direction
     return cell
 
 
-def start_theta_with_hole_in_view(cell: SyntheticCell, sweep=math.pi / 2) -> float:
-    """A joint-6 start angle from which the hole stays in view over the first sweep."""
+def start_theta_with_hole_in_view(cell: SyntheticCell, sweep=math.pi / 2, margin_px=12.0) -> float:
+    """A joint-6 start angle from which the hole stays in view over the first sweep, starting at
+    least margin_px inside the image (the operator's contract: clickable, not at the border)."""
     s = cell.state
     limits = (-cell.theta6_limit, cell.theta6_limit)
     for theta0 in np.radians(np.arange(-180, 180, 5)):
+        uv = cell.project(Pose(s.x, s.y, s.z, theta0))
+        if uv is None or min(uv[0], IMAGE_W - 1 - uv[0], uv[1], IMAGE_H - 1 - uv[1]) < margin_px:
+            continue
         direction = first_sweep_direction(theta0, sweep, limits)
         if all(cell.project(Pose(s.x, s.y, s.z, t)) is not None
                for t in theta0 + direction * np.linspace(0, sweep, 19)):

@@ -70,14 +70,19 @@ def test_noise_aware_rule_beats_the_paper_rule_by_applying_the_last_step():
     assert np.median(aware) < np.median(paper)
 
 
-def test_sweeps_alternate_and_joint_6_stays_in_its_range():
+@pytest.mark.parametrize('planned', [False, True], ids=['paper', 'planned'])
+def test_sweeps_alternate_and_joint_6_stays_in_its_range(planned):
     cell = random_cell(3, noise_px=0.05)
-    result = align(cell, AlignmentSettings(insert=False, size_tolerance_px2=1e-6, max_positions=6))
+    result = align(cell, AlignmentSettings(insert=False, size_tolerance_px2=1e-6, max_positions=6,
+                                           planned_sweeps=planned))
     assert result.outcome == Outcome.NOT_CONVERGED  # an unreachable tolerance: every position used
     thetas = sorted({round(m.theta6, 9) for m in cell.moves})
-    assert len(thetas) == 3  # start, mid, end: back and forth between the same two ends
+    if not planned:
+        assert len(thetas) == 3  # start, mid, end: back and forth between the same two ends
+    # planned: in chunks, but between the same two ends
     assert thetas[-1] - thetas[0] == pytest.approx(math.pi / 2)
     assert all(abs(t) <= math.radians(266) for t in thetas)
+    assert all(row.swept_rad == pytest.approx(math.pi / 2) for row in result.positions)
 
 
 def test_first_sweep_turns_away_from_a_joint_limit():
@@ -139,14 +144,19 @@ def test_cancel_ends_the_goal_at_once():
     assert len(cell.moves) == moves_at_request[0]  # nothing moved after the request
 
 
-def test_feedback_reports_every_phase_in_the_papers_order():
+@pytest.mark.parametrize('planned', [False, True], ids=['paper', 'planned'])
+def test_feedback_reports_every_phase_in_order(planned):
     cell = random_cell(6, noise_px=0.05)
     seen = []
-    result = align(cell, AlignmentSettings(insert=True, insertion_drop_m=0.02), on_feedback=seen.append)
+    result = align(cell, AlignmentSettings(insert=True, insertion_drop_m=0.02, planned_sweeps=planned),
+                   on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED
-    per_position = [Phase.SWEEPING, Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING]
-    assert [fb.phase for fb in seen] == ([Phase.SELECTING] + per_position * len(result.positions)
-                                         + [Phase.INSERTING])
+    per_position = ([Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING] if planned else
+                    [Phase.SWEEPING, Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING])
+    expected = [Phase.SELECTING]
+    for row in result.positions:  # a step correction is one more probe and step
+        expected += per_position + [Phase.PROBING, Phase.STEPPING] * row.corrections
+    assert [fb.phase for fb in seen] == expected + [Phase.INSERTING]
     assert math.isnan(seen[0].last_size_px2) and seen[-1].last_size_px2 == result.final_size_px2
 
 

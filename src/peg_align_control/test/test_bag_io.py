@@ -44,7 +44,8 @@ def feedback(ts):
     return types[FEEDBACK](
         goal_id=types['unique_identifier_msgs/msg/UUID'](uuid=np.arange(16, dtype=np.uint8)),
         feedback=types['peg_align_interfaces/action/Align_Feedback'](
-            position=2, phase=2, phase_name='probing +X', x=0.41, y=-0.02, last_size_px2=271.0))
+            position=2, phase=2, phase_name='probing +X', message='', x=0.41, y=-0.02,
+            last_size_px2=271.0))
 
 
 def write_bag(path, ts, storage='mcap', compression='zstd'):
