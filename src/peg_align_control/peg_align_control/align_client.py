@@ -124,6 +124,8 @@ class AlignClient:
 
     def on_feedback(self, message):
         fb = message.feedback
+        if fb.message:
+            print(f'  [position {fb.position}] note: {fb.message}', flush=True)
         key = (fb.position, fb.phase)
         if key != self._phase:
             self._phase = key

@@ -47,7 +47,7 @@ class ImageJacobian:
     def from_probes(cls, du1_px, du2_px, dx_m: float, dy_m: float, *,
                     min_motion_px: float = MIN_PROBE_MOTION_PX,
                     max_condition: float = MAX_CONDITION) -> ImageJacobian:
-        """J from the feature's image displacements dU1 (after +dX) and dU2 (after +dY).
+        """J from the feature's image displacements dU1 (after dX) and dU2 (after dY), signed steps.
 
         Raises JacobianSingularError when the displacements are not finite, too small, or
         too nearly parallel to invert reliably.
@@ -56,8 +56,8 @@ class ImageJacobian:
         du2 = np.asarray(du2_px, dtype=float).reshape(2)
         if not (np.isfinite(du1).all() and np.isfinite(du2).all()):
             raise JacobianSingularError('a probe displacement is not finite: the feature was not measured')
-        if not (dx_m > 0 and dy_m > 0):
-            raise ValueError(f'probe steps must be > 0 m (got dX={dx_m}, dY={dy_m})')
+        if not (dx_m != 0 and dy_m != 0):  # signed: a probe reversed at the workspace edge is -dX
+            raise ValueError(f'probe steps must be non-zero (got dX={dx_m}, dY={dy_m} m)')
         motion = np.column_stack((du1, du2))  # px, for the probe steps actually made
         weakest_px = float(np.linalg.svd(motion, compute_uv=False)[-1])
         if weakest_px < min_motion_px:

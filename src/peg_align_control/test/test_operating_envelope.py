@@ -1,0 +1,161 @@
+"""The operating envelope (issue 9) on the synthetic cell: starts the paper's loop cannot take.
+
+Each start is one an operator could pick (the hole clickable, at least 12 px inside the image),
+and each test also runs the paper's loop there to show what the envelope adds.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from synthetic_cell import (
+    TIP_TO_FLANGE_M,
+    CameraMount,
+    SyntheticCell,
+    default_cell,
+    start_theta_with_hole_in_view,
+)
+from test_alignment import align
+
+from peg_align_control.alignment import AlignmentSettings, first_sweep_direction
+from peg_align_control.protocols import Outcome, Pose
+from peg_align_control.sweep_plan import Look, SweepLimits, next_chunk
+
+PLANNED = AlignmentSettings(insert=False)
+PAPER = AlignmentSettings(insert=False, planned_sweeps=False)
+
+
+def cell_at(seed, direction_rad, theta0_deg, mount=None, distance_m=0.1):
+    rng = np.random.default_rng(seed)
+    mount = mount or CameraMount.random(rng)
+    cell = default_cell(0.05, seed, mount, start_offset_m=distance_m, direction_rad=direction_rad)
+    cell.state = Pose(cell.state.x, cell.state.y, cell.state.z, math.radians(theta0_deg))
+    return cell
+
+
+def border_cell():
+    """+theta6 (the default first direction here) carries the hole over the image border."""
+    return cell_at(7, 2.347, -30.0)
+
+
+def test_sweep_turns_the_other_way_before_the_hole_reaches_the_border():
+    paper = align(border_cell(), PAPER)
+    assert paper.outcome == Outcome.FEATURE_LOST
+    cell, seen = border_cell(), []
+    result = align(cell, PLANNED, on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    assert any('image border' in fb.message for fb in seen if fb.position == 1)
+    first = result.positions[0]
+    assert first.swept_rad == pytest.approx(math.pi / 2)  # the rest was made on the other side
+    assert min(first.sweep.theta) < cell_at(7, 2.347, -30.0).state.theta6 < max(first.sweep.theta)
+
+
+def peg_cell():
+    """A thick peg image across the hole's path, half-way through the default first sweep (which
+    stays in the image)."""
+    cell = default_cell(0.05, 0, CameraMount.random(np.random.default_rng(0)), direction_rad=2.0)
+    s = cell.state
+    way = first_sweep_direction(s.theta6, math.pi / 2, (-cell.theta6_limit, cell.theta6_limit))
+    mid = cell.project(Pose(s.x, s.y, s.z, s.theta6 + way * math.pi / 4))
+    ahead = cell.project(Pose(s.x, s.y, s.z, s.theta6 + way * (math.pi / 4 + 0.05)))
+    across = np.array([-(ahead - mid)[1], (ahead - mid)[0]])
+    across *= 25.0 / np.hypot(*across)
+    cell.peg_image = (tuple(mid - across), tuple(mid + across), 4.0)
+    return cell
+
+
+def test_sweep_stays_clear_of_the_pegs_image():
+    paper = align(peg_cell(), PAPER)
+    assert paper.outcome == Outcome.FEATURE_LOST  # the mid-sweep probe finds the hole hidden
+    cell, seen = peg_cell(), []
+    result = align(cell, PLANNED, on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    assert any("peg's image" in fb.message for fb in seen if fb.position == 1)
+
+
+def edge_cell():
+    """The start 2 mm inside the workspace's +X edge; the hole well inside."""
+    cell = cell_at(1, 0.3, 0.0)
+    cell.state = Pose(cell.state.x, cell.state.y, cell.state.z, start_theta_with_hole_in_view(cell))
+    cell.workspace = ((0.2, cell.state.x + 0.002), (-0.3, 0.3))
+    return cell
+
+
+def test_probe_at_the_workspace_edge_goes_the_other_way():
+    for known in (True, False):  # the box in the settings, or only the robot's refusal
+        cell, seen = edge_cell(), []
+        box = ((0.2, -0.3, 0.0), (cell.workspace[0][1], 0.3, 1.0)) if known else None
+        result = align(cell, AlignmentSettings(insert=False, workspace_m=box), on_feedback=seen.append)
+        assert result.outcome == Outcome.ALIGNED, result.message
+        assert cell.lateral_error_m() < 0.2e-3
+        notes = [fb.message for fb in seen if 'workspace' in fb.message]
+        assert notes and 'probe -X' in notes[0]
+        assert all(math.isfinite(j) for j in result.positions[0].jacobian)
+
+
+def test_paper_loop_reverses_probes_at_the_workspace_edge_too():
+    # The workspace rule is the robot's, not the method's: the paper's loop keeps it.
+    cell = edge_cell()
+    result = align(cell, PAPER)
+    assert result.outcome == Outcome.ALIGNED, result.message
+
+
+def test_step_beyond_the_workspace_is_clipped_and_the_loop_goes_on():
+    cell = cell_at(0, 2.0, 0.0)
+    cell.state = Pose(cell.state.x, cell.state.y, cell.state.z, start_theta_with_hole_in_view(cell))
+    assert cell.hole[0] > cell.state.x + 0.02
+    x_max = cell.state.x + 0.5 * (cell.hole[0] - cell.state.x)  # half-way to the hole
+    box = ((0.2, -0.3, 0.0), (x_max, 0.3, 1.0))
+    seen = []
+    result = align(cell, AlignmentSettings(insert=False, workspace_m=box, max_positions=3),
+                   on_feedback=seen.append)
+    assert any('clipped' in fb.message for fb in seen)
+    assert all(m.x <= x_max + 1e-9 for m in cell.moves)
+    assert result.outcome == Outcome.NOT_CONVERGED  # the hole is outside the box: never reached
+    assert len(result.positions) == 3
+
+
+def axis_cell():
+    """A mount tilted away from the peg with a narrow lens: the hole is in view, the point under
+    the peg never is."""
+    mount = CameraMount(offset_m=0.06, tilt_rad=math.radians(-20), focal_px=121 / math.tan(math.radians(20)))
+    hole, start = (0.5, 0.0), (0.56, 0.0)
+    z = 0.30 - TIP_TO_FLANGE_M - mount.height_m
+    return SyntheticCell(hole, Pose(*start, z, math.radians(-180)), mount, 0.05, 0)
+
+
+def test_axis_image_outside_the_image_ends_after_the_first_sweep():
+    cell = axis_cell()
+    result = align(cell, PLANNED)
+    assert result.outcome == Outcome.AXIS_NOT_VISIBLE, result.message
+    assert 'camera mount' in result.message and len(result.positions) == 1
+
+
+LIMITS = SweepLimits(256, 242)
+
+
+def test_next_chunk_stops_short_of_the_border():
+    # moving +u at 100 px/rad from u = 230: the border margin (10 px) is 15 px away
+    looks = [Look(0.0, 220.0, 100.0), Look(0.1, 230.0, 100.0)]
+    chunk = next_chunk(looks, math.pi / 2, LIMITS)
+    assert chunk.turn_rad == pytest.approx(0.08)  # 8 px of motion: the aimed chunk
+    looks = [Look(0.0, 225.0, 100.0), Look(0.1, 240.0, 100.0)]  # 150 px/rad, 5 px of room
+    chunk = next_chunk(looks, math.pi / 2, LIMITS)
+    assert chunk.turn_rad == pytest.approx(5 / 150)
+    looks = [Look(0.0, 230.0, 100.0), Look(0.1, 245.0, 100.0)]  # 0.3 px of room
+    assert next_chunk(looks, math.pi / 2, LIMITS).turn_rad == 0.0
+    assert 'image border' in next_chunk(looks, math.pi / 2, LIMITS).reason
+
+
+def test_next_chunk_keeps_clear_of_the_mask_and_stops_when_occluded():
+    looks = [Look(0.0, 100.0, 100.0, 30.0), Look(0.1, 105.0, 100.0, 20.0)]  # closing at 100 px/rad
+    assert next_chunk(looks, math.pi / 2, LIMITS).turn_rad == pytest.approx((20 - 6) / 100)
+    looks = [Look(0.0, 100.0, 100.0, 16.0), Look(0.1, 105.0, 100.0, 6.5)]
+    chunk = next_chunk(looks, math.pi / 2, LIMITS)
+    assert chunk.turn_rad == 0.0 and "peg's image" in chunk.reason
+    occluded = [Look(0.0, 100.0, 100.0), Look(0.1, 105.0, 100.0, -1.0, occluded=True)]
+    assert 'occluded' in next_chunk(occluded, math.pi / 2, LIMITS).reason
+    assert next_chunk(looks[:1], math.pi / 2, LIMITS).turn_rad == LIMITS.first_chunk_rad
+    assert next_chunk([Look(0.0, 100.0, 100.0)], 0.01, LIMITS).turn_rad == 0.01
