@@ -2,8 +2,8 @@
 
 A thin mirror of the `launcher` executable (which is what runs here, where `launch` is not
 installed): the same four nodes, each reading its section of config/align_demo.yaml.
-Unlike `launcher`, this passes the YAML as is, so keep align_server's hole_top_z_m and
-probe_length_m consistent with puma_sim's scene if you change it.
+Unlike `launcher`, this passes the YAML as is, so keep align_server's hole_top_z_m,
+probe_length_m and workspace_min_m / workspace_max_m consistent with puma_sim's scene if you change it.
 """
 
 import os

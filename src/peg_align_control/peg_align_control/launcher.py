@@ -12,7 +12,8 @@ full ROS 2 install.
 
 The YAML is a ROS 2 parameters file keyed by node name (so every node can read its own
 section from the same file). Two align_server parameters follow from the simulator's unless
-given: hole_top_z_m (table + block height) and probe_length_m.
+given: hole_top_z_m (table + block height), probe_length_m, and workspace_min_m / workspace_max_m
+(the driver's workspace box).
 """
 
 from __future__ import annotations
@@ -79,6 +80,9 @@ def load_config(path: Path, overrides=()) -> dict:
         server['hole_top_z_m'] = float(sim['table_height_m']) + float(sim['block_height_m'])
     if 'probe_length_m' not in server and 'probe_length_m' in sim:
         server['probe_length_m'] = float(sim['probe_length_m'])
+    for box in ('workspace_min', 'workspace_max'):  # the robot's workspace, which probes respect
+        if box + '_m' not in server and box in sim:
+            server[box + '_m'] = [float(x) for x in sim[box]]
     return config
 
 

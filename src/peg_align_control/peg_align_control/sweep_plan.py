@@ -28,7 +28,7 @@ class SweepLimits:
     height: int
     border_margin_px: float = 10.0  # > half the tracker's 15 px window: it never reaches the border
     mask_margin_px: float = 6.0  # clear of the peg's self-mask by this much
-    chunk_px: float = 8.0  # aimed image motion per chunk
+    chunk_px: float = 20.0  # aimed image motion per chunk (a 178 px radius bends 1 px off linear over it)
     first_chunk_rad: float = math.radians(2.0)  # before the motion is known: ~5 px at 150 px radius
     min_chunk_rad: float = math.radians(1.0)  # a shorter chunk than this is not worth a move
     max_chunk_rad: float = math.radians(15.0)
@@ -97,6 +97,8 @@ def next_chunk(looks: list[Look], remaining_rad: float, limits: SweepLimits) -> 
     if room < limits.min_chunk_rad and room < remaining_rad:
         return NextChunk(0.0, f'the next {math.degrees(limits.min_chunk_rad):.0f} deg would take the hole '
                               f'within {_margin(what, limits):g} px of the {what}')
+    if remaining_rad - turn < limits.min_chunk_rad:
+        turn = remaining_rad  # no sliver left for a last chunk
     return NextChunk(min(turn, room, remaining_rad))
 
 

@@ -137,10 +137,11 @@ LIMITS = SweepLimits(256, 242)
 
 
 def test_next_chunk_stops_short_of_the_border():
+    looks = [Look(0.0, 100.0, 100.0), Look(0.1, 110.0, 100.0)]  # 100 px/rad, far from the border
+    assert next_chunk(looks, math.pi / 2, LIMITS).turn_rad == pytest.approx(0.2)  # 20 px: the aimed chunk
     # moving +u at 100 px/rad from u = 230: the border margin (10 px) is 15 px away
     looks = [Look(0.0, 220.0, 100.0), Look(0.1, 230.0, 100.0)]
-    chunk = next_chunk(looks, math.pi / 2, LIMITS)
-    assert chunk.turn_rad == pytest.approx(0.08)  # 8 px of motion: the aimed chunk
+    assert next_chunk(looks, math.pi / 2, LIMITS).turn_rad == pytest.approx(0.15)
     looks = [Look(0.0, 225.0, 100.0), Look(0.1, 240.0, 100.0)]  # 150 px/rad, 5 px of room
     chunk = next_chunk(looks, math.pi / 2, LIMITS)
     assert chunk.turn_rad == pytest.approx(5 / 150)
@@ -152,6 +153,8 @@ def test_next_chunk_stops_short_of_the_border():
 def test_next_chunk_keeps_clear_of_the_mask_and_stops_when_occluded():
     looks = [Look(0.0, 100.0, 100.0, 30.0), Look(0.1, 105.0, 100.0, 20.0)]  # closing at 100 px/rad
     assert next_chunk(looks, math.pi / 2, LIMITS).turn_rad == pytest.approx((20 - 6) / 100)
+    looks = [Look(0.0, 100.0, 100.0, 30.0), Look(0.1, 110.0, 100.0, 29.0)]  # closing slowly: 20 px chunk
+    assert next_chunk(looks, math.pi / 2, LIMITS).turn_rad == pytest.approx(0.2)
     looks = [Look(0.0, 100.0, 100.0, 16.0), Look(0.1, 105.0, 100.0, 6.5)]
     chunk = next_chunk(looks, math.pi / 2, LIMITS)
     assert chunk.turn_rad == 0.0 and "peg's image" in chunk.reason
