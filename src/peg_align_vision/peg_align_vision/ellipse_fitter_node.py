@@ -134,7 +134,8 @@ class EllipseFitterNode(Node):
         with self._lock:
             self._last_feature_s = max(self._last_feature_s, t)
             self._frame_id = msg.header.frame_id
-            self._collector.add_feature(t, msg.u, msg.v, tracking=msg.state == FeaturePoint.STATE_TRACKING)
+            self._collector.add_feature(t, msg.u, msg.v, tracking=msg.state == FeaturePoint.STATE_TRACKING,
+                                        occluded=msg.state == FeaturePoint.STATE_OCCLUDED)
 
     def _publish_running_fit(self) -> None:
         with self._lock:

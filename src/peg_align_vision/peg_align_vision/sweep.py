@@ -163,10 +163,18 @@ class SweepCollector:
         self.sweep = None
         return sweep
 
-    def add_feature(self, t: float, u: float, v: float, tracking: bool = True) -> None:
-        """One feature from the tracker; ignored outside the sweep's collecting intervals."""
+    def add_feature(self, t: float, u: float, v: float, tracking: bool = True,
+                    occluded: bool = False) -> None:
+        """One feature from the tracker; ignored outside the sweep's collecting intervals.
+
+        Only measured (tracking) positions are samples: an occluded one is the tracker's
+        prediction, which would fit the ellipse to itself. The sweep is fitted from the rest.
+        """
         sweep = self.sweep
         if sweep is None or not sweep.covers(t):
+            return
+        if occluded:
+            sweep.dropped['occluded'] += 1
             return
         if not tracking:
             sweep.dropped['track lost'] += 1

@@ -33,11 +33,14 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from peg_align_vision import image_ellipse
+
 
 class TrackState(enum.Enum):
     IDLE = 'idle'
     TRACKING = 'tracking'
     LOST = 'lost'
+    OCCLUDED = 'occluded'
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,7 @@ class TrackerConfig:
     max_radius_px: float = 6.0  # larger dark regions are not point features
     rim_px: int = 1  # pixels added around the half-contrast region for the centroid
     predict_motion: bool = True  # centre the next window at last position + last motion
+    max_occluded_s: float = 4.0  # OCCLUDED for longer than this (frame time) is LOST
 
     def validate(self) -> None:
         """Raise ValueError saying which setting is out of range."""
@@ -63,6 +67,8 @@ class TrackerConfig:
             raise ValueError('min_contrast must be > 0 and <= reference_contrast')
         if not 0.5 <= self.max_radius_px < self.window_px / 2:
             raise ValueError(f'max_radius_px={self.max_radius_px}: must be in [0.5, window_px/2)')
+        if not self.max_occluded_s >= 0.0:
+            raise ValueError(f'max_occluded_s={self.max_occluded_s}: must be >= 0')
         if not 0 <= self.rim_px <= 3:
             raise ValueError(f'rim_px={self.rim_px}: must be 0..3')
 
@@ -86,11 +92,15 @@ class TrackResult:
     v: float = math.nan
     quality: float = 0.0
     radius_px: float = 0.0
-    reason: str = ''  # why LOST (or IDLE), empty while tracking
+    reason: str = ''  # why LOST or OCCLUDED (or IDLE), empty while tracking
 
 
 class MeasureFailed(Exception):
     """No usable feature in the window; str() is the reason."""
+
+
+class Occluded(MeasureFailed):
+    """The feature is (or may be) behind the peg's self-mask; str() is the reason."""
 
 
 _KERNEL_3 = np.ones((3, 3), np.uint8)
@@ -103,11 +113,21 @@ def _window(shape, u: float, v: float, half: int):
     return max(cv_ - half, 0), min(cv_ + half + 1, rows), max(cu - half, 0), min(cu + half + 1, cols)
 
 
-def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Measurement:
+def _closing_kernel(radius_px: float) -> np.ndarray:
+    """A disc wider than a feature of this radius: the closing with it fills the feature and keeps
+    step edges. No wider than needed: it also fills a dark surface's corners within its reach."""
+    size = 2 * math.ceil(max(radius_px, 1.0) + 1.0) + 1
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+
+
+def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
+            mask: np.ndarray | None = None, radius_px: float | None = None) -> Measurement:
     """Measure the dark point feature nearest (u, v) inside a window centred there.
 
-    Raises MeasureFailed with the reason when there is none, it touches the image border, or
-    it fills the window.
+    `mask` (optional, uint8 0/1, the image's shape) is the peg's self-mask: its pixels are not
+    the scene. `radius_px` is the feature's radius when known (a track), else max_radius_px.
+    Raises Occluded when the feature's region touches the mask, MeasureFailed with the reason
+    when there is no feature, it touches the image border, or it fills the window.
     """
     rows, cols = image.shape
     if not (0.0 <= u <= cols - 1 and 0.0 <= v <= rows - 1):
@@ -116,14 +136,27 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
     if r1 - r0 < 5 or c1 - c0 < 5:
         raise MeasureFailed('the window is almost entirely outside the image')
     patch = image[r0:r1, c0:c1]
-    border = np.concatenate((patch[0], patch[-1], patch[1:-1, 0], patch[1:-1, -1]))
-    middle = len(border) // 2
-    background = float(np.partition(border, middle)[middle])  # the border's (upper) median
-    peak = background - cv2.minMaxLoc(patch)[0]
+    # The local background, per pixel: a closing of the window enlarged by the kernel's reach.
+    # It removes dark features smaller than the kernel and keeps step edges (the block's edge,
+    # the peg's silhouette), which a single background level would turn into bias.
+    kernel = _closing_kernel(config.max_radius_px if radius_px is None else radius_px)
+    reach = kernel.shape[0] // 2
+    e0, e1, f0, f1 = max(r0 - reach, 0), min(r1 + reach, rows), max(c0 - reach, 0), min(c1 + reach, cols)
+    closed = cv2.morphologyEx(image[e0:e1, f0:f1], cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
+    darkness = cv2.subtract(closed[r0 - e0:r1 - e0, c0 - f0:c1 - f0], patch).astype(np.float32)  # black-hat
+    masked = None if mask is None else mask[r0:r1, c0:c1]
+    if masked is not None and masked.any():
+        darkness[masked > 0] = 0.0
+    # The closing sits on the noise's upper envelope: the border's median darkness is that offset,
+    # and removing it keeps the rim's noise signed (it averages out instead of biasing).
+    border = np.concatenate((darkness[0], darkness[-1], darkness[1:-1, 0], darkness[1:-1, -1]))
+    darkness -= float(np.median(border))
+    peak = float(darkness.max())
     if peak < config.min_contrast:
-        raise MeasureFailed(f'no dark feature in the window (darkest {peak:.1f} grey levels below '
-                            f'the surround, need {config.min_contrast:g})')
-    core = (patch <= background - 0.5 * peak).view(np.uint8)
+        raise (Occluded if masked is not None and masked.any() else MeasureFailed)(
+            f'no dark feature in the window (darkest {peak:.1f} grey levels below the surround, '
+            f'need {config.min_contrast:g})')
+    core = (darkness >= 0.5 * peak).view(np.uint8)
     count, labels, stats, centroids = cv2.connectedComponentsWithStats(core, connectivity=8)
     local = np.array([u - c0, v - r0])
     nearest = 1 + int(np.argmin(np.hypot(*(centroids[1:] - local).T)))
@@ -138,8 +171,10 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
     region = (labels == nearest).view(np.uint8)
     if config.rim_px:
         region = cv2.dilate(region, _KERNEL_3, iterations=config.rim_px)
-    # Signed darkness inside the region: noise in the rim averages out instead of biasing.
-    weights = (np.float32(background) - patch) * region
+    if masked is not None and (cv2.dilate(region, _KERNEL_3) & masked).any():
+        # A partly hidden hole's centroid is biased: not a measurement.
+        raise Occluded('the feature touches the peg\'s self-mask (behind the peg)')
+    weights = darkness * region
     moments = cv2.moments(weights)
     total = moments['m00']
     if total <= 0.0:
@@ -163,6 +198,10 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig) -> Mea
 
 
 MAX_EXTRAPOLATION_INTERVALS = 4
+THETA_STILL_RAD = 1e-4  # joint 6 counts as not turning below this change
+TRANSLATION_PX = 1.0  # the feature moved this far at constant theta: the arm translated
+HISTORY_SAMPLES = 400  # tracked (theta, u, v) kept for the image-ellipse prediction
+NOMINAL_FRAME_S = 1.0 / 30.0  # occlusion time per frame when frames carry no times
 
 
 class WindowTracker:
@@ -176,6 +215,12 @@ class WindowTracker:
         self._velocity = np.zeros(2)  # px per frame interval
         self._t: float | None = None  # time of the last processed frame (s), when frames have times
         self._period: float | None = None  # shortest interval seen between frames (s): the frame period
+        self._anchor: tuple | None = None  # (u, v, theta) of the last measurement
+        self._rate: np.ndarray | None = None  # px per rad of joint 6 at the last measurement
+        self._history: list[tuple[float, float, float]] = []  # (theta, u, v) at this arm position
+        self._ellipse = None  # image-ellipse fitted to the history when the occlusion began
+        self._occluded_s = 0.0  # frame time spent OCCLUDED so far
+        self._image_size: tuple[int, int] | None = None  # (rows, cols)
 
     def reconfigure(self, config: TrackerConfig) -> None:
         config.validate()
@@ -185,25 +230,33 @@ class WindowTracker:
     def last(self) -> TrackResult:
         return self._last
 
-    def start(self, image: np.ndarray, u: float, v: float, t: float | None = None) -> TrackResult:
+    def start(self, image: np.ndarray, u: float, v: float, t: float | None = None,
+              theta: float | None = None, mask: np.ndarray | None = None) -> TrackResult:
         """Start tracking the feature nearest (u, v); TRACKING, or LOST with the reason.
 
         `t` (s), here and in `update`, is the frame's time, optional: with times, a gap of
         dropped frames is bridged; without (or when they do not increase), frame by frame.
+        `theta` (rad, optional) is joint 6's angle at the frame, `mask` the peg's self-mask.
         """
         self._velocity, self._t, self._period = np.zeros(2), t, None
+        self._anchor, self._rate, self._history = None, None, []
+        self._image_size = image.shape
         try:
-            m = measure(image, u, v, self.config)
+            m = measure(image, u, v, self.config, mask)
         except MeasureFailed as err:
             return self._lose(str(err))
         if math.hypot(m.u - u, m.v - v) > self.config.window_px / 2:
             return self._lose(f'no feature within {self.config.window_px // 2} px of ({u:.1f}, {v:.1f})')
         if m.quality < self.config.min_quality:
             return self._lose(f'quality {m.quality:.2f} below {self.config.min_quality:g}')
-        return self._track(m)
+        return self._track(m, theta)
 
-    def update(self, image: np.ndarray, t: float | None = None) -> TrackResult:
-        """Process one frame: the new position (TRACKING) or LOST with the reason."""
+    def update(self, image: np.ndarray, t: float | None = None, theta: float | None = None,
+               mask: np.ndarray | None = None) -> TrackResult:
+        """Process one frame: TRACKING (measured), OCCLUDED (predicted) or LOST, with the reason."""
+        self._image_size = image.shape
+        if self.state is TrackState.OCCLUDED:
+            return self._reacquire(image, t, theta, mask)
         if self.state is not TrackState.TRACKING:
             return self._last
         prev = np.array([self._last.u, self._last.v])
@@ -212,19 +265,64 @@ class WindowTracker:
         # After dropped frames the feature is somewhere between one frame's motion ahead (the arm
         # stopped at once) and `intervals` frames' ahead (it kept moving): look at both ends.
         near, far = prev + step, prev + intervals * step
-        found = [self._measure_near(image, p, near, far) for p in ((far, near) if intervals > 1 else (near,))]
+        ends = (far, near) if intervals > 1 else (near,)
+        found = [self._measure_near(image, p, near, far, mask) for p in ends]
         good = [m for m in found if isinstance(m, Measurement)]
         if not good:
-            return self._lose(found[0])
+            if any(isinstance(f, Neighbour) for f in found):
+                return self._lose(next(f for f in found if isinstance(f, Neighbour)))
+            return self._occlude(found[0], self._predict(theta, intervals), t, theta)
         if len(good) == 2 and math.hypot(good[0].u - good[1].u, good[0].v - good[1].v) > 1.0:
             return self._lose('two features along the predicted path after dropped frames: '
                               'lost, not guessing which')
         m = good[0]
         if m.quality < self.config.min_quality:
-            return self._lose(f'quality {m.quality:.2f} below {self.config.min_quality:g} '
-                              f'(contrast {m.contrast:.0f}, roundness {m.roundness:.2f})')
+            return self._occlude(f'quality {m.quality:.2f} below {self.config.min_quality:g} '
+                                 f'(contrast {m.contrast:.0f}, roundness {m.roundness:.2f})',
+                                 self._predict(theta, intervals), t, theta)
         self._velocity = (np.array([m.u, m.v]) - prev) / intervals
-        return self._track(m)
+        return self._track(m, theta)
+
+    def _reacquire(self, image, t, theta, mask) -> TrackResult:
+        """While OCCLUDED: predict, look in a window there, resume within the jump bound."""
+        intervals = self._intervals(t)
+        self._occluded_s += intervals * (self._period or NOMINAL_FRAME_S)
+        p = self._predict(theta, intervals)
+        found = self._measure_near(image, p, p, p, mask)
+        if isinstance(found, Measurement) and found.quality >= self.config.min_quality:
+            self._velocity = np.zeros(2)  # the motion before the gap is no guide to the next frame
+            return self._track(found, theta)
+        # A feature beyond the jump bound may be the hole, poorly predicted, or a neighbour:
+        # not taken either way, and the occlusion timeout ends it if nothing better comes.
+        why = found if isinstance(found, str) else \
+            f'quality {found.quality:.2f} below {self.config.min_quality:g}'
+        return self._occlude(why, p, t, theta)
+
+    def _predict(self, theta: float | None, intervals: int) -> np.ndarray:
+        """Where the feature should be now, from the last measurement.
+
+        With theta: on the image-ellipse of this position's tracked samples when they span
+        enough arc, else the last image motion per radian (which stops when joint 6 stops).
+        Without theta: the last image motion per frame interval.
+        """
+        u, v, theta0 = self._anchor
+        if theta is None or theta0 is None:
+            return np.array([self._last.u, self._last.v]) + intervals * self._velocity
+        if self._ellipse is not None:
+            pu, pv = self._ellipse.predict(theta)
+            return np.array([float(pu), float(pv)])
+        if self._rate is None:
+            return np.array([u, v])  # joint 6 was not turning: hold
+        return np.array([u, v]) + self._rate * _wrap(theta - theta0)
+
+    def _fit_history(self):
+        """The image-ellipse of this position's tracked samples, or None with too little arc."""
+        if len(self._history) < image_ellipse.MIN_SAMPLES:
+            return None
+        try:
+            return image_ellipse.fit(*np.array(self._history).T)
+        except image_ellipse.FitRefused:
+            return None
 
     def _intervals(self, t: float | None) -> int:
         """Frame intervals since the last processed frame: 1, or more after dropped frames."""
@@ -237,28 +335,74 @@ class WindowTracker:
         # A few dropped frames at most: beyond that the motion is not worth extrapolating.
         return int(min(max(round(dt / self._period), 1), MAX_EXTRAPOLATION_INTERVALS))
 
-    def _measure_near(self, image, centre, near, far) -> Measurement | str:
+    def _measure_near(self, image, centre, near, far, mask=None) -> Measurement | str:
         """The feature measured in a window at `centre`, if within max_jump of the segment
-        near..far (where the motion model puts it); else the reason it is not."""
+        near..far (where the motion model puts it); else the reason it is not (a Neighbour
+        when a different feature is there)."""
         try:
-            m = measure(image, float(centre[0]), float(centre[1]), self.config)
+            m = measure(image, float(centre[0]), float(centre[1]), self.config, mask,
+                        radius_px=self._last.radius_px or None)
         except MeasureFailed as err:
             return str(err)
         jump = _distance_to_segment(np.array([m.u, m.v]), near, far)
         if jump > self.config.max_jump_px:
-            return (f'the feature jumped {jump:.1f} px from the prediction '
-                    f'(limit {self.config.max_jump_px:g} px): lost, not following a neighbour')
+            return Neighbour(f'the feature jumped {jump:.1f} px from the prediction '
+                             f'(limit {self.config.max_jump_px:g} px): lost, not following a neighbour')
         return m
 
-    def _track(self, m: Measurement) -> TrackResult:
-        self.state = TrackState.TRACKING
+    def _track(self, m: Measurement, theta: float | None) -> TrackResult:
+        self._remember(m, theta)
+        self.state, self._ellipse, self._occluded_s = TrackState.TRACKING, None, 0.0
         self._last = TrackResult(TrackState.TRACKING, m.u, m.v, m.quality, m.radius_px)
         return self._last
 
-    def _lose(self, reason: str) -> TrackResult:
-        self.state = TrackState.LOST
-        self._last = replace(self._last, state=TrackState.LOST, reason=reason, quality=0.0)
+    def _remember(self, m: Measurement, theta: float | None) -> None:
+        """The motion model's evidence: image motion per radian and this position's ellipse samples."""
+        if theta is None or self._anchor is None or self._anchor[2] is None:
+            self._history, self._rate = ([] if theta is None else [(theta, m.u, m.v)]), None
+        else:
+            u0, v0, theta0 = self._anchor
+            turned = _wrap(theta - theta0)
+            if abs(turned) > THETA_STILL_RAD:
+                self._rate = np.array([m.u - u0, m.v - v0]) / turned
+                self._history = (self._history + [(theta, m.u, m.v)])[-HISTORY_SAMPLES:]
+            elif math.hypot(m.u - u0, m.v - v0) > TRANSLATION_PX:
+                self._history, self._rate = [(theta, m.u, m.v)], None  # the arm translated: a new ellipse
+            else:
+                return  # same angle, same place: keep the anchor so that a slow translation adds up
+        self._anchor = (m.u, m.v, theta)
+
+    def _occlude(self, reason: str, predicted: np.ndarray, t, theta) -> TrackResult:
+        if self.state is TrackState.TRACKING:
+            self._ellipse, self._occluded_s = self._fit_history(), 0.0
+        rows_cols = self._image_size
+        u, v = float(predicted[0]), float(predicted[1])
+        half = self.config.window_px / 2
+        if rows_cols is not None:
+            rows, cols = rows_cols
+            if not (-half <= u <= cols - 1 + half and -half <= v <= rows - 1 + half):
+                return self._lose(f'the predicted position ({u:.1f}, {v:.1f}) left the {cols}x{rows} image '
+                                  f'by more than half the window (last: {reason})', u, v)
+        if self._occluded_s > self.config.max_occluded_s:
+            return self._lose(f'occluded for {self._occluded_s:.1f} s, longer than '
+                              f'{self.config.max_occluded_s:g} s (last: {reason})', u, v)
+        self.state = TrackState.OCCLUDED
+        self._last = TrackResult(TrackState.OCCLUDED, u, v, 0.0, self._last.radius_px, reason=reason)
         return self._last
+
+    def _lose(self, reason: str, u: float | None = None, v: float | None = None) -> TrackResult:
+        self.state = TrackState.LOST
+        moved = {} if u is None else {'u': u, 'v': v}
+        self._last = replace(self._last, state=TrackState.LOST, reason=reason, quality=0.0, **moved)
+        return self._last
+
+
+class Neighbour(str):
+    """A reason (str) saying a different feature is where this one should be: LOST, not OCCLUDED."""
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
@@ -268,13 +412,19 @@ def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.hypot(*(p - a - k * ab)))
 
 
-def detect(image: np.ndarray, config: TrackerConfig | None = None) -> list[Measurement]:
-    """All candidate point features (small dark round blobs) in a frame, best quality first."""
+def detect(image: np.ndarray, config: TrackerConfig | None = None,
+           mask: np.ndarray | None = None) -> list[Measurement]:
+    """All candidate point features (small dark round blobs) in a frame, best quality first.
+
+    With the peg's self-mask, nothing on it or touching it is a candidate (the peg's tip, the
+    corners of its silhouette)."""
     config = config or TrackerConfig()
     size = 2 * math.ceil(config.max_radius_px) + 3
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
     blackhat = cv2.morphologyEx(image, cv2.MORPH_BLACKHAT, kernel)
     seeds = (blackhat >= config.min_contrast).astype(np.uint8)
+    if mask is not None:
+        seeds[mask > 0] = 0
     count, _, stats, centroids = cv2.connectedComponentsWithStats(seeds, connectivity=8)
     max_area = math.pi * (config.max_radius_px + 1) ** 2
     found: list[Measurement] = []
@@ -282,7 +432,7 @@ def detect(image: np.ndarray, config: TrackerConfig | None = None) -> list[Measu
         if stats[i, cv2.CC_STAT_AREA] > max_area:
             continue
         try:
-            m = measure(image, float(centroids[i, 0]), float(centroids[i, 1]), config)
+            m = measure(image, float(centroids[i, 0]), float(centroids[i, 1]), config, mask)
         except MeasureFailed:
             continue
         if m.quality >= config.min_quality:

@@ -2,7 +2,10 @@
 
 Subscribes the mono8 camera image (sensor-data QoS), serves /tracker/select and
 /tracker/detect, and once a feature is selected publishes a FeaturePoint on /tracker/feature
-for every processed frame, stamped with the frame's stamp, TRACKING or LOST.
+for every processed frame, stamped with the frame's stamp, TRACKING, OCCLUDED or LOST, with
+mask_clearance_px from the peg's self-mask (self_mask.py) learned from the same stream. Joint 6's
+angle from /joint_states, when it comes, lets the tracker predict an occluded hole on its
+image-ellipse.
 """
 
 from __future__ import annotations
@@ -15,12 +18,15 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import Image, JointState
 
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature
-from peg_align_vision import names, tracker
+from peg_align_vision import names, self_mask, tracker
 from peg_align_vision.node_support import Spec, ThrottledWarnings, declare, run_node
+from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan
+
+JOINT_STATES_DEPTH = 200  # as the fitter: reliable and deep
 
 MONO8_ENCODINGS = ('mono8', '8UC1')
 THROTTLE_S = 5.0
@@ -37,10 +43,28 @@ TRACKER_PARAMS = (
     Spec('max_radius_px', 6.0, 'larger dark regions are not point features, px', 0.5, 50.0),
     Spec('rim_px', 1, 'pixels added around the half-contrast region for the centroid', 0, 3),
     Spec('predict_motion', True, 'centre the next window at last position + last motion'),
+    Spec('max_occluded_s', 4.0, 'OCCLUDED for longer than this (stamp time) is LOST, s', 0.0, 600.0),
+)
+MASK_PARAMS = (
+    Spec('mask_stable_grey', 12.0, "self-mask: a peg pixel's smoothed grey level varies by at most this",
+         0.5, 255.0, read_only=True),
+    Spec('mask_edge_grey', 20.0, "self-mask: the peg's silhouette keeps at least this 3x3 gradient, "
+         'grey levels', 1.0, 255.0, read_only=True),
+    Spec('mask_motion_grey', 8.0, 'self-mask: a pixel changed by more than this counts as scene motion',
+         0.5, 255.0, read_only=True),
+    Spec('mask_motion_fraction', 0.002, 'self-mask: share of moved pixels that makes a motion frame',
+         1e-5, 0.5, read_only=True),
+    Spec('mask_min_motion_frames', 10, 'self-mask: used only after this many frames with scene motion',
+         1, 10000, read_only=True),
+    Spec('mask_min_edge_px', 12, 'self-mask: smaller stable-edge pieces are ignored, px', 1, 100000,
+         read_only=True),
+    Spec('mask_margin_px', 1, 'self-mask: grown by this beyond the silhouette, px', 0, 10, read_only=True),
 )
 NODE_PARAMS = (
     Spec('select_radius_px', 10.0, 'select: default max distance to the nearest candidate, px',
          0.5, 1000.0),
+    Spec('joint_name', names.THETA_JOINT, "the final-axis joint whose angle predicts an occluded hole's path",
+         read_only=True),
 )
 
 
@@ -68,9 +92,13 @@ def stamp_s(header) -> float:
 class TrackerNode(Node):
     def __init__(self):
         super().__init__('tracker')
-        values = declare(self, TRACKER_PARAMS + NODE_PARAMS)
+        values = declare(self, TRACKER_PARAMS + MASK_PARAMS + NODE_PARAMS)
         self._tracker = tracker.WindowTracker(self._config(values))
+        self._mask = self_mask.SelfMask(self_mask.SelfMaskConfig(
+            **{f.name: values['mask_' + f.name] for f in fields(self_mask.SelfMaskConfig)}))
         self._select_radius_px = values['select_radius_px']
+        self._joint = values['joint_name']
+        self._joints = JointAngleBuffer()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._frame: np.ndarray | None = None
         self._header = None
@@ -78,6 +106,7 @@ class TrackerNode(Node):
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
         self._publisher = self.create_publisher(FeaturePoint, names.FEATURE_TOPIC, 50)
         self.create_subscription(Image, names.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
+        self.create_subscription(JointState, names.JOINT_STATES_TOPIC, self._on_joints, JOINT_STATES_DEPTH)
         self.create_service(SelectFeature, names.SELECT_SERVICE, self._on_select)
         self.create_service(DetectFeatures, names.DETECT_SERVICE, self._on_detect)
         self.get_logger().info(f'{names.TRACKER_READY} (image {self.resolve_topic_name(names.IMAGE_TOPIC)}, '
@@ -101,6 +130,19 @@ class TrackerNode(Node):
                 self._select_radius_px = p.value
         return SetParametersResult(successful=True)
 
+    def _on_joints(self, msg: JointState) -> None:
+        try:
+            self._joints.add(stamp_s(msg.header), msg.position[list(msg.name).index(self._joint)])
+        except (ValueError, IndexError):
+            pass  # not this joint, or not finite: the tracker predicts without theta then
+
+    def _theta_at(self, header) -> float | None:
+        """theta6 at the frame's stamp; None without joint states (a bag without them)."""
+        try:
+            return self._joints.at(stamp_s(header))
+        except OutsideSpan:
+            return None
+
     def _on_image(self, msg: Image) -> None:
         try:
             frame = image_to_array(msg)
@@ -114,36 +156,40 @@ class TrackerNode(Node):
             self._warnings.warn(str(err))
             return
         self._frame, self._header = frame, msg.header
+        self._mask.update(frame)
         if self._tracker.state is tracker.TrackState.IDLE:
             return
-        was_tracking = self._tracker.state is tracker.TrackState.TRACKING
-        result = self._tracker.update(frame, stamp_s(msg.header))
-        if was_tracking and result.state is tracker.TrackState.LOST:
-            self.get_logger().warning(f'track lost: {result.reason}')
+        before = self._tracker.state
+        result = self._tracker.update(frame, stamp_s(msg.header), self._theta_at(msg.header), self._mask.mask)
+        if result.state is not before and result.state is not tracker.TrackState.TRACKING:
+            self.get_logger().warning(f'track {result.state.value}: {result.reason}')
+        elif result.state is not before:
+            self.get_logger().info(f'track resumed at ({result.u:.2f}, {result.v:.2f})')
         self._publisher.publish(self._feature(result, msg.header))
 
-    @staticmethod
-    def _feature(result: tracker.TrackResult, header) -> FeaturePoint:
-        state = {tracker.TrackState.TRACKING: FeaturePoint.STATE_TRACKING,
-                 tracker.TrackState.LOST: FeaturePoint.STATE_LOST,
-                 tracker.TrackState.IDLE: FeaturePoint.STATE_IDLE}[result.state]
+    _STATES = {tracker.TrackState.TRACKING: FeaturePoint.STATE_TRACKING,
+               tracker.TrackState.OCCLUDED: FeaturePoint.STATE_OCCLUDED,
+               tracker.TrackState.LOST: FeaturePoint.STATE_LOST,
+               tracker.TrackState.IDLE: FeaturePoint.STATE_IDLE}
+
+    def _feature(self, result: tracker.TrackResult | tracker.Measurement, header) -> FeaturePoint:
+        """A track result, or a detection candidate (a Measurement), with its mask clearance."""
+        if isinstance(result, tracker.Measurement):
+            state, reason = FeaturePoint.STATE_CANDIDATE, ''
+        else:
+            state, reason = self._STATES[result.state], result.reason
         return FeaturePoint(header=header, u=float(result.u), v=float(result.v),
                             quality=float(result.quality), radius_px=float(result.radius_px), state=state,
-                            message=result.reason)
-
-    @staticmethod
-    def _candidate(m: tracker.Measurement, header) -> FeaturePoint:
-        return FeaturePoint(header=header, u=m.u, v=m.v, quality=m.quality, radius_px=m.radius_px,
-                            state=FeaturePoint.STATE_CANDIDATE)
+                            message=reason, mask_clearance_px=self._mask.clearance_at(result.u, result.v))
 
     def _on_detect(self, request, response):
         if self._frame is None:
             response.success, response.message = False, 'no camera image received yet'
             return response
-        found = tracker.detect(self._frame, self._tracker.config)
+        found = tracker.detect(self._frame, self._tracker.config, self._mask.mask)
         response.success, response.message = True, f'{len(found)} candidates'
         response.image_height, response.image_width = self._frame.shape
-        response.candidates = [self._candidate(m, self._header) for m in found]
+        response.candidates = [self._feature(m, self._header) for m in found]
         return response
 
     def _on_select(self, request, response):
@@ -161,13 +207,16 @@ class TrackerNode(Node):
             response.message = f'max_distance_px={request.max_distance_px}: must be >= 0 (0 = default)'
             return response
         radius = request.max_distance_px or self._select_radius_px
-        best, distance = tracker.nearest(tracker.detect(self._frame, self._tracker.config), u, v)
+        best, distance = tracker.nearest(tracker.detect(self._frame, self._tracker.config, self._mask.mask),
+                                         u, v)
         if best is None or distance > radius:
             where = 'no candidates in the image' if best is None else \
                 f'the nearest candidate is {distance:.1f} px away at ({best.u:.1f}, {best.v:.1f})'
             response.message = f'no feature within {radius:g} px of ({u:.1f}, {v:.1f}): {where}'
             return response
-        result = self._tracker.start(self._frame, best.u, best.v, stamp_s(self._header))
+        self._mask.reset()  # one per goal: the camera may have been moved since the last one
+        result = self._tracker.start(self._frame, best.u, best.v, stamp_s(self._header),
+                                     self._theta_at(self._header))
         response.feature = self._feature(result, self._header)
         if result.state is not tracker.TrackState.TRACKING:
             response.message = f'cannot track the candidate at ({best.u:.1f}, {best.v:.1f}): {result.reason}'

@@ -70,8 +70,8 @@ def test_dropped_frames_are_bridged_when_frames_carry_their_times(timed):
     if timed:
         assert all(s is TrackState.TRACKING for s in states)
         assert math.hypot(track.last.u - path[-3][0], track.last.v - path[-3][1]) < 0.2
-    else:
-        assert TrackState.LOST in states
+    else:  # the window misses: hidden for now (OCCLUDED), never a wrong position reported as tracked
+        assert TrackState.OCCLUDED in states
 
 
 def _stop_in_a_gap(neighbour=None):
@@ -114,11 +114,15 @@ def test_lost_when_the_hole_disappears_with_a_neighbour_in_the_window():
     assert track.update(frame((100.0, 100.0), (105.5, 101.0))).state is TrackState.LOST  # stays lost
 
 
-def test_lost_when_the_hole_disappears():
-    track = WindowTracker()
-    track.start(frame((60.0, 70.0)), 60, 70)
-    result = track.update(frame())
-    assert result.state is TrackState.LOST and 'no dark feature' in result.reason
+def test_occluded_when_the_hole_disappears_then_lost_after_max_occluded_s():
+    track = WindowTracker(TrackerConfig(max_occluded_s=1.0))
+    track.start(frame((60.0, 70.0)), 60, 70, t=0.0)
+    result = track.update(frame(), t=0.1)
+    assert result.state is TrackState.OCCLUDED and 'no dark feature' in result.reason
+    assert (result.u, result.v) == pytest.approx((60.0, 70.0), abs=0.1)  # the prediction
+    states = [track.update(frame(), t=0.1 * k).state for k in range(2, 14)]
+    assert states[:8] == [TrackState.OCCLUDED] * 8 and states[-1] is TrackState.LOST
+    assert 'occluded for 1.1 s' in track.last.reason
 
 
 def test_lost_on_a_jump_beyond_the_bound():
@@ -140,15 +144,22 @@ def test_lost_when_the_hole_leaves_the_image():
         states.append(result.state)
         if result.state is TrackState.TRACKING:
             assert abs(result.u - u) < 0.1, 'a clipped hole must not be reported as tracked'
-    assert states[-1] is TrackState.LOST and 'image border' in track.last.reason
+    # At the border it is hidden for now; LOST once the prediction is half a window outside.
+    assert TrackState.OCCLUDED in states
+    while track.state is TrackState.OCCLUDED and u < 300:
+        u += 0.7
+        track.update(frame())
+    assert track.state is TrackState.LOST and 'left the 256x242 image' in track.last.reason
+    assert track.last.u > 255 + 7
 
 
-def test_lost_when_quality_drops():
+def test_occluded_when_quality_drops_and_tracking_again_when_it_recovers():
     track = WindowTracker(TrackerConfig(min_quality=0.5))
     track.start(frame((80.0, 90.0)), 80, 90)
     faint = frame((80.0, 90.0), hole_level=135.0)  # 15 grey levels of contrast: quality <= 0.375
     result = track.update(faint)
-    assert result.state is TrackState.LOST and 'quality' in result.reason
+    assert result.state is TrackState.OCCLUDED and 'quality' in result.reason
+    assert track.update(frame((80.5, 90.0))).state is TrackState.TRACKING
 
 
 def test_a_scratch_is_not_a_point_feature():

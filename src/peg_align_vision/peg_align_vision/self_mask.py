@@ -1,0 +1,138 @@
+"""The peg's self-mask: the part of the image the peg itself covers, learned from the images.
+
+The peg and the camera are both rigid on the flange, so the peg's silhouette is the same in
+every frame while the scene behind it moves (joint 6 turns, the arm translates). No calibration
+and no model of the peg: the mask is learned from the stream, per goal.
+
+Temporal stability alone is not enough: an untextured surface (the plain scene's empty
+background, the block's flat top) is just as unchanging wherever no edge or hole passes. The
+second cue is that the peg's silhouette is a *stable edge*: a pixel whose grey level never
+changes and whose local gradient is strong in every frame. A moving scene edge has no gradient
+in some frame; a flat surface never has one. The stable edges of one connected piece (the two
+sides of the shaft meet at the tip) bound the peg, so its mask is the convex hull of that
+piece (a cylinder and a cone project to a convex shape), grown by a small margin. The hull is
+not cut back to the stable pixels: a world-fixed light moves the shaft's highlight as the
+camera turns with it, so parts of the peg itself are not stable. Only pieces that reach the image
+border count: the peg hangs from the flange, outside the view, so its image always does, while
+a scene edge that happens to stay still (near the axis image, early in a sweep) need not.
+
+Evidence: the accumulators only say something once the scene has moved under them, so the mask
+is reported `ready` only after `min_motion_frames` frames that differ from the previous one.
+Stability and edge evidence only ever shrink, so more frames remove false pixels, never the peg.
+
+No ROS here: numpy and OpenCV on 2-D uint8 arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+_KERNEL_3 = np.ones((3, 3), np.uint8)
+
+
+@dataclass(frozen=True)
+class SelfMaskConfig:
+    stable_grey: float = 12.0  # a mask pixel's (3x3-smoothed) grey level varies by at most this
+    edge_grey: float = 20.0  # a stable edge's 3x3 morphological gradient stays at least this
+    motion_grey: float = 8.0  # a pixel moved when it changed by more than this since the last motion frame
+    motion_fraction: float = 0.002  # a frame shows scene motion when this share of pixels moved
+    min_motion_frames: int = 10  # the mask is used only after this many frames with scene motion
+    min_edge_px: int = 12  # smaller stable-edge pieces are noise, not a silhouette
+    margin_px: int = 1  # the mask is grown by this (a safety margin beyond the silhouette)
+
+    def validate(self) -> None:
+        """Raise ValueError saying which setting is out of range."""
+        if not 0.0 < self.stable_grey <= 255.0 or not 0.0 < self.edge_grey <= 255.0:
+            raise ValueError('stable_grey and edge_grey must be in (0, 255]')
+        if not 0.0 < self.motion_grey <= 255.0 or not 0.0 < self.motion_fraction < 1.0:
+            raise ValueError('motion_grey must be in (0, 255] and motion_fraction in (0, 1)')
+        if self.min_motion_frames < 1 or self.min_edge_px < 1 or not 0 <= self.margin_px <= 10:
+            raise ValueError('min_motion_frames >= 1, min_edge_px >= 1 and margin_px 0..10 are needed')
+
+
+class SelfMask:
+    """Learns the peg's mask from every frame since the last reset(); see the module docstring."""
+
+    def __init__(self, config: SelfMaskConfig | None = None):
+        self.config = config or SelfMaskConfig()
+        self.config.validate()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (a new feature is selected: the camera may have been moved)."""
+        self._low = self._high = self._edge = self._reference = None
+        self.motion_frames = 0
+        self._mask: np.ndarray | None = None
+        self._clearance: np.ndarray | None = None
+        self.version = 0  # increases whenever `mask` changes
+
+    @property
+    def ready(self) -> bool:
+        return self.motion_frames >= self.config.min_motion_frames
+
+    @property
+    def mask(self) -> np.ndarray | None:
+        """uint8 0/1 image of the peg, or None while the evidence is not enough."""
+        return self._mask if self.ready else None
+
+    def update(self, image: np.ndarray) -> None:
+        """Accumulate one frame (2-D uint8). Cheap: a few whole-frame OpenCV passes."""
+        if self._reference is not None and image.shape != self._reference.shape:
+            self.reset()
+        smooth = cv2.blur(image, (3, 3))  # sensor noise and the tip's flicker average down
+        gradient = cv2.morphologyEx(smooth, cv2.MORPH_GRADIENT, _KERNEL_3)
+        if self._reference is None:
+            self._low, self._high, self._edge = smooth.copy(), smooth.copy(), gradient
+            self._reference = smooth
+            return
+        moved = cv2.absdiff(smooth, self._reference) > self.config.motion_grey
+        if np.count_nonzero(moved) < self.config.motion_fraction * moved.size:
+            return  # the scene has not moved: this frame is no new evidence
+        self._reference = smooth
+        cv2.min(self._low, smooth, dst=self._low)
+        cv2.max(self._high, smooth, dst=self._high)
+        cv2.min(self._edge, gradient, dst=self._edge)
+        self.motion_frames += 1
+        if self.ready:
+            self._recompute()
+
+    def _recompute(self) -> None:
+        config = self.config
+        stable = cv2.subtract(self._high, self._low) <= config.stable_grey
+        stable_edge = (stable & (self._edge >= config.edge_grey)).view(np.uint8)
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(stable_edge, _KERNEL_3),
+                                                                  connectivity=8)
+        rows, cols = stable.shape
+        mask = np.zeros_like(stable_edge)
+        for i in range(1, count):
+            x, y, w, h, area = stats[i]
+            touches_border = x <= 1 or y <= 1 or x + w >= cols - 1 or y + h >= rows - 1
+            if area < config.min_edge_px or not touches_border:
+                continue
+            points = cv2.findNonZero((labels == i).view(np.uint8))
+            cv2.fillConvexPoly(mask, cv2.convexHull(points), 1)
+        if config.margin_px:
+            mask = cv2.dilate(mask, _KERNEL_3, iterations=config.margin_px)
+        if self._mask is None or not np.array_equal(mask, self._mask):
+            self._mask, self._clearance = mask, None
+            self.version += 1
+
+    def clearance(self) -> np.ndarray | None:
+        """Per pixel, the distance (px) to the nearest mask pixel; None while not ready."""
+        if not self.ready:
+            return None
+        if self._clearance is None:
+            self._clearance = cv2.distanceTransform(1 - self._mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        return self._clearance
+
+    def clearance_at(self, u: float, v: float) -> float:
+        """Distance (px) from (u, v) to the mask; inf with no mask (yet) or a non-finite position."""
+        clearance = self.clearance()
+        if clearance is None or not (np.isfinite(u) and np.isfinite(v)):
+            return float('inf')
+        rows, cols = clearance.shape
+        r, c = int(round(min(max(v, 0), rows - 1))), int(round(min(max(u, 0), cols - 1)))
+        return float(clearance[r, c])
