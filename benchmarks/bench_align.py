@@ -1,22 +1,28 @@
 """Alignment benchmark (not a test): N randomised trials of the whole product, end to end.
 
-Each trial draws a simulator scene: camera mount (seed: offset 30-80 mm, tilt 0-25 deg, any
-roll), vertical field of view 70-90 deg, start 50-150 mm from the target hole in any direction,
-target hole, image noise 0-4 grey levels and blur 0-0.6 px. It starts the graph with the
-product's launcher (simulator, tracker, fitter, align server as processes over DDS), runs
-`align_client --sim-target --sim-truth` (align and insert), and reads the simulator's ground
-truth. With `--stop-rule both` every scene is run under the noise-aware rule (the default)
-and the paper's rule.
+Each trial draws a simulator scene the way a user would start one: camera mount (seed: offset
+30-80 mm, tilt 0-25 deg, any roll), vertical field of view 70-90 deg, start 50-150 mm from the
+target hole in any direction, target hole, image noise 0-4 grey levels and blur 0-0.6 px. A
+scene is kept when the target hole is visible and clickable in the first frame (at least
+10 px inside the image and not under the peg's image) and the start is inside the workspace
+and reachable; only scenes that fail one of those are drawn again, and every reason is counted.
+Nothing else is screened: the hole may pass behind the peg or over the image border during the
+first sweep, a probe move may reach the workspace edge, and the image of the rotation axis (the
+point under the peg) may lie outside the image. For each scene the simulator's ground truth
+tells which of those a user meets in it; that is printed with the scene, so that failures can
+be related to causes.
 
-Scenes outside the method's premise (the operator starts where the hole stays in view, as in
-the paper) are drawn again and counted, not run: the start can leave the hole out of view
-during the first sweep or the first step, the probe (in view: the camera tilts towards it) can
-cross the hole's path in the image, and the image of the rotation axis (where the hole must end
-up) must be clear of the image border.
+Each scene runs under two loops, with the product's launcher (simulator, tracker, fitter,
+align server as processes over DDS) and `align_client --sim-target --sim-truth`:
 
-Targets (issue 5): 100% success, median error <= 0.2 mm, max <= 0.5 mm, median positions <= 4.
+    product  the defaults
+    paper    the paper's loop: `--stop-rule paper`, and align_server.projective_centre=false,
+             align_server.max_step_corrections=0, align_server.planned_sweeps=false
 
-    python benchmarks/bench_align.py [--trials 8] [--seed 1] [--stop-rule both] [--rtf 2]
+Targets (issue 9), product loop over 50 trials: success (aligned and inserted) >= 98%, final
+lateral error median <= 0.05 mm and max <= 0.2 mm, every failure listed with its cause.
+
+    python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops both] [--rtf 2]
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import platform
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -46,9 +53,24 @@ from puma_sim.params import SimParams
 from puma_sim.world import SimWorld
 
 ROOT = Path(__file__).resolve().parents[1]
-AXIS_MARGIN_PX = 25.0  # the tracker's window must fit around the aligned hole
-VIEW_MARGIN_PX = 10.0
-PROBE_MARGIN_PX = 10.0  # more than half the tracker's 15 px window
+CLICK_MARGIN_PX = 10.0  # the operator's click: the target at least this far inside the image
+PEG_CLEAR_PX = 3.0      # ... and its centre this far outside the peg's silhouette (the whole 2 mm disc shows)
+NEAR_PX = 8.0           # "close to" the border or the peg: within about a tracker window's half-width
+# Today's first sweep (what a user meets with the product as it was when issue 9 was filed):
+# +theta6 from the start's theta6 = 0, a quarter turn, probes of 5 mm along +X and +Y.
+DEFAULT_SWEEP_RAD = math.pi / 2
+DEFAULT_DIRECTION = +1
+PROBE_STEP_M = 0.005
+SWEEP_SAMPLES = 91  # one per degree
+CLIENT_TIMEOUT_S = 900
+NO_IMAGE_RETRIES = 5
+
+LOOPS = {  # name: (align_client options, parameter overrides)
+    'product': ((), ()),
+    'paper': (('--stop-rule', 'paper'), ('align_server.projective_centre=false',
+                                         'align_server.max_step_corrections=0',
+                                         'align_server.planned_sweeps=false')),
+}
 
 
 def machine() -> str:
@@ -61,12 +83,10 @@ def machine() -> str:
     return f'{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}'
 
 
-def probe_clearance_px(world: SimWorld, hole) -> float:
-    """Image distance from the hole to the probe's silhouette (negative: hidden behind it).
+# --- ground truth of a scene (evaluation only) ----------------------------------------------------
 
-    The camera tilts towards the joint-6 axis, so the probe is often in view; an operator would
-    not start where it crosses the hole's path, and the tracker's window must stay clear of it.
-    """
+def probe_clearance_px(world: SimWorld, hole) -> float:
+    """Image distance from the hole to the probe's silhouette (negative: hidden behind it)."""
     probe = world.probe
     heights = np.arange(0.0, world.probe_top_m, 0.001)  # as far up as the simulator models it
     # The tip frame's z is the tool direction (down): the probe rises along -z.
@@ -80,37 +100,103 @@ def probe_clearance_px(world: SimWorld, hole) -> float:
     return float(np.min(gaps[front])) if front.any() else math.inf
 
 
-def feasible(params: SimParams) -> str:
-    """'' when the scene can be aligned at all, else why not (evaluation-side geometry check)."""
+def border_margin_px(u: float, v: float, params: SimParams) -> float:
+    """How far (u, v) lies inside the image (negative: outside; -inf: behind the camera)."""
+    if not (math.isfinite(u) and math.isfinite(v)):
+        return -math.inf
+    w, h = params.image_width, params.image_height
+    return min(u + 0.5, w - 0.5 - u, v + 0.5, h - 0.5 - v)  # camera.in_image's bounds
+
+
+@dataclass(frozen=True)
+class UserView:
+    """What a user meets in a scene, from the simulator's ground truth (px)."""
+
+    start_border_px: float   # target hole inside the image's border at the start
+    start_peg_px: float      # ... and outside the peg's silhouette
+    sweep_border_px: float   # least of those over today's first sweep (default direction)
+    sweep_peg_px: float
+    other_border_px: float   # the same over the first sweep turned the other way
+    other_peg_px: float
+    axis_border_px: float    # the axis image (block top under the peg) inside the image's border
+    probe_leaves_workspace: bool  # a +X or +Y probe move from the start leaves the workspace
+
+    def hazards(self) -> list[str]:
+        out = []
+        if self.sweep_peg_px < 0:
+            out.append('the hole passes behind the peg in the first sweep')
+        elif self.sweep_peg_px < NEAR_PX:
+            out.append(f'the hole passes within {NEAR_PX:g} px of the peg in the first sweep')
+        if self.sweep_border_px < 0:
+            out.append('the hole leaves the image in the first sweep'
+                       + (' (not the other way)' if self.other_border_px >= 0 else ' (either way)'))
+        elif self.sweep_border_px < NEAR_PX:
+            out.append(f'the hole comes within {NEAR_PX:g} px of the border in the first sweep')
+        if self.axis_border_px < 0:
+            out.append('the axis image is outside the image')
+        elif self.axis_border_px < CLICK_MARGIN_PX:
+            out.append(f'the axis image is within {CLICK_MARGIN_PX:g} px of the border')
+        if self.probe_leaves_workspace:
+            out.append('a probe move from the start leaves the workspace')
+        return out
+
+    def tags(self) -> str:
+        """The hazards in a few letters, for the table: P behind the peg (p: near it), B over
+        the border (b: near it), A axis image outside (a: near the border), W probe leaves the
+        workspace."""
+        def mark(value, near, big, small):
+            return big if value < 0 else small if value < near else ''
+        return (mark(self.sweep_peg_px, NEAR_PX, 'P', 'p') + mark(self.sweep_border_px, NEAR_PX, 'B', 'b')
+                + mark(self.axis_border_px, CLICK_MARGIN_PX, 'A', 'a')
+                + ('W' if self.probe_leaves_workspace else '')) or '-'
+
+
+def _target_view(world: SimWorld, params: SimParams, x, y, z, theta6) -> tuple[float, float]:
+    world.set_joints(world.tool_down_joints(x, y, z, theta6))
+    hole = world.hole_truth()[params.target_hole]
+    border = border_margin_px(hole.u, hole.v, params)
+    # Out of the image, the peg cannot hide it: only the border counts there.
+    return border, (probe_clearance_px(world, hole) if border >= 0 else math.inf)
+
+
+def examine(params: SimParams) -> tuple[str, UserView | None]:
+    """('', what a user meets) for a scene a user would start, else (why it is drawn again, None)."""
     try:
         world = SimWorld(params)
     except ValueError as err:
-        return f'invalid: {err}'
+        return f'invalid: {err}', None
     try:
         x, y, z, theta0 = world.start_tip()
         lo, hi = params.workspace_min, params.workspace_max
-        if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1]):
-            return 'start outside the workspace'
-        w, h = params.image_width, params.image_height
-        axis = np.array([[x, y, world.geometry.block_top_z]])
-        u, v, front = camera.project(world.camera_pose(), world.intrinsics, axis)
-        if not front[0] or min(u[0], w - 1 - u[0], v[0], h - 1 - v[0]) < AXIS_MARGIN_PX:
-            return 'axis image outside or at the border of the image'
-        # The first sweep, then the ideal first step (straight to the hole, turned as it ends).
-        hx, hy = params.holes()[params.target_hole]
-        theta1 = theta0 + math.pi / 2
-        poses = [(x, y, theta) for theta in theta0 + np.linspace(0, math.pi / 2, 10)]
-        poses += [(x + s * (hx - x), y + s * (hy - y), theta1) for s in np.linspace(0, 1, 15)]
-        for px, py, theta in poses:
-            world.set_joints(world.tool_down_joints(px, py, z, theta))
-            hole = world.hole_truth()[params.target_hole]
-            if not hole.in_view or min(hole.u, w - 1 - hole.u, hole.v, h - 1 - hole.v) < VIEW_MARGIN_PX:
-                return 'the hole leaves the image in the first sweep or step'
-            if probe_clearance_px(world, hole) < PROBE_MARGIN_PX:
-                return 'the probe hides the hole in the first sweep or step'
-        return ''
-    except ValueError as err:
-        return f'unreachable: {err}'
+        if not all(a <= c <= b for a, c, b in zip(lo, (x, y, z), hi)):
+            return 'start outside the workspace', None
+        try:
+            start_border, start_peg = _target_view(world, params, x, y, z, theta0)
+        except ValueError:
+            return 'start unreachable', None
+        if start_border == -math.inf or start_border < 0:
+            return 'target hole not in the first frame', None
+        if start_border < CLICK_MARGIN_PX:
+            return f'target hole within {CLICK_MARGIN_PX:g} px of the image border', None
+        if start_peg < PEG_CLEAR_PX:
+            return 'target hole under the peg\'s image', None
+        sweeps = []
+        for direction in (DEFAULT_DIRECTION, -DEFAULT_DIRECTION):
+            views = []
+            for theta in theta0 + direction * np.linspace(0.0, DEFAULT_SWEEP_RAD, SWEEP_SAMPLES):
+                try:
+                    views.append(_target_view(world, params, x, y, z, theta))
+                except ValueError:  # joint 6 at its limit: no view there
+                    views.append((-math.inf, math.inf))
+            sweeps.append(np.min(np.array(views), axis=0))
+        world.set_joints(world.tool_down_joints(x, y, z, theta0))
+        u, v, front = camera.project(world.camera_pose(), world.intrinsics,
+                                     np.array([[x, y, world.geometry.block_top_z]]))
+        axis = border_margin_px(u[0], v[0], params) if front[0] else -math.inf
+        probe_out = any(not a <= c <= b for c, a, b in
+                        ((x + PROBE_STEP_M, lo[0], hi[0]), (y + PROBE_STEP_M, lo[1], hi[1])))
+        return '', UserView(start_border, start_peg, *map(float, sweeps[0]), *map(float, sweeps[1]),
+                            float(axis), probe_out)
     finally:
         world.close()
 
@@ -123,66 +209,125 @@ def draw_scene(rng) -> dict:
                 blur_sigma_px=float(rng.uniform(0, 0.6)))
 
 
-def run_trial(scene: dict, rule: str, rtf: float, out: Path) -> dict:
+def describe(scene: dict) -> str:
+    dx, dy = scene['start_offset_xy']
+    return (f'mount {scene["seed"]}, fov {math.degrees(scene["camera_fov_rad"]):.0f} deg, start '
+            f'{math.hypot(dx, dy) * 1e3:.0f} mm at {math.degrees(math.atan2(dy, dx)):.0f} deg, hole '
+            f'{scene["target_hole"]}, noise {scene["noise_sigma"]:.1f}, blur {scene["blur_sigma_px"]:.2f} px')
+
+
+# --- one trial ------------------------------------------------------------------------------------
+
+def run_trial(scene: dict, loop: str, rtf: float, out: Path) -> dict:
+    client_options, server_overrides = LOOPS[loop]
     overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in {**scene, 'real_time_factor': rtf}.items()]
-    config = load_config(default_config(), overrides)
+    config = load_config(default_config(), [*overrides, *server_overrides])
     client = executable_path('peg_align_control', 'align_client')
+    (out / 'result.json').unlink(missing_ok=True)  # a result left from an earlier run is not this one's
     wall = time.monotonic()
     with Graph(config, out / 'logs', quiet=True) as graph:
         graph.start()
-        proc = subprocess.run([str(client), '--sim-target', '--sim-truth', '--stop-rule', rule,
-                               '--figures', str(out / 'figures'), '--json', str(out / 'result.json')],
-                              capture_output=True, text=True, timeout=600)
-    (out / 'client.log').write_text(proc.stdout + proc.stderr)
+        command = [str(client), '--sim-target', '--sim-truth', *client_options,
+                   '--figures', str(out / 'figures'), '--json', str(out / 'result.json')]
+        for attempt in range(NO_IMAGE_RETRIES + 1):
+            try:
+                proc = subprocess.run(command, capture_output=True, text=True, timeout=CLIENT_TIMEOUT_S)
+            except subprocess.TimeoutExpired as expired:
+                # (its output may be bytes even with text=True)
+                log = ''.join(d.decode(errors='replace') if isinstance(d, bytes) else d or ''
+                              for d in (expired.stdout, expired.stderr))
+                why = f'no result in {CLIENT_TIMEOUT_S} s'
+                break
+            log, why = proc.stdout + proc.stderr, proc.stderr.strip()[-300:] or f'exit code {proc.returncode}'
+            # The graph's ready lines come before the tracker's first image: an operator waits
+            # for the picture. align_client stops before sending a goal then; nothing moved.
+            if 'no camera image' not in proc.stderr or attempt == NO_IMAGE_RETRIES:
+                break
+            time.sleep(2.0)
+    (out / 'client.log').write_text(log)
     try:
         result = json.loads((out / 'result.json').read_text())
     except (OSError, ValueError):
         result = dict(outcome='CLIENT_FAILED', success=False, positions=0, probe_moves=0, sim_s=math.nan,
-                      message=proc.stderr[-300:])
+                      message=f'align_client: {why}')
     result['total_wall_s'] = time.monotonic() - wall
     return result
 
 
-def summary(rows, rule) -> list[str]:
-    mine = [r for r in rows if r['rule'] == rule]
-    ok = [r for r in mine if r.get('success') and r.get('inserted')]
-    err = np.array([r.get('lateral_error_m', math.nan) * 1e3 for r in mine])
-    err_ok = err[np.isfinite(err)]
-    pos = np.array([r['positions'] for r in mine])
-    probes = np.array([r['probe_moves'] for r in mine])
-    sim = np.array([r.get('sim_s', math.nan) for r in mine])
-    wall = np.array([r.get('wall_s', math.nan) for r in mine])
+def succeeded(row: dict) -> bool:
+    return bool(row.get('success') and row.get('inserted'))
+
+
+# --- report ---------------------------------------------------------------------------------------
+
+def _stats(values, fmt='{:g}') -> str:
+    values = np.asarray([v for v in values if np.isfinite(v)], dtype=float)
+    if not len(values):
+        return 'none'
+    return f'median {fmt.format(np.median(values))}, max {fmt.format(values.max())}'
+
+
+def summary(rows: list[dict], loop: str) -> list[str]:
+    mine = [r for r in rows if r['loop'] == loop]
+    ok = [r for r in mine if succeeded(r)]
     rate = 100 * len(ok) / max(len(mine), 1)
-    return [f'{rule}: success (aligned and inserted) {len(ok)}/{len(mine)} = {rate:.0f}%',
-            f'  final lateral error: median {np.median(err_ok):.3f} mm, max {np.max(err_ok):.3f} mm',
-            f'  positions: median {np.median(pos):g}, max {pos.max()}; '
-            f'probe moves: median {np.median(probes):g}',
-            f'  time per alignment: simulated median {np.nanmedian(sim):.1f} s, '
-            f'wall median {np.nanmedian(wall):.1f} s']
+    lines = [f'{loop}: success (aligned and inserted) {len(ok)}/{len(mine)} = {rate:.0f}%',
+             f'  final lateral error over the {len(ok)} successes: '
+             + _stats([r['lateral_error_m'] * 1e3 for r in ok], '{:.3f} mm'),
+             f'  positions: {_stats([r["positions"] for r in mine])}; '
+             f'probe moves: {_stats([r["probe_moves"] for r in mine])}',
+             f'  time per goal: simulated {_stats([r.get("sim_s", math.nan) for r in mine], "{:.1f} s")}; '
+             f'wall {_stats([r.get("wall_s", math.nan) for r in mine], "{:.1f} s")} (with the graph\'s '
+             f'start and stop: {sum(r["total_wall_s"] for r in mine) / 60:.1f} min in all)']
+    by_hazard: dict[str, list[bool]] = {}
+    for r in mine:
+        for hazard in r['hazards'] or ['none of these']:
+            by_hazard.setdefault(hazard, []).append(succeeded(r))
+    lines.append('  success by what the scene holds (ground truth, today\'s first sweep):')
+    lines += [f'    {sum(v)}/{len(v)}  {hazard}' for hazard, v in sorted(by_hazard.items())]
+    failed = [r for r in mine if not succeeded(r)]
+    lines.append(f'  failures: {len(failed) or "none"}')
+    for r in failed:
+        cause = f'{r["outcome"]}: {r.get("message", "")}'
+        if r.get('success'):  # aligned, but the peg did not go in
+            cause += f' -- not inserted: {r.get("verdict", "no verdict")}'
+        lines.append(f'    trial {r["trial"]} ({describe(r["scene"])}): {cause}')
+        lines.append(f'      the scene: {"; ".join(r["hazards"]) or "none of the known hazards"}')
+    return lines
 
 
-def plot(rows, rules, path):
+def plot(rows, loops, path):
     import matplotlib.pyplot as plt
 
-    fig, (ax, sizes) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (ax, sizes) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw=dict(width_ratios=(2, 1)))
     trials = sorted({r['trial'] for r in rows})
-    for k, rule in enumerate(rules):
-        err = [next((r.get('lateral_error_m', math.nan) * 1e3 for r in rows
-                     if r['trial'] == t and r['rule'] == rule), math.nan) for t in trials]
-        x = np.array(trials) + (k - 0.5 * (len(rules) - 1)) * 0.38
-        ax.bar(x, err, width=0.38, label=rule)
-        for xi, e in zip(x, err):
-            if not np.isfinite(e):
-                ax.text(xi, 0.01, 'failed', rotation=90, ha='center', va='bottom', fontsize=8, color='C3')
-        for r in rows:
-            if r['rule'] == rule and r.get('sizes_px2'):
+    width = 0.8 / len(loops)
+    for t in trials:
+        if next(r for r in rows if r['trial'] == t)['hazards']:
+            ax.axvspan(t - 0.5, t + 0.5, color='C1', alpha=0.12, lw=0)
+    for k, loop in enumerate(loops):
+        mine = {r['trial']: r for r in rows if r['loop'] == loop}
+        x = np.array(trials) + (k - 0.5 * (len(loops) - 1)) * width
+        # Successes only: a failure's error is where it stopped, often the whole start distance.
+        err = [mine[t]['lateral_error_m'] * 1e3 if t in mine and succeeded(mine[t]) else math.nan
+               for t in trials]
+        ax.bar(x, err, width=width, label=f'{loop} (aligned and inserted)', color=f'C{k}')
+        for xi, t in zip(x, trials):
+            if t in mine and not succeeded(mine[t]):
+                ax.text(xi, 0.003, mine[t]['outcome'], rotation=90, ha='center', va='bottom', fontsize=7,
+                        color=f'C{k}', fontweight='bold')
+        for r in mine.values():
+            if r.get('sizes_px2'):
                 sizes.semilogy(range(1, len(r['sizes_px2']) + 1), r['sizes_px2'], '.-', color=f'C{k}',
-                               alpha=0.6, label=rule if r['trial'] == trials[0] else None)
-    ax.axhline(0.5, color='C3', lw=0.8, ls='--', label='0.5 mm')
+                               alpha=0.5, label=loop if r['trial'] == trials[0] else None)
+    ax.axhline(0.2, color='C3', lw=0.8, ls='--', label='0.2 mm (target max)')
+    ax.set_ylim(0, max([0.3] + [1.1e3 * r['lateral_error_m'] for r in rows if succeeded(r)]))
+    ax.axvspan(math.nan, math.nan, color='C1', alpha=0.12, label='scene with a hazard (ground truth)')
     ax.set_xlabel('trial')
+    ax.set_xlim(min(trials) - 0.6, max(trials) + 0.6)
     ax.xaxis.get_major_locator().set_params(integer=True)
     ax.set_ylabel('final lateral error (mm, simulator truth)')
-    ax.set_title('Final error per trial')
+    ax.set_title('Final error per trial (failures: their outcome)')
     ax.legend(fontsize=8)
     sizes.axhline(1.0, color='0.4', lw=0.8, ls='--')
     sizes.xaxis.get_major_locator().set_params(integer=True)
@@ -195,52 +340,71 @@ def plot(rows, rules, path):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--trials', type=int, default=8)
-    ap.add_argument('--seed', type=int, default=1)
-    ap.add_argument('--stop-rule', choices=('both', 'noise-aware', 'paper'), default='both')
+    ap.add_argument('--trials', type=int, default=50)
+    ap.add_argument('--seed', type=int, default=1, help='seed of the scene draws')
+    ap.add_argument('--loops', choices=('both', *LOOPS), default='both')
     ap.add_argument('--rtf', type=float, default=2.0, help='simulator real-time factor')
     ap.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_align')
     args = ap.parse_args(argv)
     interrupt_on_signals()  # Ctrl-C or SIGTERM ends the benchmark with the trial's graph stopped
     os.environ.setdefault('ROS_DOMAIN_ID', '126')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    rules = ('noise-aware', 'paper') if args.stop_rule == 'both' else (args.stop_rule,)
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    loops = tuple(LOOPS) if args.loops == 'both' else (args.loops,)
     rng = np.random.default_rng(args.seed)
-    print(f'bench_align: {args.trials} trials, stop rules {", ".join(rules)}, real-time factor {args.rtf:g}, '
+    started = time.monotonic()
+    import pybullet  # noqa: F401  (it prints its build time when imported: before the table, not in it)
+
+    print(f'bench_align: {args.trials} trials, loops {", ".join(loops)}, real-time factor {args.rtf:g}, '
           f'rng seed {args.seed}, ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}')
     print(f'machine: {machine()}')
-    print('defaults: sweep 90 deg at 0.5 rad/s, probe 5 mm, tolerance 1 px^2, 256x242 camera at 30 Hz\n')
-    skipped: dict[str, int] = {}
+    print('goal defaults: sweep 90 deg at 0.5 rad/s, probe 5 mm, tolerance 1 px^2, 256x242 camera at 30 Hz')
+    print(f'kept: every scene whose target hole is >= {CLICK_MARGIN_PX:g} px inside the first frame and '
+          f'>= {PEG_CLEAR_PX:g} px outside the peg\'s image, with the start in the workspace\n')
+    redrawn: dict[str, int] = {}
     rows = []
-    header = (f'{"trial":>5} {"rule":<11} {"mount":>5} {"fov":>4} {"start":>6} {"hole":>4} {"noise":>5} '
-              f'{"outcome":<15} {"pos":>3} {"probes":>6} {"error":>8} {"ins":>3} {"sim s":>6} {"wall s":>6}')
-    print(header)
+    print(f'{"trial":>5} {"loop":<7} {"mount":>5} {"fov":>4} {"start":>6} {"hole":>4} {"noise":>5} '
+          f'{"meets":>5} {"outcome":<18} {"pos":>3} {"probes":>6} {"error":>8} {"ins":>3} {"sim s":>6} '
+          f'{"wall s":>6}')
     for trial in range(args.trials):
         while True:
             scene = draw_scene(rng)
-            why = feasible(SimParams(**scene))
+            why, view = examine(SimParams(**scene))
             if not why:
                 break
-            skipped[why] = skipped.get(why, 0) + 1
-        for rule in rules:
-            r = run_trial(scene, rule, args.rtf, args.out / f'trial{trial}-{rule}')
-            r.update(trial=trial, rule=rule, scene=scene)
+            redrawn[why] = redrawn.get(why, 0) + 1
+        for loop in loops:
+            r = run_trial(scene, loop, args.rtf, args.out / f'trial{trial}-{loop}')
+            r.update(trial=trial, loop=loop, scene=scene, hazards=view.hazards(), tags=view.tags(),
+                     view=view.__dict__)
             rows.append(r)
             err = r.get('lateral_error_m', math.nan) * 1e3
-            print(f'{trial:5d} {rule:<11} {scene["seed"]:5d} {math.degrees(scene["camera_fov_rad"]):4.0f} '
+            print(f'{trial:5d} {loop:<7} {scene["seed"]:5d} {math.degrees(scene["camera_fov_rad"]):4.0f} '
                   f'{math.hypot(*scene["start_offset_xy"]) * 1e3:5.0f}m {scene["target_hole"]:4d} '
-                  f'{scene["noise_sigma"]:5.1f} {r["outcome"]:<15} {r["positions"]:3d} {r["probe_moves"]:6d} '
-                  f'{err:7.3f}m {"yes" if r.get("inserted") else "no":>3} {r.get("sim_s", math.nan):6.1f} '
-                  f'{r.get("wall_s", math.nan):6.1f}', flush=True)
-    print('\n(start: mm from the target hole; error: mm, simulator ground truth; noise: grey levels)')
-    print('scenes drawn again (outside the method\'s premise, see the docstring): '
-          + (', '.join(f'{n} x {why}' for why, n in skipped.items()) or 'none'))
+                  f'{scene["noise_sigma"]:5.1f} {r["tags"]:>5} {r["outcome"]:<18} {r["positions"]:3d} '
+                  f'{r["probe_moves"]:6d} {err:7.3f}m {"yes" if r.get("inserted") else "no":>3} '
+                  f'{r.get("sim_s", math.nan):6.1f} {r.get("wall_s", math.nan):6.1f}', flush=True)
+    print('\n(start: mm from the target hole; error: mm, simulator ground truth; noise: grey levels;')
+    print(' meets, from ground truth, with today\'s first sweep (+theta6, 90 deg): P the hole passes behind '
+          f'the peg (p: within {NEAR_PX:g} px of it),')
+    print(f' B it leaves the image (b: within {NEAR_PX:g} px of the border), A the axis image is outside the '
+          f'image (a: within {CLICK_MARGIN_PX:g} px of the border), W a +X/+Y probe leaves the workspace)')
+    kept = args.trials + sum(redrawn.values())
+    counts = sorted(redrawn.items(), key=lambda kv: -kv[1])
+    print(f'scenes drawn: {kept}; drawn again ({sum(redrawn.values())}): '
+          + (', '.join(f'{n} x {why}' for why, n in counts) or 'none'))
+    print('\nwhat a user meets in each scene (ground truth, today\'s first sweep):')
+    for r in rows:
+        if r['loop'] == loops[0]:
+            print(f'  trial {r["trial"]} ({describe(r["scene"])}): {"; ".join(r["hazards"]) or "-"}')
     print()
-    for rule in rules:
-        print('\n'.join(summary(rows, rule)))
+    for loop in loops:
+        print('\n'.join(summary(rows, loop)) + '\n')
+    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / 'results.json').write_text(json.dumps(rows, indent=1))
-    figure = plot(rows, rules, args.out / 'bench_align.png')
-    print(f'\nfigure: {figure}; per-trial figures and logs in {args.out}')
+    figure = plot(rows, loops, args.out / 'bench_align.png')
+    print(f'figure: {figure}; per-trial figures and logs in {args.out}; '
+          f'{(time.monotonic() - started) / 60:.1f} min in all')
 
 
 if __name__ == '__main__':

@@ -4,6 +4,7 @@
         sim = launch('puma_sim', 'puma_sim_node', {'seed': 3})
         ...   # ros_node is an rclpy node in this process, on the same domain
 
+`graph(**puma_sim_params)` starts the product's whole graph (the end-to-end tests).
 Everything a test starts is stopped when the test ends, pass or fail; on failure each
 process's output is attached to the report.
 """
@@ -16,9 +17,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from harness import DomainLease, NodeProcess  # noqa: E402
+from harness import DomainLease, NodeProcess, spin_until, wait_future  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+REAL_TIME_FACTOR = 2.0  # the simulator is kinematic; faster than real time keeps system tests short
 
 
 @pytest.hookimpl(tryfirst=True, hookwrapper=True)
@@ -94,3 +96,27 @@ def ros_node(ros_context, request):
     executor.shutdown()
     node.destroy_node()
 
+
+@pytest.fixture
+def graph(launch, ros_node):
+    """start(**sim_overrides): the product's graph (puma_sim_node, tracker, fitter, align_server)
+    with its own configuration (config/align_demo.yaml through the launcher's loader) and these
+    puma_sim_node parameters; each node waited for until it logged its ready line, then until
+    the tracker has camera images (before that the server rejects every goal)."""
+    from peg_align_control.launcher import GRAPH, default_config, load_config
+    from peg_align_interfaces.srv import DetectFeatures
+    from peg_align_vision import names as vision_names
+
+    def start(**sim):
+        sim = {'real_time_factor': REAL_TIME_FACTOR, **sim}
+        overrides = [f'puma_sim_node.{k}={v}' for k, v in sim.items()]
+        config = load_config(default_config(), overrides)
+        for spec in GRAPH:
+            node = launch(spec.package, spec.executable, config[spec.name]['ros__parameters'], name=spec.name)
+            node.wait_for_output(spec.ready, timeout=90.0)
+        detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
+        assert detect.wait_for_service(timeout_sec=10.0)
+        assert spin_until(ros_node, lambda: wait_future(ros_node, detect.call_async(
+            DetectFeatures.Request()), 10.0).success, timeout=30.0), 'no camera images at the tracker'
+
+    return start

@@ -136,3 +136,35 @@ def wait_future(node, future, timeout=10.0):
     if not spin_until(node, future.done, timeout):
         raise TimeoutError(f'no answer within {timeout} s')
     return future.result()
+
+
+# --- the /align action and the simulator's ground truth, for the end-to-end tests -------------
+
+def sim_truth(node, hole=-1):
+    """The simulator's GetSimTruth answer (evaluation only), verdict judged against `hole`."""
+    from peg_align_interfaces.srv import GetSimTruth
+    from puma_sim import names as sim_names
+
+    client = node.create_client(GetSimTruth, sim_names.GET_TRUTH_SERVICE)
+    assert client.wait_for_service(timeout_sec=10.0)
+    return wait_future(node, client.call_async(GetSimTruth.Request(target_hole=hole)), 10.0)
+
+
+def align_action(node):
+    """An ActionClient on /align, its server found."""
+    from rclpy.action import ActionClient
+
+    from peg_align_control import names
+    from peg_align_interfaces.action import Align
+
+    client = ActionClient(node, Align, names.ALIGN_ACTION)
+    assert client.wait_for_server(timeout_sec=10.0)
+    return client
+
+
+def send_goal(node, client, feedback_callback=None, **fields):
+    """Send an Align goal with these fields; returns the goal handle (accepted or not)."""
+    from peg_align_interfaces.action import Align
+
+    sent = client.send_goal_async(Align.Goal(**fields), feedback_callback=feedback_callback)
+    return wait_future(node, sent, 30.0)

@@ -11,65 +11,22 @@ import math
 
 import pytest
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
-from harness import spin_until, wait_future
+from harness import align_action, send_goal, sim_truth, spin_until, wait_future
 from peg_align_control import names
-from peg_align_control.launcher import GRAPH, default_config, load_config
 from peg_align_interfaces.action import Align
-from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
-from peg_align_vision import names as vision_names
-from puma_sim import names as sim_names
-
-REAL_TIME_FACTOR = 2.0  # the simulator is kinematic; faster than real time keeps the test short
-
-
-@pytest.fixture
-def graph(launch, ros_node):
-    """start(**sim_overrides): the four nodes, each waited for until it logged its ready line,
-    then until the tracker has camera images (before that the server rejects every goal)."""
-
-    def start(**sim):
-        sim = {'real_time_factor': REAL_TIME_FACTOR, **sim}
-        overrides = [f'puma_sim_node.{k}={v}' for k, v in sim.items()]
-        config = load_config(default_config(), overrides)
-        for spec in GRAPH:
-            node = launch(spec.package, spec.executable, config[spec.name]['ros__parameters'], name=spec.name)
-            node.wait_for_output(spec.ready, timeout=90.0)
-        detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
-        assert detect.wait_for_service(timeout_sec=10.0)
-        assert spin_until(ros_node, lambda: wait_future(ros_node, detect.call_async(
-            DetectFeatures.Request()), 10.0).success, timeout=30.0), 'no camera images at the tracker'
-
-    return start
-
-
-def truth(ros_node, hole=-1) -> GetSimTruth.Response:
-    client = ros_node.create_client(GetSimTruth, sim_names.GET_TRUTH_SERVICE)
-    assert client.wait_for_service(timeout_sec=10.0)
-    return wait_future(ros_node, client.call_async(GetSimTruth.Request(target_hole=hole)), 10.0)
-
-
-def align_client(ros_node) -> ActionClient:
-    client = ActionClient(ros_node, Align, names.ALIGN_ACTION)
-    assert client.wait_for_server(timeout_sec=10.0)
-    return client
-
-
-def send(ros_node, client, **fields):
-    return wait_future(ros_node, client.send_goal_async(Align.Goal(**fields)), 30.0)
 
 
 @pytest.mark.parametrize('seed, target_hole', [(-1, 0), (0, 1), (2, 2), (3, 3)],
                          ids=['default', 'seed0-hole1', 'seed2-hole2', 'seed3-hole3'])
 def test_aligns_and_inserts(graph, ros_node, seed, target_hole):
     graph(seed=seed, target_hole=target_hole)
-    start = truth(ros_node, target_hole)
+    start = sim_truth(ros_node, target_hole)
     hole = start.holes[target_hole]
     assert start.lateral_error == pytest.approx(0.1, abs=0.002)  # the paper's ~100 mm start
-    client = align_client(ros_node)
-    handle = send(ros_node, client, feature_u=hole.u, feature_v=hole.v)
+    client = align_action(ros_node)
+    handle = send_goal(ros_node, client, feature_u=hole.u, feature_v=hole.v)
     assert handle.accepted
     result = wait_future(ros_node, handle.get_result_async(), 240.0).result
     published = []  # subscribed after the fact: the result topic is latched
@@ -81,39 +38,40 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole):
     assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
     assert 1 <= len(result.positions) <= 6
     assert result.positions[0].size_px2 > 1e4 and result.final_size_px2 <= 1.0
-    end = truth(ros_node, target_hole)
+    end = sim_truth(ros_node, target_hole)
     assert end.lateral_error <= 0.5e-3, end.verdict
     assert end.inserted and not end.collided, end.verdict
 
 
 def test_bad_goals_are_rejected_and_one_goal_runs_at_a_time_and_cancel_stops(graph, ros_node):
     graph()
-    hole = truth(ros_node, 0).holes[0]
-    client = align_client(ros_node)
+    hole = sim_truth(ros_node, 0).holes[0]
+    client = align_action(ros_node)
     good = dict(feature_u=hole.u, feature_v=hole.v)
     for bad in (dict(feature_u=300.0, feature_v=50.0), dict(feature_u=math.nan, feature_v=hole.v),
                 dict(good, sweep_angle=0.0), dict(good, sweep_angle=7.0), dict(good, size_tolerance_px2=0.0),
                 dict(good, probe_step=-0.005), dict(feature_u=hole.u + 40.0, feature_v=hole.v + 30.0)):
-        assert not send(ros_node, client, **bad).accepted, bad
+        assert not send_goal(ros_node, client, **bad).accepted, bad
 
     phases = []
-    running = wait_future(ros_node, client.send_goal_async(
-        Align.Goal(**good), feedback_callback=lambda msg: phases.append(msg.feedback.phase)), 30.0)
+    running = send_goal(ros_node, client, lambda msg: phases.append(msg.feedback.phase), **good)
     assert running.accepted
-    assert not send(ros_node, client, **good).accepted  # one goal at a time
-    assert spin_until(ros_node, lambda: Align.Feedback.PHASE_PROBING in phases, 60.0)
-    assert phases[:2] == [Align.Feedback.PHASE_SELECTING, Align.Feedback.PHASE_SWEEPING]
+    assert not send_goal(ros_node, client, **good).accepted  # one goal at a time
+    assert spin_until(ros_node, lambda: Align.Feedback.PHASE_SWEEPING in phases, 60.0)
+    # planned sweeps: the probes come first, at the sweep's start angle
+    assert phases[:3] == [Align.Feedback.PHASE_SELECTING, Align.Feedback.PHASE_PROBING,
+                          Align.Feedback.PHASE_SWEEPING]
     wait_future(ros_node, running.cancel_goal_async(), 10.0)
     result = wait_future(ros_node, running.get_result_async(), 30.0)
     assert result.status == GoalStatus.STATUS_CANCELED
     assert result.result.outcome == Align.Result.OUTCOME_CANCELED
-    stopped = truth(ros_node, 0).peg_tip.position
+    stopped = sim_truth(ros_node, 0).peg_tip.position
     spin_until(ros_node, lambda: False, 1.0)
-    assert truth(ros_node, 0).peg_tip.position == stopped  # the arm stays where it stopped
+    assert sim_truth(ros_node, 0).peg_tip.position == stopped  # the arm stays where it stopped
 
     # after a cancel the server takes a new goal (the hole has moved in the image meanwhile)
-    hole = truth(ros_node, 0).holes[0]
-    again = send(ros_node, client, feature_u=hole.u, feature_v=hole.v, max_positions=1, insert=False)
+    hole = sim_truth(ros_node, 0).holes[0]
+    again = send_goal(ros_node, client, feature_u=hole.u, feature_v=hole.v, max_positions=1, insert=False)
     assert again.accepted
     wait_future(ros_node, again.cancel_goal_async(), 10.0)
     wait_future(ros_node, again.get_result_async(), 30.0)

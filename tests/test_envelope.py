@@ -1,0 +1,69 @@
+"""The operator's envelope (issue 9): starts a user would choose, which today's loop did not survive.
+
+The whole graph runs as real processes over DDS (the `graph` fixture in conftest.py). Each
+scene is a concrete simulator parameter set, found with the simulator's ground truth
+(`examine()` in benchmarks/bench_align.py: the target hole is at least 10 px inside the first
+frame and clear of the peg's image, the start is in the workspace):
+
+    behind-peg      the hole passes behind the peg's image during the first sweep turned the
+                    default way (+theta6 from 0, a quarter turn: hidden from about 22 to 37 deg)
+    over-border     the first sweep turned the default way carries the hole over the image
+                    border (out from about 13 deg on); turned the other way it stays >= 22 px in
+    workspace-edge  the start is 2 mm inside the workspace's +X face (x = 0.698 m), so a +X
+                    probe move of 5 mm would leave the workspace
+    axis-outside    a camera mount (tilted away from the peg, narrow field of view) whose axis
+                    image lies about 43 px outside the image; the hole stays in view during a
+                    first sweep turned the default way
+
+The first three must align and insert; the last must end after one sweep with its own outcome.
+Before issue 9's loop, the baseline ended FEATURE_LOST (behind-peg, over-border, axis-outside)
+and ROBOT_REFUSED (workspace-edge).
+"""
+
+import pytest
+
+from harness import align_action, send_goal, sim_truth, wait_future
+from peg_align_interfaces.action import Align
+
+SCENES = {
+    'behind-peg': dict(seed=8540, camera_fov_rad=1.333, start_offset_xy=[0.028, -0.045], target_hole=4),
+    'over-border': dict(seed=9533, camera_fov_rad=1.332, start_offset_xy=[-0.071, -0.062], target_hole=0),
+    'workspace-edge': dict(seed=82, camera_fov_rad=1.535, start_offset_xy=[0.108, 0.0], target_hole=3),
+    'axis-outside': dict(seed=-1, camera_offset_m=0.07, camera_tilt_rad=-0.11, camera_roll_rad=0.18,
+                         camera_fov_rad=0.954, start_offset_xy=[-0.05, 0.052], target_hole=1),
+}
+IMAGE_W, IMAGE_H = 256, 242  # puma_sim's default camera
+CLICK_MARGIN_PX = 10.0
+
+
+def start_and_send(graph, ros_node, scene, feedback=None):
+    """Start the graph on the scene, click the target hole where the simulator shows it (as an
+    operator would) and send the default goal; returns the goal's result."""
+    params = SCENES[scene]
+    graph(**params)
+    hole = sim_truth(ros_node, params['target_hole']).holes[params['target_hole']]
+    # The scene is the one described: the target is clickable in the first frame.
+    assert hole.in_view and min(hole.u, IMAGE_W - 1 - hole.u, hole.v, IMAGE_H - 1 - hole.v) >= CLICK_MARGIN_PX
+    handle = send_goal(ros_node, align_action(ros_node), feedback, feature_u=hole.u, feature_v=hole.v)
+    assert handle.accepted
+    return wait_future(ros_node, handle.get_result_async(), 300.0).result
+
+
+@pytest.mark.parametrize('scene', ['behind-peg', 'over-border', 'workspace-edge'])
+def test_aligns_and_inserts_from_a_start_an_operator_would_choose(graph, ros_node, scene):
+    feedback = []
+    result = start_and_send(graph, ros_node, scene, lambda msg: feedback.append(msg.feedback))
+    assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
+    end = sim_truth(ros_node, SCENES[scene]['target_hole'])
+    assert end.lateral_error <= 0.2e-3, end.verdict
+    assert end.inserted and not end.collided, end.verdict
+    if scene == 'workspace-edge':  # a probe reversed (or a step clipped) at the edge, and said so
+        messages = [f.message for f in feedback]
+        assert any('workspace' in m for m in messages), messages
+
+
+def test_a_mount_that_cannot_see_the_axis_image_ends_after_one_sweep(graph, ros_node):
+    result = start_and_send(graph, ros_node, 'axis-outside')
+    assert result.outcome == Align.Result.OUTCOME_AXIS_NOT_VISIBLE and not result.success, result.message
+    assert 'mount' in result.message, result.message
+    assert len(result.positions) <= 1
