@@ -18,11 +18,11 @@ import time
 from collections import deque
 
 from action_msgs.msg import GoalStatus
-from rclpy.action import ActionClient
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
+from peg_align_control.action_client import SerializedActionClient
 from peg_align_control.protocols import (
     Canceled,
     FeatureLost,
@@ -73,7 +73,7 @@ class RosRobot:
         self._probe_length_m = probe_length_m
         self._linear_speed, self._turn_rate = linear_speed, turn_rate
         self._timeout_s = timeout_s
-        self._client = ActionClient(node, MoveTo, sim_names.MOVE_TO_ACTION, callback_group=group)
+        self._client = SerializedActionClient(node, MoveTo, sim_names.MOVE_TO_ACTION, callback_group=group)
         self._lock = threading.Lock()
         self._joints: dict[str, float] = {}
         self._goal_handle = None

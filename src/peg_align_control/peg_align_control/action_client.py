@@ -1,0 +1,38 @@
+"""An rclpy ActionClient whose requests cannot race their own responses.
+
+rclpy 7.1.6 (the Jazzy wheels) sends a goal, cancel or result request and only then records its
+sequence number. On a MultiThreadedExecutor another thread can take the response in between:
+it logs "Ignoring unexpected goal response. There may be more than one action server" and the
+request's future never completes (ros2/rclpy#1123, fixed upstream by ros2/rclpy#1519, not in
+these wheels). The align server sends dozens of moves per goal from its execute thread, so
+it met this under load as a move_to that "did not answer". One lock around sending-and-recording
+and around taking responses closes the gap; on an rclpy with the fix it costs nothing.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from rclpy.action import ActionClient
+
+
+class SerializedActionClient(ActionClient):
+    def __init__(self, *args, **kwargs):
+        self._request_lock = threading.RLock()
+        super().__init__(*args, **kwargs)
+
+    def send_goal_async(self, *args, **kwargs):
+        with self._request_lock:
+            return super().send_goal_async(*args, **kwargs)
+
+    def _cancel_goal_async(self, *args, **kwargs):
+        with self._request_lock:
+            return super()._cancel_goal_async(*args, **kwargs)
+
+    def _get_result_async(self, *args, **kwargs):
+        with self._request_lock:
+            return super()._get_result_async(*args, **kwargs)
+
+    def take_data(self):
+        with self._request_lock:
+            return super().take_data()
