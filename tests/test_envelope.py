@@ -20,6 +20,8 @@ Before issue 9's loop, the baseline ended FEATURE_LOST (behind-peg, over-border,
 and ROBOT_REFUSED (workspace-edge).
 """
 
+import math
+
 import pytest
 
 from harness import align_action, send_goal, sim_truth, wait_future
@@ -67,3 +69,48 @@ def test_a_mount_that_cannot_see_the_axis_image_ends_after_one_sweep(graph, ros_
     assert result.outcome == Align.Result.OUTCOME_AXIS_NOT_VISIBLE and not result.success, result.message
     assert 'mount' in result.message, result.message
     assert len(result.positions) <= 1
+
+
+def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launch, ros_node):
+    """The tracker alone, on the simulator's behind-peg scene, joint 6 turned through the part
+    of the sweep where the hole is hidden: TRACKING, then OCCLUDED (not LOST), then TRACKING
+    again on the same hole, with the peg's self-mask learned on the way."""
+    from rclpy.action import ActionClient
+
+    from harness import spin_until
+    from peg_align_control.launcher import GRAPH, default_config, load_config
+    from peg_align_interfaces.action import MoveTo
+    from peg_align_interfaces.msg import FeaturePoint
+    from peg_align_interfaces.srv import SelectFeature
+    from peg_align_vision import names as vision_names
+    from puma_sim import names as sim_names
+
+    params = SCENES['behind-peg']
+    overrides = [f'puma_sim_node.{k}={v}' for k, v in {'real_time_factor': 2.0, **params}.items()]
+    config = load_config(default_config(), overrides)
+    for spec in GRAPH[:2]:  # the simulator and the tracker
+        assert spec.executable in ('puma_sim_node', 'tracker_node')
+        launch(spec.package, spec.executable, config[spec.name]['ros__parameters'],
+               name=spec.name).wait_for_output(spec.ready, timeout=90.0)
+    features = []
+    ros_node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, features.append, 100)
+    hole = sim_truth(ros_node, params['target_hole']).holes[params['target_hole']]
+    select = ros_node.create_client(SelectFeature, vision_names.SELECT_SERVICE)
+    assert select.wait_for_service(timeout_sec=10.0)
+    assert spin_until(ros_node, lambda: wait_future(ros_node, select.call_async(
+        SelectFeature.Request(u=hole.u, v=hole.v)), 10.0).success, timeout=30.0)
+    tip = sim_truth(ros_node).peg_tip.position
+    move = ActionClient(ros_node, MoveTo, sim_names.MOVE_TO_ACTION)
+    assert move.wait_for_server(timeout_sec=10.0)
+    # hidden from about 22 to 37 deg of this turn (ground truth, see the module docstring)
+    goal = MoveTo.Goal(x=tip.x, y=tip.y, z=tip.z, theta6=math.radians(50.0), max_turn_rate=0.5)
+    handle = wait_future(ros_node, move.send_goal_async(goal), 10.0)
+    assert wait_future(ros_node, handle.get_result_async(), 60.0).result.success
+    spin_until(ros_node, lambda: False, 1.0)  # the last frames
+    states = [f.state for f in features]
+    runs = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
+    assert runs == [FeaturePoint.STATE_TRACKING, FeaturePoint.STATE_OCCLUDED, FeaturePoint.STATE_TRACKING], (
+        runs, [f.message for f in features if f.message][:5])
+    end = sim_truth(ros_node, params['target_hole']).holes[params['target_hole']]
+    assert math.hypot(features[-1].u - end.u, features[-1].v - end.v) < 0.5  # the same hole, measured
+    assert math.isfinite(features[-1].mask_clearance_px)  # the peg's mask was learned on the way

@@ -56,7 +56,7 @@ from peg_align_control.protocols import (
     Sweep,
     Vision,
 )
-from peg_align_control.sweep_plan import Look, SweepLimits, next_chunk
+from peg_align_control.sweep_plan import Look, SweepLimits, in_view, next_chunk
 
 THETA6_LIMIT_RAD = math.radians(266.0)  # Puma 560 joint 6 (DESIGN section 4)
 
@@ -345,6 +345,10 @@ class _Procedure:
                 self._move(base.x, base.y, base.z, theta)
                 arc += chunk.turn_rad
                 looks.append(self._look())
+            clear = [look for look in looks if in_view(look, limits)] or looks[:1]
+            if clear[-1] is not looks[-1]:  # back to where the hole was last clear: steps start there
+                self._move(base.x, base.y, base.z, clear[-1].theta)
+                arc = abs(clear[-1].theta - base.theta6)
             if arc > 0:
                 turned, last_direction = turned + arc, side
             if reason:

@@ -191,38 +191,50 @@ class RosVision:
             raise FeatureLost(f'feature not selected: {response.message}')
         return response.feature.u, response.feature.v
 
-    def _fresh(self, need: int) -> list[FeaturePoint]:
-        """`need` features from frames captured after this call began (bounded wait)."""
+    def _fresh(self, enough) -> list[FeaturePoint]:
+        """Features from frames captured after this call began, until `enough(fresh)` or one is
+        LOST (bounded wait)."""
         since = Time.from_msg(self._node.get_clock().now().to_msg()).nanoseconds * 1e-9
         deadline = time.monotonic() + self._timeout_s
         with self._arrived:
             while True:
                 fresh = [f for f in self._features if stamp_s(f.header.stamp) >= since]
-                if len(fresh) >= need or any(f.state == FeaturePoint.STATE_LOST for f in fresh):
+                if enough(fresh) or any(f.state == FeaturePoint.STATE_LOST for f in fresh):
                     return fresh
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise WaitTimeout(f'timeout: {len(fresh)} of {need} tracked frames on '
+                    raise WaitTimeout(f'timeout: {len(fresh)} frames, not enough tracked ones, on '
                                       f'{vision_names.FEATURE_TOPIC} within {self._timeout_s:g} s')
                 self._arrived.wait(min(left, 0.1))
 
     def feature(self):
         """Mean of `probe_frames` tracked positions from frames captured after this call began,
-        the first `settle_frames` of them skipped."""
+        the first `settle_frames` of them skipped. A stray OCCLUDED frame (a dip in the hole's
+        darkness) is skipped; as many occluded frames as are needed raise FeatureOccluded."""
         need = self._settle + self._frames
-        fresh = self._fresh(need)
-        for state, error in ((FeaturePoint.STATE_LOST, FeatureLost),
-                             (FeaturePoint.STATE_OCCLUDED, FeatureOccluded)):
-            bad = [f for f in fresh if f.state == state]
-            if bad:
-                raise error(f'feature {"lost" if error is FeatureLost else "occluded"}: '
-                            f'{bad[0].message or "the tracker says so"}')
-        used = fresh[self._settle:need]
+
+        def states(fresh, state):
+            return [f for f in fresh if f.state == state]
+
+        fresh = self._fresh(lambda fresh: len(states(fresh, FeaturePoint.STATE_TRACKING)) >= need
+                            or len(states(fresh, FeaturePoint.STATE_OCCLUDED)) >= need)
+        lost = states(fresh, FeaturePoint.STATE_LOST)
+        if lost:
+            raise FeatureLost(f'feature lost: {lost[0].message or "the tracker says so"}')
+        tracked = states(fresh, FeaturePoint.STATE_TRACKING)
+        if len(tracked) < need:
+            hidden = states(fresh, FeaturePoint.STATE_OCCLUDED)
+            raise FeatureOccluded(f'feature occluded: {hidden[-1].message or "the tracker says so"}')
+        used = tracked[self._settle:need]
         return (sum(f.u for f in used) / len(used), sum(f.v for f in used) / len(used))
 
     def peek(self) -> FeatureView:
-        """The feature in the newest frame captured after this call began (one settle frame skipped)."""
-        latest = self._fresh(self._settle + 1)[-1]
+        """The feature in the newest frames captured after this call began (one settle frame
+        skipped): occluded only when the newest two say so, a single dip is not an occlusion."""
+        fresh = self._fresh(lambda fresh: len(fresh) > self._settle + 1)
+        latest = fresh[-1]
+        if latest.state == FeaturePoint.STATE_OCCLUDED and fresh[-2].state == FeaturePoint.STATE_TRACKING:
+            latest = fresh[-2]
         state = {FeaturePoint.STATE_TRACKING: 'tracking', FeaturePoint.STATE_OCCLUDED: 'occluded'}.get(
             latest.state, 'lost')
         return FeatureView(state, latest.u, latest.v, latest.mask_clearance_px, latest.message)

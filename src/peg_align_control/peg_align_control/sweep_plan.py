@@ -9,7 +9,9 @@ and `mask_margin_px` clear of the peg's self-mask (the tracker reports the clear
 about `chunk_px` long in the image, so the prediction stays short-range. When a direction is
 blocked, the rest of the sweep is made on the other side of the start angle: u(theta) and
 v(theta) are functions of theta, so the fit does not care in which order the arc was covered.
-When both sides are blocked the arc is shorter, and the fit's centre sigma says so.
+When both sides are blocked the arc is shorter, and the fit's centre sigma says so. A side that
+ends with the hole hidden or past a margin turns back to the last angle where it was clear, so
+that the next move (the other side, or the step) starts with the hole tracked.
 
 Nothing here knows the camera: image positions, the mask clearance and theta6 only. No ROS.
 """
@@ -54,6 +56,12 @@ class NextChunk:
 def border_distance_px(u: float, v: float, limits: SweepLimits) -> float:
     """Distance from (u, v) to the nearest image border (negative outside)."""
     return min(u, limits.width - 1 - u, v, limits.height - 1 - v)
+
+
+def in_view(look: Look, limits: SweepLimits) -> bool:
+    """The hole is visible there and inside the margins: a pose to sweep from or step from."""
+    return (not look.occluded and border_distance_px(look.u, look.v, limits) >= limits.border_margin_px
+            and look.mask_clearance_px >= limits.mask_margin_px)
 
 
 def _room(now: float, rate: float, margin: float) -> float:

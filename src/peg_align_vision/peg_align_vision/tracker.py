@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass, replace
 
 import cv2
@@ -54,6 +55,10 @@ class TrackerConfig:
     rim_px: int = 1  # pixels added around the half-contrast region for the centroid
     predict_motion: bool = True  # centre the next window at last position + last motion
     max_occluded_s: float = 4.0  # OCCLUDED for longer than this (frame time) is LOST
+    # A hole sliding behind the peg's edge loses darkness before its centroid moves much: a
+    # measurement with less total darkness than this share of the track's recent median is
+    # partly hidden, so OCCLUDED, not a (biased) sample; re-acquisition needs as much.
+    min_darkness_ratio: float = 0.85
 
     def validate(self) -> None:
         """Raise ValueError saying which setting is out of range."""
@@ -71,6 +76,8 @@ class TrackerConfig:
             raise ValueError(f'max_occluded_s={self.max_occluded_s}: must be >= 0')
         if not 0 <= self.rim_px <= 3:
             raise ValueError(f'rim_px={self.rim_px}: must be 0..3')
+        if not 0.0 <= self.min_darkness_ratio < 1.0:
+            raise ValueError(f'min_darkness_ratio={self.min_darkness_ratio}: must be in [0, 1)')
 
 
 @dataclass(frozen=True)
@@ -83,6 +90,7 @@ class Measurement:
     radius_px: float
     contrast: float  # grey levels below the local background
     roundness: float  # 0..1, minor/major second-moment ratio of the darkness (axis ratio squared)
+    darkness: float = 0.0  # grey levels x px^2: the feature's total darkness (its visible "ink")
 
 
 @dataclass(frozen=True)
@@ -194,7 +202,8 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
     quality = (min(1.0, contrast / config.reference_contrast) * roundness
                * min(1.0, config.max_radius_px / max(radius, 1e-9)))
     return Measurement(u=float(c0 + mu_x), v=float(r0 + mu_y), quality=float(quality),
-                       radius_px=float(radius), contrast=contrast, roundness=float(roundness))
+                       radius_px=float(radius), contrast=contrast, roundness=float(roundness),
+                       darkness=float(total))
 
 
 MAX_EXTRAPOLATION_INTERVALS = 4
@@ -202,6 +211,7 @@ THETA_STILL_RAD = 1e-4  # joint 6 counts as not turning below this change
 TRANSLATION_PX = 1.0  # the feature moved this far at constant theta: the arm translated
 HISTORY_SAMPLES = 400  # tracked (theta, u, v) kept for the image-ellipse prediction
 NOMINAL_FRAME_S = 1.0 / 30.0  # occlusion time per frame when frames carry no times
+DARKNESS_FRAMES = 15  # tracked frames whose median darkness is the track's reference
 
 
 class WindowTracker:
@@ -221,6 +231,7 @@ class WindowTracker:
         self._ellipse = None  # image-ellipse fitted to the history when the occlusion began
         self._occluded_s = 0.0  # frame time spent OCCLUDED so far
         self._image_size: tuple[int, int] | None = None  # (rows, cols)
+        self._darkness: deque[float] = deque(maxlen=DARKNESS_FRAMES)  # of the last tracked frames
 
     def reconfigure(self, config: TrackerConfig) -> None:
         config.validate()
@@ -240,6 +251,7 @@ class WindowTracker:
         """
         self._velocity, self._t, self._period = np.zeros(2), t, None
         self._anchor, self._rate, self._history = None, None, []
+        self._darkness.clear()
         self._image_size = image.shape
         try:
             m = measure(image, u, v, self.config, mask)
@@ -280,6 +292,9 @@ class WindowTracker:
             return self._occlude(f'quality {m.quality:.2f} below {self.config.min_quality:g} '
                                  f'(contrast {m.contrast:.0f}, roundness {m.roundness:.2f})',
                                  self._predict(theta, intervals), t, theta)
+        hidden = self._partly_hidden(m)
+        if hidden:
+            return self._occlude(hidden, self._predict(theta, intervals), t, theta)
         self._velocity = (np.array([m.u, m.v]) - prev) / intervals
         return self._track(m, theta)
 
@@ -289,12 +304,13 @@ class WindowTracker:
         self._occluded_s += intervals * (self._period or NOMINAL_FRAME_S)
         p = self._predict(theta, intervals)
         found = self._measure_near(image, p, p, p, mask)
-        if isinstance(found, Measurement) and found.quality >= self.config.min_quality:
+        hidden = self._partly_hidden(found) if isinstance(found, Measurement) else ''
+        if isinstance(found, Measurement) and found.quality >= self.config.min_quality and not hidden:
             self._velocity = np.zeros(2)  # the motion before the gap is no guide to the next frame
             return self._track(found, theta)
         # A feature beyond the jump bound may be the hole, poorly predicted, or a neighbour:
         # not taken either way, and the occlusion timeout ends it if nothing better comes.
-        why = found if isinstance(found, str) else \
+        why = found if isinstance(found, str) else hidden or \
             f'quality {found.quality:.2f} below {self.config.min_quality:g}'
         return self._occlude(why, p, t, theta)
 
@@ -302,8 +318,9 @@ class WindowTracker:
         """Where the feature should be now, from the last measurement.
 
         With theta: on the image-ellipse of this position's tracked samples when they span
-        enough arc, else the last image motion per radian (which stops when joint 6 stops).
-        Without theta: the last image motion per frame interval.
+        enough arc, else the last image motion per radian (which stops when joint 6 stops);
+        when joint 6 was not turning (a translation), or without theta: the last image motion
+        per frame interval.
         """
         u, v, theta0 = self._anchor
         if theta is None or theta0 is None:
@@ -311,8 +328,8 @@ class WindowTracker:
         if self._ellipse is not None:
             pu, pv = self._ellipse.predict(theta)
             return np.array([float(pu), float(pv)])
-        if self._rate is None:
-            return np.array([u, v])  # joint 6 was not turning: hold
+        if self._rate is None:  # joint 6 was not turning: the arm translates (or stands still)
+            return np.array([self._last.u, self._last.v]) + intervals * self._velocity
         return np.array([u, v]) + self._rate * _wrap(theta - theta0)
 
     def _fit_history(self):
@@ -350,7 +367,18 @@ class WindowTracker:
                              f'(limit {self.config.max_jump_px:g} px): lost, not following a neighbour')
         return m
 
+    def _partly_hidden(self, m: Measurement) -> str:
+        """Why `m` is a partly covered hole ('' when it is whole), against the track's darkness."""
+        if len(self._darkness) < 3:
+            return ''
+        reference = float(np.median(self._darkness))
+        if m.darkness >= self.config.min_darkness_ratio * reference:
+            return ''
+        return (f'partly hidden: {100 * m.darkness / reference:.0f}% of the darkness the hole showed '
+                f'(below {100 * self.config.min_darkness_ratio:.0f}%)')
+
     def _track(self, m: Measurement, theta: float | None) -> TrackResult:
+        self._darkness.append(m.darkness)
         self._remember(m, theta)
         self.state, self._ellipse, self._occluded_s = TrackState.TRACKING, None, 0.0
         self._last = TrackResult(TrackState.TRACKING, m.u, m.v, m.quality, m.radius_px)

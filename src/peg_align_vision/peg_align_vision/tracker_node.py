@@ -44,6 +44,9 @@ TRACKER_PARAMS = (
     Spec('rim_px', 1, 'pixels added around the half-contrast region for the centroid', 0, 3),
     Spec('predict_motion', True, 'centre the next window at last position + last motion'),
     Spec('max_occluded_s', 4.0, 'OCCLUDED for longer than this (stamp time) is LOST, s', 0.0, 600.0),
+    Spec('min_darkness_ratio', tracker.TrackerConfig.min_darkness_ratio,
+         'a hole showing less of its total darkness than this share is partly hidden (OCCLUDED)',
+         0.0, 0.99),
 )
 MASK_PARAMS = (
     Spec('mask_stable_grey', 12.0, "self-mask: a peg pixel's smoothed grey level varies by at most this",

@@ -153,6 +153,22 @@ def test_occluded_behind_the_peg_then_tracking_again(with_theta):
     assert hidden == list(range(hidden[0], hidden[-1] + 1)), 'one gap, resumed by itself'
 
 
+def test_a_partly_hidden_hole_is_occluded_even_without_a_mask():
+    # Before the self-mask is learned (or where it misses the peg), the hole sliding under the
+    # peg's edge loses darkness first: those frames are OCCLUDED, not samples pulled off the hole.
+    thetas, u, v, frames, _mask = bar_sweep()
+    track = WindowTracker()
+    track.start(frames[0], u[0], v[0], t=0.0, theta=thetas[0])
+    states, worst = [], 0.0
+    for k in range(1, len(thetas)):
+        result = track.update(frames[k], t=k / 30, theta=thetas[k])
+        states.append(result.state)
+        if result.state is TrackState.TRACKING:
+            worst = max(worst, math.hypot(result.u - u[k], result.v - v[k]))
+    assert worst < 0.15
+    assert TrackState.OCCLUDED in states and states[-1] is TrackState.TRACKING
+
+
 def test_the_image_ellipse_predicts_a_long_occlusion():
     thetas, u, v, frames, mask = bar_sweep(bar_width=16.0)
     track = WindowTracker()
