@@ -382,34 +382,41 @@ class _Procedure:
         """Probe dX and dY from `base` and back: (J or the JacobianSingularError, p).
 
         Each probe goes the + way unless that would leave the workspace (as known, or as the
-        robot answers), or loses the feature (planned sweeps only); then the - way."""
+        robot answers); then the - way. With planned sweeps, a probe that hides the feature
+        (behind the peg's tip, next to which the aligned hole sits) is tried the other way,
+        then at half and a quarter of the step (J is linear; 1 px of motion is enough)."""
         d = self.settings.probe_step_m
         at_base = [self._feature()]
         probed, signed = [], []
         for axis in (0, 1):
-            sign = -1.0 if self._outside_workspace(base, axis, d) else 1.0
-            if sign < 0:
-                self._note(Phase.PROBING, f'probe -{"XY"[axis]}: +{"XY"[axis]} would leave the workspace')
-            for attempt in (0, 1):
+            name = 'XY'[axis]
+            first = -1.0 if self._outside_workspace(base, axis, d) else 1.0
+            if first < 0:
+                self._note(Phase.PROBING, f'probe -{name}: +{name} would leave the workspace')
+            tries = [first, -first]
+            if self.settings.planned_sweeps:
+                tries += [first / 2, -first / 2, first / 4, -first / 4]
+            for k, step in enumerate(tries):
                 offset = np.zeros(2)
-                offset[axis] = sign * d
+                offset[axis] = step * d
                 try:
                     self._move(base.x + offset[0], base.y + offset[1], base.z, base.theta6)
                     self.probe_moves += 1
                     probed.append(self._feature())
                     break
                 except OutsideWorkspace as refused:
-                    if attempt:
-                        raise
-                    why = f'the robot refused +{"XY"[axis]} ({refused})'
+                    if k + 1 == len(tries) or abs(tries[k + 1]) != abs(step):
+                        raise  # both ways refused
+                    why = f'the robot refused {"-+"[step > 0]}{name} ({refused})'
                 except FeatureOccluded as hidden:
-                    if attempt or not self.settings.planned_sweeps:
+                    if k + 1 == len(tries):
                         raise
                     why = f'the feature was hidden there ({hidden})'
                     self._move(base.x, base.y, base.z, base.theta6)
-                sign = -sign
-                self._note(Phase.PROBING, f'probe {"-+"[sign > 0]}{"XY"[axis]} instead: {why}')
-            signed.append(sign * d)
+                nxt = tries[k + 1]
+                self._note(Phase.PROBING, f'probe {"-+"[nxt > 0]}{name} of {abs(nxt) * d * 1e3:.2g} mm '
+                                          f'instead: {why}')
+            signed.append(step * d)
             self._move(base.x, base.y, base.z, base.theta6)
             at_base.append(self._feature())  # also lets frames from the probe pose drain away
         p = np.mean(at_base, axis=0)

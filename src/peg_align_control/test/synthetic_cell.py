@@ -105,8 +105,8 @@ class SyntheticCell(SweepSamples):
         self.theta6_limit = math.radians(266)
         self.ignore_translation = False  # a robot that reports success but does not translate
         self.occluded = False  # the feature is hidden everywhere (a tracker that lost it for good)
-        # The peg's image as a thick segment ((u0, v0), (u1, v1), half-width px): the hole is
-        # occluded behind it, as the tracker would report; None = the peg is out of view.
+        # The peg's image as a thick segment ((u0, v0), (u1, v1), half-width px), or a list of
+        # them: the hole is occluded behind it, as the tracker would report; None = out of view.
         self.peg_image: tuple | None = None
         self.moves: list[Pose] = []
         super().__init__()
@@ -134,9 +134,13 @@ class SyntheticCell(SweepSamples):
         """Image distance from uv to the peg's image (inf when none; < 0 behind it)."""
         if self.peg_image is None:
             return math.inf
-        a, b, half = np.array(self.peg_image[0]), np.array(self.peg_image[1]), self.peg_image[2]
-        k = min(max(float((uv - a) @ (b - a)) / float((b - a) @ (b - a)), 0.0), 1.0)
-        return float(np.hypot(*(uv - a - k * (b - a)))) - half
+        parts = self.peg_image if isinstance(self.peg_image, list) else [self.peg_image]
+        gaps = []
+        for start, end, half in parts:
+            a, b = np.array(start), np.array(end)
+            k = min(max(float((uv - a) @ (b - a)) / float((b - a) @ (b - a)), 0.0), 1.0)
+            gaps.append(float(np.hypot(*(uv - a - k * (b - a)))) - half)
+        return min(gaps)
 
     def _observe(self, pose: Pose) -> np.ndarray:
         uv = None if self.occluded else self.project(pose)

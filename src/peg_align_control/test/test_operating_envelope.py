@@ -95,6 +95,28 @@ def test_probe_at_the_workspace_edge_goes_the_other_way():
         assert all(math.isfinite(j) for j in result.positions[0].jacobian)
 
 
+def test_probes_that_hide_the_hole_both_ways_are_made_shorter():
+    cell = edge_cell()
+    cell.workspace = ((0.2, 0.8), (-0.3, 0.3))
+    s = cell.state
+    here = cell.project(s)
+    plus = cell.project(Pose(s.x + 0.005, s.y, s.z, s.theta6))
+    minus = cell.project(Pose(s.x - 0.005, s.y, s.z, s.theta6))
+    # two thin occluders just beyond the 5 mm probes' landing points, across the probe's motion
+    parts = []
+    for end in (plus, minus):
+        along = (end - here) / np.hypot(*(end - here))
+        centre = here + 0.8 * (end - here)
+        across = np.array([-along[1], along[0]]) * 10.0
+        parts.append((tuple(centre - across), tuple(centre + across), 1.5))
+    cell.peg_image = parts
+    seen = []
+    result = align(cell, PLANNED, on_feedback=seen.append)
+    notes = [fb.message for fb in seen if 'hidden' in fb.message]
+    assert any('of 2.5 mm' in m for m in notes), notes
+    assert math.isfinite(result.positions[0].jacobian[0])
+
+
 def test_paper_loop_reverses_probes_at_the_workspace_edge_too():
     # The workspace rule is the robot's, not the method's: the paper's loop keeps it.
     cell = edge_cell()
