@@ -3,23 +3,138 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 36534065462
+    nanoseconds: 38843666356
   files:
   - duration:
-      nanoseconds: 36534065462
-    message_count: 8676
+      nanoseconds: 38843666356
+    message_count: 9250
     path: alignment_default.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797160257649126222
-  message_count: 8676
+      nanoseconds_since_epoch: 1797185250970623995
+  message_count: 9250
   relative_file_paths:
   - alignment_default.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797160257649126222
+    nanoseconds_since_epoch: 1797185250970623995
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 19
+  - message_count: 1173
+    topic_metadata:
+      name: /wrist_camera/image_raw
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: best_effort
+      serialization_format: cdr
+      type: sensor_msgs/msg/Image
+      type_description_hash: 
+        RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
+  - message_count: 2343
+    topic_metadata:
+      name: /joint_states
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: sensor_msgs/msg/JointState
+      type_description_hash: 
+        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+  - message_count: 4645
+    topic_metadata:
+      name: /clock
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: rosgraph_msgs/msg/Clock
+      type_description_hash: 
+        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+  - message_count: 1041
+    topic_metadata:
+      name: /tracker/feature
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: peg_align_interfaces/msg/FeaturePoint
+      type_description_hash: 
+        RIHS01_03692de67150ae12d00b5410f73fa962c9a86a8e88416e96bb80da3bbafafff9
+  - message_count: 28
+    topic_metadata:
+      name: /ellipse_fitter/ellipse
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: peg_align_interfaces/msg/ImageEllipse
+      type_description_hash: 
+        RIHS01_f19289d8078aafa9e9bbb4edc3db63dfb938d68c2b3222da1c80735c31fa6a81
+  - message_count: 16
     topic_metadata:
       name: /align/_action/feedback
       offered_qos_profiles:
@@ -41,7 +156,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: peg_align_interfaces/action/Align_FeedbackMessage
       type_description_hash: 
-        RIHS01_6cd0e2344ef3b7627bf2f00d938e00189d7b28975591be0c986353925af2ab62
+        RIHS01_db22029398f845dae7b2a119190db9495d3aa6e2db3f251def8421d549907690
   - message_count: 3
     topic_metadata:
       name: /align/_action/status
@@ -88,119 +203,4 @@ rosbag2_bagfile_information:
       type: peg_align_interfaces/action/Align_Result
       type_description_hash: 
         RIHS01_dc7d4cb35ba94ffc1c1c68f3b14c14185ff15e37be01bdef788441d162547868
-  - message_count: 1097
-    topic_metadata:
-      name: /wrist_camera/image_raw
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 854775807
-          sec: 9223372036
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 854775807
-          sec: 9223372036
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 854775807
-          sec: 9223372036
-        reliability: best_effort
-      serialization_format: cdr
-      type: sensor_msgs/msg/Image
-      type_description_hash: 
-        RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 2192
-    topic_metadata:
-      name: /joint_states
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 854775807
-          sec: 9223372036
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 854775807
-          sec: 9223372036
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 854775807
-          sec: 9223372036
-        reliability: reliable
-      serialization_format: cdr
-      type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4382
-    topic_metadata:
-      name: /clock
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 854775807
-          sec: 9223372036
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 854775807
-          sec: 9223372036
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 854775807
-          sec: 9223372036
-        reliability: reliable
-      serialization_format: cdr
-      type: rosgraph_msgs/msg/Clock
-      type_description_hash: 
-        RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 962
-    topic_metadata:
-      name: /tracker/feature
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 854775807
-          sec: 9223372036
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 854775807
-          sec: 9223372036
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 854775807
-          sec: 9223372036
-        reliability: reliable
-      serialization_format: cdr
-      type: peg_align_interfaces/msg/FeaturePoint
-      type_description_hash: 
-        RIHS01_a12800a7e966d3f817e941b9a227fed311f11e1676476a6cb1392015daed1a02
-  - message_count: 20
-    topic_metadata:
-      name: /ellipse_fitter/ellipse
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 854775807
-          sec: 9223372036
-        depth: 0
-        durability: volatile
-        history: unknown
-        lifespan:
-          nsec: 854775807
-          sec: 9223372036
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 854775807
-          sec: 9223372036
-        reliability: reliable
-      serialization_format: cdr
-      type: peg_align_interfaces/msg/ImageEllipse
-      type_description_hash: 
-        RIHS01_f19289d8078aafa9e9bbb4edc3db63dfb938d68c2b3222da1c80735c31fa6a81
   version: 9
