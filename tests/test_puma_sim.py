@@ -67,7 +67,8 @@ def test_topics_clock_and_truth(sim, ros_node):
     frame = np.frombuffer(img.data, np.uint8).reshape(img.height, img.width)
     assert frame.min() < 40 < 150 < frame.max()  # dark holes on a lit scene
     istamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got['images']])
-    assert np.allclose(np.diff(istamps), 1 / 30, atol=1e-6)
+    periods = np.diff(istamps) * 30  # frames 1/30 s of sim time apart (a loaded subscriber may miss one)
+    assert np.allclose(periods, np.round(periods), atol=3e-5) and np.median(periods) == pytest.approx(1)
     assert got['clock'][-1].clock.sec * 1e9 + got['clock'][-1].clock.nanosec > 0
 
     truth = _truth(ros_node, target_hole=0)

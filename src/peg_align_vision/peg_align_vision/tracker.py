@@ -212,6 +212,8 @@ TRANSLATION_PX = 1.0  # the feature moved this far at constant theta: the arm tr
 HISTORY_SAMPLES = 400  # tracked (theta, u, v) kept for the image-ellipse prediction
 NOMINAL_FRAME_S = 1.0 / 30.0  # occlusion time per frame when frames carry no times
 DARKNESS_FRAMES = 15  # tracked frames whose median darkness is the track's reference
+MAX_VELOCITY_EXTRAPOLATION_S = 1.0  # an occlusion predicted by image velocity holds after this
+MAX_DARKNESS_GAIN = 1.6  # re-acquired darker than this x the reference: another feature
 
 
 class WindowTracker:
@@ -304,7 +306,7 @@ class WindowTracker:
         self._occluded_s += intervals * (self._period or NOMINAL_FRAME_S)
         p = self._predict(theta, intervals)
         found = self._measure_near(image, p, p, p, mask)
-        hidden = self._partly_hidden(found) if isinstance(found, Measurement) else ''
+        hidden = self._partly_hidden(found, reacquiring=True) if isinstance(found, Measurement) else ''
         if isinstance(found, Measurement) and found.quality >= self.config.min_quality and not hidden:
             self._velocity = np.zeros(2)  # the motion before the gap is no guide to the next frame
             return self._track(found, theta)
@@ -323,14 +325,18 @@ class WindowTracker:
         per frame interval.
         """
         u, v, theta0 = self._anchor
-        if theta is None or theta0 is None:
-            return np.array([self._last.u, self._last.v]) + intervals * self._velocity
-        if self._ellipse is not None:
+        if self._ellipse is not None and theta is not None and theta0 is not None:
             pu, pv = self._ellipse.predict(theta)
             return np.array([float(pu), float(pv)])
-        if self._rate is None:  # joint 6 was not turning: the arm translates (or stands still)
-            return np.array([self._last.u, self._last.v]) + intervals * self._velocity
-        return np.array([u, v]) + self._rate * _wrap(theta - theta0)
+        if self._rate is not None and theta is not None and theta0 is not None:
+            return np.array([u, v]) + self._rate * _wrap(theta - theta0)
+        # No theta, or joint 6 was not turning (the arm translates, or stands still): the last
+        # image velocity, for a while only. A move ends when it ends, and a prediction that
+        # keeps going would meet some other dark spot (the peg tip's rings) and take it.
+        last = np.array([self._last.u, self._last.v])
+        if self._occluded_s > MAX_VELOCITY_EXTRAPOLATION_S:
+            return last
+        return last + intervals * self._velocity
 
     def _fit_history(self):
         """The image-ellipse of this position's tracked samples, or None with too little arc."""
@@ -367,15 +373,19 @@ class WindowTracker:
                              f'(limit {self.config.max_jump_px:g} px): lost, not following a neighbour')
         return m
 
-    def _partly_hidden(self, m: Measurement) -> str:
-        """Why `m` is a partly covered hole ('' when it is whole), against the track's darkness."""
+    def _partly_hidden(self, m: Measurement, reacquiring: bool = False) -> str:
+        """Why `m` is a partly covered hole ('' when it is whole), against the track's darkness;
+        when re-acquiring, also why it is not the hole at all (much darker than it was)."""
         if len(self._darkness) < 3:
             return ''
         reference = float(np.median(self._darkness))
-        if m.darkness >= self.config.min_darkness_ratio * reference:
-            return ''
-        return (f'partly hidden: {100 * m.darkness / reference:.0f}% of the darkness the hole showed '
-                f'(below {100 * self.config.min_darkness_ratio:.0f}%)')
+        if m.darkness < self.config.min_darkness_ratio * reference:
+            return (f'partly hidden: {100 * m.darkness / reference:.0f}% of the darkness the hole showed '
+                    f'(below {100 * self.config.min_darkness_ratio:.0f}%)')
+        if reacquiring and m.darkness > MAX_DARKNESS_GAIN * reference:
+            return (f'a darker feature ({100 * m.darkness / reference:.0f}% of the hole\'s darkness) at the '
+                    f'predicted place: not taken for the hole')
+        return ''
 
     def _track(self, m: Measurement, theta: float | None) -> TrackResult:
         self._darkness.append(m.darkness)
