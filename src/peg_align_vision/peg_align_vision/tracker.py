@@ -301,19 +301,28 @@ class WindowTracker:
         return self._track(m, theta)
 
     def _reacquire(self, image, t, theta, mask) -> TrackResult:
-        """While OCCLUDED: predict, look in a window there, resume within the jump bound."""
+        """While OCCLUDED: predict, look in a window there, resume within the jump bound.
+
+        Where the hole was last measured is looked at too: a probe move goes out and comes
+        back, and a prediction that followed it out would miss the hole on its return."""
         intervals = self._intervals(t)
         self._occluded_s += intervals * (self._period or NOMINAL_FRAME_S)
         p = self._predict(theta, intervals)
-        found = self._measure_near(image, p, p, p, mask)
-        hidden = self._partly_hidden(found, reacquiring=True) if isinstance(found, Measurement) else ''
-        if isinstance(found, Measurement) and found.quality >= self.config.min_quality and not hidden:
-            self._velocity = np.zeros(2)  # the motion before the gap is no guide to the next frame
-            return self._track(found, theta)
-        # A feature beyond the jump bound may be the hole, poorly predicted, or a neighbour:
-        # not taken either way, and the occlusion timeout ends it if nothing better comes.
-        why = found if isinstance(found, str) else hidden or \
-            f'quality {found.quality:.2f} below {self.config.min_quality:g}'
+        places = [p]
+        if self._anchor is not None and (theta is None or self._anchor[2] is None
+                                         or abs(_wrap(theta - self._anchor[2])) <= THETA_STILL_RAD):
+            places.append(np.array(self._anchor[:2]))  # joint 6 where it was: the hole may be too
+        why = ''
+        for place in places:
+            found = self._measure_near(image, place, place, place, mask)
+            hidden = self._partly_hidden(found, reacquiring=True) if isinstance(found, Measurement) else ''
+            if isinstance(found, Measurement) and found.quality >= self.config.min_quality and not hidden:
+                self._velocity = np.zeros(2)  # the motion before the gap is no guide to the next frame
+                return self._track(found, theta)
+            # A feature beyond the jump bound may be the hole, poorly predicted, or a neighbour:
+            # not taken either way, and the occlusion timeout ends it if nothing better comes.
+            why = why or (found if isinstance(found, str) else hidden or
+                          f'quality {found.quality:.2f} below {self.config.min_quality:g}')
         return self._occlude(why, p, t, theta)
 
     def _predict(self, theta: float | None, intervals: int) -> np.ndarray:
