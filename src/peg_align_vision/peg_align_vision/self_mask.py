@@ -31,6 +31,8 @@ import cv2
 import numpy as np
 
 _KERNEL_3 = np.ones((3, 3), np.uint8)
+STILL_FRAMES = 4
+INNER_PIECE_FACTOR = 2  # a stable-edge piece clear of the border must be this much larger  # this many frames without scene motion in a row: the arm has stopped
 
 
 @dataclass(frozen=True)
@@ -65,9 +67,17 @@ class SelfMask:
         """Forget everything (a new feature is selected: the camera may have been moved)."""
         self._low = self._high = self._edge = self._reference = None
         self.motion_frames = 0
+        self.frames_since_motion = 0  # frames since the last one that showed scene motion
         self._mask: np.ndarray | None = None
         self._clearance: np.ndarray | None = None
         self.version = 0  # increases whenever `mask` changes
+
+    @property
+    def scene_moving(self) -> bool | None:
+        """Is the scene still moving in the images (the arm in motion)? None before two frames."""
+        if self._reference is None or (self.motion_frames == 0 and self.frames_since_motion == 0):
+            return None
+        return self.frames_since_motion <= STILL_FRAMES
 
     @property
     def ready(self) -> bool:
@@ -90,8 +100,9 @@ class SelfMask:
             return
         moved = cv2.absdiff(smooth, self._reference) > self.config.motion_grey
         if np.count_nonzero(moved) < self.config.motion_fraction * moved.size:
+            self.frames_since_motion += 1
             return  # the scene has not moved: this frame is no new evidence
-        self._reference = smooth
+        self._reference, self.frames_since_motion = smooth, 0
         cv2.min(self._low, smooth, dst=self._low)
         cv2.max(self._high, smooth, dst=self._high)
         cv2.min(self._edge, gradient, dst=self._edge)
@@ -110,7 +121,7 @@ class SelfMask:
         for i in range(1, count):
             x, y, w, h, area = stats[i]
             touches_border = x <= 1 or y <= 1 or x + w >= cols - 1 or y + h >= rows - 1
-            if area < config.min_edge_px or not touches_border:
+            if area < (config.min_edge_px if touches_border else INNER_PIECE_FACTOR * config.min_edge_px):
                 continue
             points = cv2.findNonZero((labels == i).view(np.uint8))
             cv2.fillConvexPoly(mask, cv2.convexHull(points), 1)

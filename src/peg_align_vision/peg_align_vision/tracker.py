@@ -213,6 +213,7 @@ HISTORY_SAMPLES = 400  # tracked (theta, u, v) kept for the image-ellipse predic
 NOMINAL_FRAME_S = 1.0 / 30.0  # occlusion time per frame when frames carry no times
 DARKNESS_FRAMES = 15  # tracked frames whose median darkness is the track's reference
 MAX_VELOCITY_EXTRAPOLATION_S = 1.0  # an occlusion predicted by image velocity holds after this
+REACQUIRE_GROWTH_PX_S = 4.0  # px per second of occlusion added to the jump bound on re-acquisition
 MAX_DARKNESS_GAIN = 1.6  # re-acquired darker than this x the reference: another feature
 
 
@@ -266,11 +267,14 @@ class WindowTracker:
         return self._track(m, theta)
 
     def update(self, image: np.ndarray, t: float | None = None, theta: float | None = None,
-               mask: np.ndarray | None = None) -> TrackResult:
-        """Process one frame: TRACKING (measured), OCCLUDED (predicted) or LOST, with the reason."""
+               mask: np.ndarray | None = None, moving: bool | None = None) -> TrackResult:
+        """Process one frame: TRACKING (measured), OCCLUDED (predicted) or LOST, with the reason.
+
+        `moving` (optional): whether the scene is still moving in the images (the arm is
+        still in motion); it tells an occlusion during a translation when to stop predicting."""
         self._image_size = image.shape
         if self.state is TrackState.OCCLUDED:
-            return self._reacquire(image, t, theta, mask)
+            return self._reacquire(image, t, theta, mask, moving)
         if self.state is not TrackState.TRACKING:
             return self._last
         prev = np.array([self._last.u, self._last.v])
@@ -300,21 +304,25 @@ class WindowTracker:
         self._velocity = (np.array([m.u, m.v]) - prev) / intervals
         return self._track(m, theta)
 
-    def _reacquire(self, image, t, theta, mask) -> TrackResult:
+    def _reacquire(self, image, t, theta, mask, moving=None) -> TrackResult:
         """While OCCLUDED: predict, look in a window there, resume within the jump bound.
 
         Where the hole was last measured is looked at too: a probe move goes out and comes
         back, and a prediction that followed it out would miss the hole on its return."""
         intervals = self._intervals(t)
         self._occluded_s += intervals * (self._period or NOMINAL_FRAME_S)
-        p = self._predict(theta, intervals)
+        p = self._predict(theta, intervals, moving)
+        # The longer the prediction runs unchecked, the further off it may be: the bound grows
+        # with the occlusion, up to where the window still holds the hole whole.
+        limit = min(self.config.max_jump_px + REACQUIRE_GROWTH_PX_S * self._occluded_s,
+                    max(self.config.max_jump_px, self.config.window_px / 2 - 1.5))
         places = [p]
         if self._anchor is not None and (theta is None or self._anchor[2] is None
                                          or abs(_wrap(theta - self._anchor[2])) <= THETA_STILL_RAD):
             places.append(np.array(self._anchor[:2]))  # joint 6 where it was: the hole may be too
         why = ''
         for place in places:
-            found = self._measure_near(image, place, place, place, mask)
+            found = self._measure_near(image, place, place, place, mask, limit)
             hidden = self._partly_hidden(found, reacquiring=True) if isinstance(found, Measurement) else ''
             if isinstance(found, Measurement) and found.quality >= self.config.min_quality and not hidden:
                 self._velocity = np.zeros(2)  # the motion before the gap is no guide to the next frame
@@ -325,7 +333,7 @@ class WindowTracker:
                           f'quality {found.quality:.2f} below {self.config.min_quality:g}')
         return self._occlude(why, p, t, theta)
 
-    def _predict(self, theta: float | None, intervals: int) -> np.ndarray:
+    def _predict(self, theta: float | None, intervals: int, moving: bool | None = None) -> np.ndarray:
         """Where the feature should be now, from the last measurement.
 
         With theta: on the image-ellipse of this position's tracked samples when they span
@@ -340,10 +348,11 @@ class WindowTracker:
         if self._rate is not None and theta is not None and theta0 is not None:
             return np.array([u, v]) + self._rate * _wrap(theta - theta0)
         # No theta, or joint 6 was not turning (the arm translates, or stands still): the last
-        # image velocity, for a while only. A move ends when it ends, and a prediction that
-        # keeps going would meet some other dark spot (the peg tip's rings) and take it.
+        # image velocity while the scene still moves (`moving`, from the images), or for a while
+        # when that is not known. A move ends when it ends, and a prediction that kept going
+        # would meet some other dark spot (the peg tip's rings) and take it.
         last = np.array([self._last.u, self._last.v])
-        if self._occluded_s > MAX_VELOCITY_EXTRAPOLATION_S:
+        if moving is False or (moving is None and self._occluded_s > MAX_VELOCITY_EXTRAPOLATION_S):
             return last
         return last + intervals * self._velocity
 
@@ -367,19 +376,20 @@ class WindowTracker:
         # A few dropped frames at most: beyond that the motion is not worth extrapolating.
         return int(min(max(round(dt / self._period), 1), MAX_EXTRAPOLATION_INTERVALS))
 
-    def _measure_near(self, image, centre, near, far, mask=None) -> Measurement | str:
-        """The feature measured in a window at `centre`, if within max_jump of the segment
-        near..far (where the motion model puts it); else the reason it is not (a Neighbour
-        when a different feature is there)."""
+    def _measure_near(self, image, centre, near, far, mask=None, limit_px=None) -> Measurement | str:
+        """The feature measured in a window at `centre`, if within max_jump (or `limit_px`) of
+        the segment near..far (where the motion model puts it); else the reason it is not (a
+        Neighbour when a different feature is there)."""
+        limit = self.config.max_jump_px if limit_px is None else limit_px
         try:
             m = measure(image, float(centre[0]), float(centre[1]), self.config, mask,
                         radius_px=self._last.radius_px or None)
         except MeasureFailed as err:
             return str(err)
         jump = _distance_to_segment(np.array([m.u, m.v]), near, far)
-        if jump > self.config.max_jump_px:
+        if jump > limit:
             return Neighbour(f'the feature jumped {jump:.1f} px from the prediction '
-                             f'(limit {self.config.max_jump_px:g} px): lost, not following a neighbour')
+                             f'(limit {limit:g} px): lost, not following a neighbour')
         return m
 
     def _partly_hidden(self, m: Measurement, reacquiring: bool = False) -> str:

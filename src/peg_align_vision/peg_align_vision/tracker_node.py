@@ -163,7 +163,8 @@ class TrackerNode(Node):
         if self._tracker.state is tracker.TrackState.IDLE:
             return
         before = self._tracker.state
-        result = self._tracker.update(frame, stamp_s(msg.header), self._theta_at(msg.header), self._mask.mask)
+        result = self._tracker.update(frame, stamp_s(msg.header), self._theta_at(msg.header), self._mask.mask,
+                                      self._mask.scene_moving)
         if result.state is not before and result.state is not tracker.TrackState.TRACKING:
             self.get_logger().warning(f'track {result.state.value}: {result.reason}')
         elif result.state is not before:
