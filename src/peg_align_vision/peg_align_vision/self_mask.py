@@ -12,9 +12,11 @@ in some frame; a flat surface never has one. The stable edges of one connected p
 sides of the shaft meet at the tip) bound the peg, so its mask is the convex hull of that
 piece (a cylinder and a cone project to a convex shape), grown by a small margin. The hull is
 not cut back to the stable pixels: a world-fixed light moves the shaft's highlight as the
-camera turns with it, so parts of the peg itself are not stable. Only pieces that reach the image
+camera turns with it, so parts of the peg itself are not stable. Pieces that reach the image
 border count: the peg hangs from the flange, outside the view, so its image always does, while
-a scene edge that happens to stay still (near the axis image, early in a sweep) need not.
+a scene edge that happens to stay still (near the axis image, early in a sweep) need not. A
+piece clear of the border counts only when twice as large: the peg's ringed tip, when the shaft
+above it is seen against a surface of its own grey and shows no edge to connect it.
 
 Evidence: the accumulators only say something once the scene has moved under them, so the mask
 is reported `ready` only after `min_motion_frames` frames that differ from the previous one.
@@ -31,8 +33,10 @@ import cv2
 import numpy as np
 
 _KERNEL_3 = np.ones((3, 3), np.uint8)
-STILL_FRAMES = 4
-INNER_PIECE_FACTOR = 2  # a stable-edge piece clear of the border must be this much larger  # this many frames without scene motion in a row: the arm has stopped
+STILL_FRAMES = 4  # this many frames without scene motion in a row: the arm has stopped
+# A stable-edge piece clear of the image border (the peg's ringed tip, where the shaft over a
+# surface of its own grey shows no edge) counts when this many times min_edge_px.
+INNER_PIECE_FACTOR = 2
 
 
 @dataclass(frozen=True)
