@@ -59,6 +59,7 @@ from peg_align_control.protocols import (
 from peg_align_control.sweep_plan import Look, SweepLimits, in_view, next_chunk
 
 THETA6_LIMIT_RAD = math.radians(266.0)  # Puma 560 joint 6 (DESIGN section 4)
+BACK_OFF_FRACTIONS = (0.1, 0.2, 0.35, 0.5)  # of a step that ended with the hole hidden
 
 
 @dataclass(frozen=True)
@@ -268,6 +269,8 @@ class _Procedure:
             step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
             self._phase(Phase.STEPPING)
             self._move(base.x + step[0], base.y + step[1], base.z, theta_b)
+            if s.planned_sweeps and not verdict.aligned:
+                self._back_off_until_seen(base, step)
             if not verdict.aligned and not clipped:
                 self._correct_step(row, np.array([target.u, target.v]))
             row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
@@ -451,6 +454,20 @@ class _Procedure:
                                    f'workspace: clipped to ({clipped[0] * 1e3:.1f}, '
                                    f'{clipped[1] * 1e3:.1f}) mm; going on from there')
         return clipped, True
+
+    def _back_off_until_seen(self, base: Pose, step: np.ndarray):
+        """A step aims the hole at the axis image, which lies just beyond the peg's tip in the
+        image; a step that lands off by some pixels can put the hole behind the tip. Then back
+        along the step (the way the hole came, which was in view) until it is seen again, so the
+        closed-loop correction can start from there."""
+        for back in BACK_OFF_FRACTIONS:
+            try:
+                self._feature()
+                return
+            except FeatureOccluded as hidden:
+                self._note(Phase.STEPPING, f'the hole is hidden where the step ended ({hidden}): '
+                                           f'backing off {back * 100:.0f}% of the step')
+            self._move(base.x + (1 - back) * step[0], base.y + (1 - back) * step[1], base.z, self.pose.theta6)
 
     def _correct_step(self, row: PositionRow, target: np.ndarray):
         """Close the loop on a step at the frozen end angle: the axis image does not move with

@@ -91,6 +91,7 @@ class Measurement:
     contrast: float  # grey levels below the local background
     roundness: float  # 0..1, minor/major second-moment ratio of the darkness (axis ratio squared)
     darkness: float = 0.0  # grey levels x px^2: the feature's total darkness (its visible "ink")
+    touches_mask: bool = False  # the feature's region reaches the peg's self-mask
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,8 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
 
     `mask` (optional, uint8 0/1, the image's shape) is the peg's self-mask: its pixels are not
     the scene. `radius_px` is the feature's radius when known (a track), else max_radius_px.
-    Raises Occluded when the feature's region touches the mask, MeasureFailed with the reason
+    `touches_mask` in the result says whether the feature's region reaches the mask. Raises
+    Occluded when there is no feature and the window holds mask pixels, MeasureFailed with the reason
     when there is no feature, it touches the image border, or it fills the window.
     """
     rows, cols = image.shape
@@ -179,9 +181,9 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
     region = (labels == nearest).view(np.uint8)
     if config.rim_px:
         region = cv2.dilate(region, _KERNEL_3, iterations=config.rim_px)
-    if masked is not None and (cv2.dilate(region, _KERNEL_3) & masked).any():
-        # A partly hidden hole's centroid is biased: not a measurement.
-        raise Occluded('the feature touches the peg\'s self-mask (behind the peg)')
+    # Mask pixels carry no darkness, so a hole beside the mask is measured from what is visible;
+    # whether some of it is behind the peg is the tracker's call (its darkness against the track's).
+    touches_mask = masked is not None and bool((cv2.dilate(region, _KERNEL_3) & masked).any())
     weights = darkness * region
     moments = cv2.moments(weights)
     total = moments['m00']
@@ -203,7 +205,7 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
                * min(1.0, config.max_radius_px / max(radius, 1e-9)))
     return Measurement(u=float(c0 + mu_x), v=float(r0 + mu_y), quality=float(quality),
                        radius_px=float(radius), contrast=contrast, roundness=float(roundness),
-                       darkness=float(total))
+                       darkness=float(total), touches_mask=touches_mask)
 
 
 MAX_EXTRAPOLATION_INTERVALS = 4
@@ -214,6 +216,7 @@ NOMINAL_FRAME_S = 1.0 / 30.0  # occlusion time per frame when frames carry no ti
 DARKNESS_FRAMES = 15  # tracked frames whose median darkness is the track's reference
 MAX_VELOCITY_EXTRAPOLATION_S = 1.0  # an occlusion predicted by image velocity holds after this
 REACQUIRE_GROWTH_PX_S = 4.0  # px per second of occlusion added to the jump bound on re-acquisition
+TOUCHING_DARKNESS_RATIO = 0.95  # the share a hole beside the self-mask must show to be measured
 MAX_DARKNESS_GAIN = 1.6  # re-acquired darker than this x the reference: another feature
 
 
@@ -396,11 +399,15 @@ class WindowTracker:
         """Why `m` is a partly covered hole ('' when it is whole), against the track's darkness;
         when re-acquiring, also why it is not the hole at all (much darker than it was)."""
         if len(self._darkness) < 3:
-            return ''
+            return 'the feature touches the peg\'s self-mask (behind the peg)' if m.touches_mask else ''
         reference = float(np.median(self._darkness))
-        if m.darkness < self.config.min_darkness_ratio * reference:
-            return (f'partly hidden: {100 * m.darkness / reference:.0f}% of the darkness the hole showed '
-                    f'(below {100 * self.config.min_darkness_ratio:.0f}%)')
+        # Beside the mask, its zero-darkness pixels may hide part of the rim: only a hole that
+        # shows nearly all its darkness is measured there.
+        ratio = TOUCHING_DARKNESS_RATIO if m.touches_mask else self.config.min_darkness_ratio
+        if m.darkness < ratio * reference:
+            where = ' beside the peg\'s self-mask' if m.touches_mask else ''
+            return (f'partly hidden{where}: {100 * m.darkness / reference:.0f}% of the darkness the hole '
+                    f'showed (below {100 * ratio:.0f}%)')
         if reacquiring and m.darkness > MAX_DARKNESS_GAIN * reference:
             return (f'a darker feature ({100 * m.darkness / reference:.0f}% of the hole\'s darkness) at the '
                     f'predicted place: not taken for the hole')
@@ -492,7 +499,7 @@ def detect(image: np.ndarray, config: TrackerConfig | None = None,
             m = measure(image, float(centroids[i, 0]), float(centroids[i, 1]), config, mask)
         except MeasureFailed:
             continue
-        if m.quality >= config.min_quality:
+        if m.quality >= config.min_quality and not m.touches_mask:  # never the peg's tip or edge
             found.append(m)
     found.sort(key=lambda m: -m.quality)
     unique: list[Measurement] = []

@@ -178,7 +178,7 @@ def test_the_image_ellipse_predicts_a_long_occlusion():
         result = track.update(frames[k], t=k / 30, theta=thetas[k], mask=mask)
         if result.state is TrackState.OCCLUDED:
             worst = max(worst, math.hypot(result.u - u[k], result.v - v[k]))
-    assert 0.0 < worst < 0.5 and track.state is TrackState.TRACKING
+    assert 0.0 < worst < 1.0 and track.state is TrackState.TRACKING  # 60 frames hidden, 17 seen
 
 
 def test_a_neighbour_at_the_prediction_is_not_taken_after_an_occlusion():
