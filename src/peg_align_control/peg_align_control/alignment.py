@@ -147,7 +147,6 @@ class PositionRow:
     target_model: str = ''
     corrections: int = 0  # extra probe-and-step rounds after this position's step
     swept_rad: float = 0.0  # joint-6 turn covered by this position's sweep
-    notes: list[str] = field(default_factory=list)  # probes reversed, sweep sides cut short, step clipped
     step_x: float = 0.0  # m, translation made after this position (0 when none)
     step_y: float = 0.0
     sweep_id: int = 0
@@ -206,9 +205,7 @@ class _Procedure:
                                    pose.y if pose else math.nan, last, message))
 
     def _note(self, phase: Phase, message: str):
-        """A decision the operator should hear of: in the feedback and the row's notes."""
-        if self.positions:
-            self.positions[-1].notes.append(message)
+        """A decision the operator should hear of (a probe reversed, a sweep side cut short)."""
         self._phase(phase, message)
 
     def _move(self, x, y, z, theta6) -> Pose:
@@ -257,9 +254,10 @@ class _Procedure:
                 jacobian, p = self._sweep_and_probe(row, base, theta_a, theta_b)
             theta_b = self.pose.theta6
             fit = row.sweep.fit
-            target = axis_image(row.sweep) if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
+            projective = axis_image(row.sweep)
+            target = projective if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
             if self.position == 1:
-                self._check_axis_in_view(axis_image(row.sweep))
+                self._check_axis_in_view(projective)
             verdict = self.condition.check(fit.size_px2, fit.size_noise_px2, fit.size_sigma_px2)
             if verdict.aligned and not verdict.apply_last_step:
                 return Outcome.ALIGNED, f'aligned at position {self.position}: {verdict.reason}'

@@ -26,7 +26,8 @@ class OutsideSpan(LookupError):
     """No joint state brackets the requested time; str() says why."""
 
 
-def _wrap(angle: float) -> float:
+def wrap_angle(angle: float) -> float:
+    """An angle (rad) in [-pi, pi)."""
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -78,7 +79,7 @@ class JointAngleBuffer:
                               f'(more than {self.max_gap_s:g} s): not interpolating')
         th0 = self._theta[i - 1]
         # The shorter way round: correct whether or not the driver wraps the angle.
-        return th0 + _wrap(self._theta[i] - th0) * (t - t0) / (t1 - t0)
+        return th0 + wrap_angle(self._theta[i] - th0) * (t - t0) / (t1 - t0)
 
 
 @dataclass

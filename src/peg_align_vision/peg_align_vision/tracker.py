@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 
 from peg_align_vision import image_ellipse
+from peg_align_vision.sweep import wrap_angle
 
 
 class TrackState(enum.Enum):
@@ -321,7 +322,7 @@ class WindowTracker:
                     max(self.config.max_jump_px, self.config.window_px / 2 - 1.5))
         places = [p]
         if self._anchor is not None and (theta is None or self._anchor[2] is None
-                                         or abs(_wrap(theta - self._anchor[2])) <= THETA_STILL_RAD):
+                                         or abs(wrap_angle(theta - self._anchor[2])) <= THETA_STILL_RAD):
             places.append(np.array(self._anchor[:2]))  # joint 6 where it was: the hole may be too
         why = ''
         for place in places:
@@ -349,7 +350,7 @@ class WindowTracker:
             pu, pv = self._ellipse.predict(theta)
             return np.array([float(pu), float(pv)])
         if self._rate is not None and theta is not None and theta0 is not None:
-            return np.array([u, v]) + self._rate * _wrap(theta - theta0)
+            return np.array([u, v]) + self._rate * wrap_angle(theta - theta0)
         # No theta, or joint 6 was not turning (the arm translates, or stands still): the last
         # image velocity while the scene still moves (`moving`, from the images), or for a while
         # when that is not known. A move ends when it ends, and a prediction that kept going
@@ -426,7 +427,7 @@ class WindowTracker:
             self._history, self._rate = ([] if theta is None else [(theta, m.u, m.v)]), None
         else:
             u0, v0, theta0 = self._anchor
-            turned = _wrap(theta - theta0)
+            turned = wrap_angle(theta - theta0)
             if abs(turned) > THETA_STILL_RAD:
                 self._rate = np.array([m.u - u0, m.v - v0]) / turned
                 self._history = (self._history + [(theta, m.u, m.v)])[-HISTORY_SAMPLES:]
@@ -464,9 +465,6 @@ class WindowTracker:
 class Neighbour(str):
     """A reason (str) saying a different feature is where this one should be: LOST, not OCCLUDED."""
 
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
