@@ -22,7 +22,7 @@ align server as processes over DDS) and `align_client --sim-target --sim-truth`:
 Targets (issue 9), product loop over 50 trials: success (aligned and inserted) >= 98%, final
 lateral error median <= 0.05 mm and max <= 0.2 mm, every failure listed with its cause.
 
-    python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops both] [--rtf 2]
+    python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops both] [--rtf 2] [--only N,M]
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ import json
 import math
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import time
@@ -224,6 +225,10 @@ def run_trial(scene: dict, loop: str, rtf: float, out: Path) -> dict:
     config = load_config(default_config(), [*overrides, *server_overrides])
     client = executable_path('peg_align_control', 'align_client')
     (out / 'result.json').unlink(missing_ok=True)  # a result left from an earlier run is not this one's
+    out.mkdir(parents=True, exist_ok=True)
+    # to reproduce the trial: launcher $(cat launcher_args.txt) -- align_client --sim-target --sim-truth
+    launcher_args = [f'-p {shlex.quote(o)}' for o in [*overrides, *server_overrides]]
+    (out / 'launcher_args.txt').write_text(' '.join(launcher_args) + '\n')
     wall = time.monotonic()
     with Graph(config, out / 'logs', quiet=True) as graph:
         graph.start()
@@ -345,6 +350,8 @@ def main(argv=None):
     ap.add_argument('--loops', choices=('both', *LOOPS), default='both')
     ap.add_argument('--rtf', type=float, default=2.0, help='simulator real-time factor')
     ap.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_align')
+    ap.add_argument('--only', type=lambda s: {int(t) for t in s.split(',')}, default=None, metavar='N,M',
+                    help='run only these trials (the scenes are drawn as in the full run: to reproduce one)')
     args = ap.parse_args(argv)
     interrupt_on_signals()  # Ctrl-C or SIGTERM ends the benchmark with the trial's graph stopped
     os.environ.setdefault('ROS_DOMAIN_ID', '126')
@@ -373,6 +380,8 @@ def main(argv=None):
             if not why:
                 break
             redrawn[why] = redrawn.get(why, 0) + 1
+        if args.only is not None and trial not in args.only:
+            continue
         for loop in loops:
             r = run_trial(scene, loop, args.rtf, args.out / f'trial{trial}-{loop}')
             r.update(trial=trial, loop=loop, scene=scene, hazards=view.hazards(), tags=view.tags(),
