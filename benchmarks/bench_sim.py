@@ -23,7 +23,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests'))
 
-from harness import NodeProcess, spin_until, wait_future  # noqa: E402
+from harness import NodeProcess, call_service, spin_until, wait_future  # noqa: E402
 from puma_sim import names  # noqa: E402
 from puma_sim.params import SimParams  # noqa: E402
 from puma_sim.world import SimWorld  # noqa: E402
@@ -108,8 +108,7 @@ def bench_node(rtf: float, seconds: float, domain: Domain) -> None:
 
         node.create_subscription(Clock, names.CLOCK_TOPIC, on_clock, 10)
         truth_client = node.create_client(GetSimTruth, names.GET_TRUTH_SERVICE)
-        assert spin_until(node, truth_client.service_is_ready, 10)
-        tip = wait_future(node, truth_client.call_async(GetSimTruth.Request(target_hole=-1))).peg_tip.position
+        tip = call_service(node, truth_client, GetSimTruth.Request(target_hole=-1)).peg_tip.position
         client = ActionClient(node, MoveTo, names.MOVE_TO_ACTION)
         assert spin_until(node, client.server_is_ready, 10)
         # Keep joint 6 turning (slowly, so the move outlasts the measurement) with the camera on.

@@ -17,7 +17,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from harness import DomainLease, NodeProcess, spin_until, wait_future  # noqa: E402
+from harness import DomainLease, NodeProcess, call_service, spin_until  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 REAL_TIME_FACTOR = 2.0  # the simulator is kinematic; faster than real time keeps system tests short
@@ -116,7 +116,8 @@ def graph(launch, ros_node):
             node.wait_for_output(spec.ready, timeout=90.0)
         detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
         assert detect.wait_for_service(timeout_sec=10.0)
-        assert spin_until(ros_node, lambda: wait_future(ros_node, detect.call_async(
-            DetectFeatures.Request()), 10.0).success, timeout=30.0), 'no camera images at the tracker'
+        assert spin_until(ros_node, lambda: call_service(ros_node, detect, DetectFeatures.Request(),
+                                                         10.0).success, timeout=30.0), \
+            'no camera images at the tracker'
 
     return start

@@ -138,6 +138,17 @@ def wait_future(node, future, timeout=10.0):
     return future.result()
 
 
+def call_service(node, client, request, timeout=10.0, resend=True):
+    """A service's response, spinning the test node; TimeoutError if there is none. A fresh
+    client's lost first answer is resent (node_support.call_with_resend): resend=False for a
+    request the server must not run twice."""
+    from peg_align_vision.node_support import RESEND_S, call_with_resend
+
+    assert client.wait_for_service(timeout_sec=10.0), f'{client.srv_name} not available'
+    return call_with_resend(client, request, timeout, lambda f, t: spin_until(node, f.done, t),
+                            RESEND_S if resend else None)
+
+
 # --- the /align action and the simulator's ground truth, for the end-to-end tests -------------
 
 def sim_truth(node, hole=-1):
@@ -146,8 +157,7 @@ def sim_truth(node, hole=-1):
     from puma_sim import names as sim_names
 
     client = node.create_client(GetSimTruth, sim_names.GET_TRUTH_SERVICE)
-    assert client.wait_for_service(timeout_sec=10.0)
-    return wait_future(node, client.call_async(GetSimTruth.Request(target_hole=hole)), 10.0)
+    return call_service(node, client, GetSimTruth.Request(target_hole=hole), 10.0)
 
 
 def align_action(node):

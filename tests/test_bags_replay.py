@@ -53,7 +53,7 @@ import pytest
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from harness import spin_until, wait_future
+from harness import call_service, spin_until
 from peg_align_control import bag_io
 from peg_align_control import names as control_names
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
@@ -252,20 +252,21 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
             play.output()
         if what == 'select':
             def latest_is_select_frame(stamp=stamp):
-                answer = wait_future(ros_node, detect.call_async(DetectFeatures.Request()))
+                answer = call_service(ros_node, detect, DetectFeatures.Request())
                 return answer.candidates and bag_io.stamp_ns(answer.candidates[0].header.stamp) == stamp
             assert spin_until(ros_node, latest_is_select_frame, timeout=10)
-            answer = wait_future(ros_node, select.call_async(SelectFeature.Request(u=u0, v=v0)))
+            answer = call_service(ros_node, select, SelectFeature.Request(u=u0, v=v0))
             assert answer.success, answer.message
         else:
             if what in ('pause', 'stop'):  # the run's last frame has been tracked and delivered
                 spin_until(ros_node, lambda s=stamp - EDGE_NS: s in features, timeout=5)
             clock.publish(stamp_msg(stamp))
             spin_until(ros_node, lambda: False, timeout=0.3)  # the fitter takes the clock first
-            answer = wait_future(ros_node, sweep.call_async(SweepControl.Request(command=commands[what])),
-                                 timeout=10)
+            # Not resent: a second START would skip a sweep id, a second resume (below) a pause.
+            answer = call_service(ros_node, sweep, SweepControl.Request(command=commands[what]), timeout=10,
+                                  resend=False)
             assert answer.success, answer.message
-        wait_future(ros_node, resume.call_async(Trigger.Request()))
+        call_service(ros_node, resume, Trigger.Request(), resend=False)
     assert spin_until(ros_node, lambda: 'bag_play done' in play.output(), timeout=120), play.output()
     spin_until(ros_node, lambda: len(ellipses) >= len(rec.finals), timeout=5)
 

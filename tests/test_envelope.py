@@ -24,7 +24,7 @@ import math
 
 import pytest
 
-from harness import align_action, send_goal, sim_truth, wait_future
+from harness import align_action, call_service, send_goal, sim_truth, wait_future
 from peg_align_interfaces.action import Align
 
 SCENES = {
@@ -97,8 +97,8 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     hole = sim_truth(ros_node, params['target_hole']).holes[params['target_hole']]
     select = ros_node.create_client(SelectFeature, vision_names.SELECT_SERVICE)
     assert select.wait_for_service(timeout_sec=10.0)
-    assert spin_until(ros_node, lambda: wait_future(ros_node, select.call_async(
-        SelectFeature.Request(u=hole.u, v=hole.v)), 10.0).success, timeout=30.0)
+    assert spin_until(ros_node, lambda: call_service(ros_node, select, SelectFeature.Request(
+        u=hole.u, v=hole.v), 10.0).success, timeout=30.0)
     tip = sim_truth(ros_node).peg_tip.position
     move = ActionClient(ros_node, MoveTo, sim_names.MOVE_TO_ACTION)
     assert move.wait_for_server(timeout_sec=10.0)

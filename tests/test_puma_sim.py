@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from harness import spin_until, wait_future
+from harness import call_service, spin_until, wait_future
 from puma_sim import names
 from puma_sim.params import SimParams
 
@@ -24,8 +24,7 @@ def _truth(ros_node, target_hole=-1):
     from peg_align_interfaces.srv import GetSimTruth
 
     client = ros_node.create_client(GetSimTruth, names.GET_TRUTH_SERVICE)
-    assert spin_until(ros_node, client.service_is_ready, 10)
-    return wait_future(ros_node, client.call_async(GetSimTruth.Request(target_hole=target_hole)))
+    return call_service(ros_node, client, GetSimTruth.Request(target_hole=target_hole))
 
 
 def _move(ros_node, client, x, y, z, theta6, speed=0.0, rate=0.0, cancel_after_feedback=None):
@@ -146,10 +145,9 @@ def _set_params(ros_node, values):
     from rclpy.parameter import Parameter
 
     client = ros_node.create_client(SetParameters, '/puma_sim_node/set_parameters')
-    assert spin_until(ros_node, client.service_is_ready, 10)
     request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                                 for k, v in values.items()])
-    return wait_future(ros_node, client.call_async(request)).results
+    return call_service(ros_node, client, request).results
 
 
 def test_bad_parameters_refused(sim, ros_node):

@@ -17,7 +17,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 
-from harness import spin_until, wait_future
+from harness import call_service, spin_until
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
 from peg_align_vision import image_ellipse, names, synthetic
@@ -84,11 +84,6 @@ def vision(launch):
     return tracker, fitter
 
 
-def call(node, client, request, timeout=10.0):
-    assert client.wait_for_service(timeout_sec=10.0), f'{client.srv_name} not available'
-    return wait_future(node, client.call_async(request), timeout)
-
-
 def test_select_sweep_and_fit(vision, ros_node):
     tracker, fitter = vision
     camera = synthetic.PinholeSweep()
@@ -103,37 +98,37 @@ def test_select_sweep_and_fit(vision, ros_node):
     for _ in range(10):  # until the tracker has a frame (discovery takes a moment)
         robot.frame(0.0, spin_s=0.1)
 
-    listed = call(ros_node, detect, DetectFeatures.Request())
+    listed = call_service(ros_node, detect, DetectFeatures.Request())
     assert listed.success and (listed.image_width, listed.image_height) == (256, 242)
     assert len(listed.candidates) == 2, listed.message
-    refused = call(ros_node, select, SelectFeature.Request(u=-3.0, v=50.0))
+    refused = call_service(ros_node, select, SelectFeature.Request(u=-3.0, v=50.0))
     assert not refused.success and 'outside' in refused.message
     u0, v0 = robot.truth(0.0)
-    far = call(ros_node, select, SelectFeature.Request(u=u0 - 40.0, v=v0, max_distance_px=5.0))
+    far = call_service(ros_node, select, SelectFeature.Request(u=u0 - 40.0, v=v0, max_distance_px=5.0))
     assert not far.success and 'no feature within 5' in far.message
-    chosen = call(ros_node, select, SelectFeature.Request(u=u0 + 1.5, v=v0 - 1.0))
+    chosen = call_service(ros_node, select, SelectFeature.Request(u=u0 + 1.5, v=v0 - 1.0))
     assert chosen.success, chosen.message
     assert math.hypot(chosen.feature.u - u0, chosen.feature.v - v0) < 0.2
 
-    started = call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.START))
+    started = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.START))
     assert started.success and started.sweep_id > 0
     thetas = np.linspace(0.0, math.pi / 2, 61)
     for theta in thetas[:31]:
         robot.frame(theta)
     # Mid-sweep probe: collection paused while the image shifts (a translation); excluded.
-    assert call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.PAUSE,
-                                                      sweep_id=started.sweep_id)).success
+    assert call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.PAUSE,
+                                                              sweep_id=started.sweep_id)).success
     for shift in (1.0, 2.0, 3.0, 2.0, 1.0, 0.0):
         robot.shift_px = (shift, 0.0)
         robot.frame(thetas[30])
-    assert call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.RESUME,
-                                                      sweep_id=started.sweep_id)).success
+    assert call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.RESUME,
+                                                              sweep_id=started.sweep_id)).success
     for theta in thetas[31:]:
         robot.frame(theta)
     robot.tick_clock()
     spin_until(ros_node, lambda: False, timeout=0.2)
-    stopped = call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,
-                                                         sweep_id=started.sweep_id))
+    stopped = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,
+                                                                 sweep_id=started.sweep_id))
     assert stopped.success, stopped.message
     ellipse = stopped.ellipse
     assert ellipse.valid and ellipse.final, ellipse.message
@@ -153,12 +148,12 @@ def test_select_sweep_and_fit(vision, ros_node):
     assert abs(ellipse.theta_span - math.pi / 2) < 0.06
     assert len(ellipse.sample_theta) == ellipse.n_samples
 
-    too_few = call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.START))
+    too_few = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.START))
     robot.frame(thetas[-1])
     robot.frame(thetas[-1])
     robot.tick_clock()
-    empty = call(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,
-                                                       sweep_id=too_few.sweep_id))
+    empty = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,
+                                                               sweep_id=too_few.sweep_id))
     assert empty.success and not empty.ellipse.valid
     assert 'at least 5' in empty.ellipse.message
 
@@ -175,7 +170,7 @@ def test_bad_images_are_skipped_with_a_reason(vision, ros_node):
     for _ in range(10):
         robot.frame(0.0, spin_s=0.1)
     u0, v0 = robot.truth(0.0)
-    assert call(ros_node, select, SelectFeature.Request(u=u0, v=v0)).success
+    assert call_service(ros_node, select, SelectFeature.Request(u=u0, v=v0)).success
     robot.frame(0.0, encoding='rgb8')
     robot.frame(0.0, encoding='16UC1')
     tracker.wait_for_output("encoding 'rgb8' is not supported", timeout=5.0)
@@ -207,7 +202,8 @@ def set_parameter(node, service, parameter):
     from rcl_interfaces.srv import SetParameters
 
     client = node.create_client(SetParameters, service)
-    return call(node, client, SetParameters.Request(parameters=[parameter.to_parameter_msg()])).results[0]
+    request = SetParameters.Request(parameters=[parameter.to_parameter_msg()])
+    return call_service(node, client, request).results[0]
 
 
 def test_bad_parameter_values_are_refused_with_reasons(vision, ros_node):

@@ -34,6 +34,7 @@ from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
 from peg_align_vision import names as vision_names
+from peg_align_vision.node_support import call_with_resend
 from puma_sim import names as sim_names
 
 GOAL = Align.Goal()  # the interface's defaults, shown in --help
@@ -114,10 +115,14 @@ class AlignClient:
             raise TimeoutError(f'{what}: no answer within {timeout_s:g} s')
         return future.result()
 
+    def call(self, client, request, timeout_s):
+        """A service's response, spinning this node meanwhile (a lost first answer resent)."""
+        return call_with_resend(client, request, timeout_s, lambda f, t: self.spin_until(f.done, t))
+
     def detect(self):
         if not self.detect_client.wait_for_service(timeout_sec=10.0):
             raise TimeoutError(f'{vision_names.DETECT_SERVICE} is not available: is the tracker running?')
-        response = self.wait(self.detect_client.call_async(DetectFeatures.Request()), 10.0, 'detect')
+        response = self.call(self.detect_client, DetectFeatures.Request(), 10.0)
         if not response.success:
             raise RuntimeError(f'detect failed: {response.message}')
         return response
@@ -137,15 +142,14 @@ class AlignClient:
         client = self.node.create_client(GetSimTruth, sim_names.GET_TRUTH_SERVICE)
         if not client.wait_for_service(timeout_sec=5.0):
             return None
-        return self.wait(client.call_async(GetSimTruth.Request(target_hole=hole)), 10.0, 'get_truth')
+        return self.call(client, GetSimTruth.Request(target_hole=hole), 10.0)
 
     def sim_target_hole(self) -> int:
         """The simulator's `target_hole` parameter (the hole its start pose is placed from)."""
         client = self.node.create_client(GetParameters, f'/{SIM_NODE}/get_parameters')
         if not client.wait_for_service(timeout_sec=10.0):
             raise TimeoutError(f'{SIM_NODE} parameters are not available: is the simulator running?')
-        response = self.wait(client.call_async(GetParameters.Request(names=['target_hole'])), 10.0,
-                             'get_parameters')
+        response = self.call(client, GetParameters.Request(names=['target_hole']), 10.0)
         return int(response.values[0].integer_value)
 
 

@@ -40,24 +40,34 @@ from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
 from peg_align_vision import image_ellipse
 from peg_align_vision import names as vision_names
+from peg_align_vision.node_support import call_with_resend
 from puma_sim import kinematics
 from puma_sim import names as sim_names
 
 
-def wait_for(future, timeout_s: float, what: str):
-    """Block (bounded) until an rclpy future is done; its result, or WaitTimeout."""
+def _done_within(future, timeout_s: float) -> bool:
+    """Block (bounded) until an rclpy future is done (the executor's other threads complete it)."""
     done = threading.Event()
     future.add_done_callback(lambda _f: done.set())
-    if not (future.done() or done.wait(timeout_s)):
+    return future.done() or done.wait(timeout_s)
+
+
+def wait_for(future, timeout_s: float, what: str):
+    """Block (bounded) until an rclpy future is done; its result, or WaitTimeout."""
+    if not _done_within(future, timeout_s):
         raise WaitTimeout(f'timeout: {what} did not answer within {timeout_s:g} s')
     return future.result()
 
 
 def call_service(client, request, timeout_s: float, what: str):
+    """The service's response (a fresh client's lost first answer resent), or WaitTimeout."""
     if not client.wait_for_service(timeout_sec=timeout_s):
         raise WaitTimeout(f'timeout: service {client.srv_name} ({what}) is not available '
                           f'after {timeout_s:g} s: is the node running?')
-    return wait_for(client.call_async(request), timeout_s, what)
+    try:
+        return call_with_resend(client, request, timeout_s, _done_within)
+    except TimeoutError as err:
+        raise WaitTimeout(f'timeout: {what} did not answer: {err}') from err
 
 
 def stamp_s(stamp) -> float:

@@ -11,7 +11,9 @@ blocked, the rest of the sweep is made on the other side of the start angle: u(t
 v(theta) are functions of theta, so the fit does not care in which order the arc was covered.
 When both sides are blocked the arc is shorter, and the fit's centre sigma says so. A side that
 ends with the hole hidden or past a margin turns back to the last angle where it was clear, so
-that the next move (the other side, or the step) starts with the hole tracked.
+that the next move (the other side, or the step) starts with the hole tracked. A hole that
+starts closer to the peg's image than the margin (visible, so the operator may pick it) gets a
+first chunk on each side; a side that takes it away from the peg goes on.
 
 Nothing here knows the camera: image positions, the mask clearance and theta6 only. No ROS.
 """
@@ -77,13 +79,16 @@ def next_chunk(looks: list[Look], remaining_rad: float, limits: SweepLimits) -> 
     border = border_distance_px(last.u, last.v, limits)
     if border < limits.border_margin_px:
         return NextChunk(0.0, f'the hole is {border:.0f} px from the image border')
-    if last.mask_clearance_px < limits.mask_margin_px:
-        return NextChunk(0.0, f'the hole is {last.mask_clearance_px:.0f} px from the peg\'s image')
     if remaining_rad <= math.radians(0.1):
         return NextChunk(0.0)
-    if len(looks) < 2:
+    prev = looks[-2] if len(looks) >= 2 else None
+    if last.mask_clearance_px < limits.mask_margin_px and prev is not None and not (
+            last.mask_clearance_px > prev.mask_clearance_px):
+        # (A start this close, which the operator may click, gets a first chunk to see
+        # which way the hole goes; a side that takes it away from the peg goes on.)
+        return NextChunk(0.0, f'the hole is {last.mask_clearance_px:.0f} px from the peg\'s image')
+    if prev is None:
         return NextChunk(min(limits.first_chunk_rad, remaining_rad))
-    prev = looks[-2]
     dtheta = abs(last.theta - prev.theta)
     if dtheta <= 0:
         return NextChunk(min(limits.first_chunk_rad, remaining_rad))

@@ -75,6 +75,29 @@ def test_sweep_stays_clear_of_the_pegs_image():
     assert any("peg's image" in fb.message for fb in seen if fb.position == 1)
 
 
+def beside_peg_cell():
+    """The hole starts 4 px from the peg's image (closer than the sweep's 6 px margin, but an
+    operator may click it), and the default first direction takes it behind the peg."""
+    cell = default_cell(0.05, 0, CameraMount.random(np.random.default_rng(0)), direction_rad=2.0)
+    s = cell.state
+    way = first_sweep_direction(s.theta6, math.pi / 2, (-cell.theta6_limit, cell.theta6_limit))
+    here = cell.project(s)
+    ahead = cell.project(Pose(s.x, s.y, s.z, s.theta6 + way * 0.05))
+    toward = (ahead - here) / np.hypot(*(ahead - here))
+    centre, along = here + (4.0 + 3.0) * toward, np.array([-toward[1], toward[0]]) * 25.0
+    cell.peg_image = (tuple(centre - along), tuple(centre + along), 3.0)
+    return cell
+
+
+def test_a_hole_that_starts_beside_the_peg_is_swept_away_from_it():
+    cell, seen = beside_peg_cell(), []
+    assert 3.0 < cell.peg_clearance_px(cell.project(cell.state)) < LIMITS.mask_margin_px
+    result = align(cell, PLANNED, on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    assert result.positions[0].swept_rad > math.radians(60)  # on the side away from the peg
+
+
 def edge_cell():
     """The start 2 mm inside the workspace's +X edge; the hole well inside."""
     cell = cell_at(1, 0.3, 0.0)
@@ -183,4 +206,11 @@ def test_next_chunk_keeps_clear_of_the_mask_and_stops_when_occluded():
     occluded = [Look(0.0, 100.0, 100.0), Look(0.1, 105.0, 100.0, -1.0, occluded=True)]
     assert 'occluded' in next_chunk(occluded, math.pi / 2, LIMITS).reason
     assert next_chunk(looks[:1], math.pi / 2, LIMITS).turn_rad == LIMITS.first_chunk_rad
+    # A start closer than the margin: a first chunk, then on only while the hole moves away.
+    near = Look(0.0, 100.0, 100.0, 4.0)
+    assert next_chunk([near], math.pi / 2, LIMITS).turn_rad == LIMITS.first_chunk_rad
+    away = next_chunk([near, Look(0.035, 103.0, 100.0, 5.0)], math.pi / 2, LIMITS)
+    assert away.turn_rad > 0 and not away.reason
+    closer = next_chunk([near, Look(0.035, 97.0, 100.0, 3.0)], math.pi / 2, LIMITS)
+    assert closer.turn_rad == 0.0 and "peg's image" in closer.reason
     assert next_chunk([Look(0.0, 100.0, 100.0)], 0.01, LIMITS).turn_rad == 0.01

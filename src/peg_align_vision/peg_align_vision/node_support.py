@@ -1,10 +1,13 @@
-"""Wiring shared by the nodes: parameters with descriptors and ranges, throttled warnings, main()."""
+"""Wiring shared by the nodes: parameters with descriptors and ranges, throttled warnings, main(),
+service calls that survive a lost first response."""
 
 from __future__ import annotations
 
 import math
 import sys
 import time
+import weakref
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -62,6 +65,43 @@ class ThrottledWarnings:
         repeats = self._suppressed.pop(key, 0)
         note = f' ({repeats} more like this since the last report)' if repeats else ''
         self._logger.warning(reason + note)
+
+
+# Service clients that have had an answer: their response path is known to be matched.
+_answered: weakref.WeakSet = weakref.WeakSet()
+RESEND_S = 1.5
+
+
+def call_with_resend(client, request, timeout_s: float, wait: Callable[[object, float], bool],
+                     resend_s: float | None = RESEND_S):
+    """client.call_async(request) and wait for the answer: the response, or TimeoutError after timeout_s.
+
+    `wait(future, seconds) -> bool` waits for the future: on an event set by an executor spinning
+    in another thread, or by spinning the node itself.
+
+    Why resend: a client is "ready" once the server's request reader has matched it, but the
+    server's response writer may not yet have matched the client's response reader; the rmw then
+    drops the response ("failed to send response (timeout)"), so the first call on a fresh client
+    can go unanswered for good under load. While a client has never been answered, a request not
+    answered within resend_s is dropped and sent again. The server has then usually run it twice:
+    resend_s=None for a request that must not run twice. After a client's first answer a lost
+    reply is a real fault and nothing is resent (SweepControl STOP, for one, is not idempotent).
+    """
+    deadline = time.monotonic() + timeout_s
+    sent = 0
+    while True:
+        resend = resend_s is not None and client not in _answered
+        future = client.call_async(request)
+        sent += 1
+        left = max(0.0, deadline - time.monotonic())
+        if not wait(future, min(left, resend_s) if resend else left):
+            client.remove_pending_request(future)
+        if future.done():  # also when answered just as the wait gave up
+            _answered.add(client)
+            return future.result()
+        if not resend or time.monotonic() >= deadline:
+            raise TimeoutError(f'service {client.srv_name}: no answer within {timeout_s:g} s '
+                               f'({sent} request{"s" if sent > 1 else ""} sent)')
 
 
 def run_node(make_node, args=None, threads: int = 1) -> int:

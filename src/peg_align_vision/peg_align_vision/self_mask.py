@@ -21,6 +21,11 @@ above it is seen against a surface of its own grey and shows no edge to connect 
 Evidence: the accumulators only say something once the scene has moved under them, so the mask
 is reported `ready` only after `min_motion_frames` frames that differ from the previous one.
 Stability and edge evidence only ever shrink, so more frames remove false pixels, never the peg.
+And a scene edge the scene only slid *along* is as unchanging as the peg's (a probe move
+parallel to the block's edge): a stable edge counts only once the scene has moved *across* it
+by `cross_motion_px` in all. The scene's motion between motion frames is estimated from the
+images (a turn and a shift fitted to the normal flow of the pixels that changed), and each pixel
+adds up the field's component along its own edge normal.
 
 No ROS here: numpy and OpenCV on 2-D uint8 arrays.
 """
@@ -37,6 +42,10 @@ STILL_FRAMES = 4  # this many frames without scene motion in a row: the arm has 
 # A stable-edge piece clear of the image border (the peg's ringed tip, where the shaft over a
 # surface of its own grey shows no edge) counts when this many times min_edge_px.
 INNER_PIECE_FACTOR = 2
+# An edge is crossed when the scene's motion across it is at least this share of its largest
+# motion: the motion field's direction is estimated to within about 20 degrees, so an edge the
+# scene slid along may seem crossed by up to a third of the slide.
+CROSS_SHARE = 0.4
 
 
 @dataclass(frozen=True)
@@ -48,6 +57,7 @@ class SelfMaskConfig:
     min_motion_frames: int = 10  # the mask is used only after this many frames with scene motion
     min_edge_px: int = 12  # smaller stable-edge pieces are noise, not a silhouette
     margin_px: int = 1  # the mask is grown by this (a safety margin beyond the silhouette)
+    cross_motion_px: float = 2.0  # a stable edge counts once the scene moved across it this far in all
 
     def validate(self) -> None:
         """Raise ValueError saying which setting is out of range."""
@@ -57,6 +67,21 @@ class SelfMaskConfig:
             raise ValueError('motion_grey must be in (0, 255] and motion_fraction in (0, 1)')
         if self.min_motion_frames < 1 or self.min_edge_px < 1 or not 0 <= self.margin_px <= 10:
             raise ValueError('min_motion_frames >= 1, min_edge_px >= 1 and margin_px 0..10 are needed')
+        if not 0.0 <= self.cross_motion_px <= 100.0:
+            raise ValueError('cross_motion_px must be in [0, 100]')
+
+
+def _sobel(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The image's gradient (grey levels per px): d/du, d/dv."""
+    return tuple(cv2.Sobel(image, cv2.CV_32F, *order, ksize=3) / 8.0 for order in ((1, 0), (0, 1)))
+
+
+def _centred_grid(shape) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates centred and scaled to order 1 (a well-conditioned fit): x, y images."""
+    rows, cols = shape
+    scale = 1.0 / max(rows, cols)
+    y, x = np.mgrid[0:rows, 0:cols].astype(np.float32)
+    return (x - cols / 2) * scale, (y - rows / 2) * scale
 
 
 class SelfMask:
@@ -70,6 +95,11 @@ class SelfMask:
     def reset(self) -> None:
         """Forget everything (a new feature is selected: the camera may have been moved)."""
         self._low = self._high = self._edge = self._reference = None
+        # per pixel: the range of the scene's motion along the pixel's edge normal, and its
+        # largest displacement in any direction
+        self._across_low = self._across_high = self._moved_most = None
+        self._motion = np.zeros(3)  # the scene's image motion since the reset (see _add_crossing)
+        self._grid = self._sobel = None
         self.motion_frames = 0
         self.frames_since_motion = 0  # frames since the last one that showed scene motion
         self._mask: np.ndarray | None = None
@@ -100,12 +130,15 @@ class SelfMask:
         gradient = cv2.morphologyEx(smooth, cv2.MORPH_GRADIENT, _KERNEL_3)
         if self._reference is None:
             self._low, self._high, self._edge = smooth.copy(), smooth.copy(), gradient
+            self._across_low, self._across_high, self._moved_most = (np.zeros(smooth.shape, np.float32)
+                                                                     for _ in range(3))
             self._reference = smooth
             return
         moved = cv2.absdiff(smooth, self._reference) > self.config.motion_grey
         if np.count_nonzero(moved) < self.config.motion_fraction * moved.size:
             self.frames_since_motion += 1
             return  # the scene has not moved: this frame is no new evidence
+        self._add_crossing(self._reference, smooth, moved)
         self._reference, self.frames_since_motion = smooth, 0
         cv2.min(self._low, smooth, dst=self._low)
         cv2.max(self._high, smooth, dst=self._high)
@@ -114,10 +147,40 @@ class SelfMask:
         if self.ready:
             self._recompute()
 
+    def _add_crossing(self, before: np.ndarray, after: np.ndarray, moved: np.ndarray) -> None:
+        """Extend, per pixel, the range over which the scene has moved along the pixel's edge
+        normal. The scene's motion from `before` to `after` is a rigid motion of the image
+        (a turn about some point and a shift: what joint 6 and the arm's translations do),
+        fitted (least squares) to the normal flow -grad . d = dI of the pixels that changed;
+        the motions add up since the reset. Rough is enough: it only decides when an edge has
+        been crossed; the range, not the path, so that estimation noise does not add up. (An
+        affine fit is worse here: its extra freedom follows the aliasing of sliding edges.)"""
+        if self._grid is None or self._grid[0].shape != before.shape:
+            self._grid = _centred_grid(before.shape)
+            self._sobel = _sobel(before)
+        x, y = self._grid
+        (gu, gv), self._sobel = self._sobel, _sobel(after)
+        r, c = np.nonzero(moved)
+        du, dv, xs, ys = gu[r, c], gv[r, c], x[r, c], y[r, c]
+        basis = np.stack([dv * xs - du * ys, du, dv], axis=1)  # d = (shift_u - turn y, shift_v + turn x)
+        change = after[r, c].astype(np.float32) - before[r, c]
+        self._motion += np.linalg.lstsq(basis, -change, rcond=None)[0]
+        turn, shift_u, shift_v = (float(k) for k in self._motion)
+        moved_u, moved_v = shift_u - turn * y, shift_v + turn * x
+        # The edge normal from the gradient averaged along the edge: a pixelated edge's steps
+        # would otherwise show normals across the edge's true direction.
+        nu, nv = (cv2.boxFilter(g, -1, (5, 5)) for g in self._sobel)
+        along = (moved_u * nu + moved_v * nv) / (cv2.magnitude(nu, nv) + 1e-3)
+        cv2.min(self._across_low, along, dst=self._across_low)
+        cv2.max(self._across_high, along, dst=self._across_high)
+        cv2.max(self._moved_most, cv2.magnitude(moved_u, moved_v), dst=self._moved_most)
+
     def _recompute(self) -> None:
         config = self.config
         stable = cv2.subtract(self._high, self._low) <= config.stable_grey
-        stable_edge = (stable & (self._edge >= config.edge_grey)).view(np.uint8)
+        across = cv2.subtract(self._across_high, self._across_low)
+        crossed = (across >= config.cross_motion_px) & (across >= CROSS_SHARE * self._moved_most)
+        stable_edge = (stable & crossed & (self._edge >= config.edge_grey)).view(np.uint8)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(cv2.dilate(stable_edge, _KERNEL_3),
                                                                   connectivity=8)
         rows, cols = stable.shape

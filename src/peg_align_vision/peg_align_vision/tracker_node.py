@@ -62,6 +62,9 @@ MASK_PARAMS = (
     Spec('mask_min_edge_px', 12, 'self-mask: smaller stable-edge pieces are ignored, px', 1, 100000,
          read_only=True),
     Spec('mask_margin_px', 1, 'self-mask: grown by this beyond the silhouette, px', 0, 10, read_only=True),
+    Spec('mask_cross_motion_px', self_mask.SelfMaskConfig.cross_motion_px,
+         'self-mask: a stable edge counts once the scene has moved across it this far in all, px',
+         0.0, 100.0, read_only=True),
 )
 NODE_PARAMS = (
     Spec('select_radius_px', 10.0, 'select: default max distance to the nearest candidate, px',

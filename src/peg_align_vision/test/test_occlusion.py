@@ -92,6 +92,43 @@ def test_self_mask_covers_the_peg_and_not_the_still_background():
     assert mask.mask is None
 
 
+def probe_frames(shifts, seed=2):
+    """A peg over a scene that translates (a probe move): holes, a block edge that runs across
+    the whole image along u (a scene edge reaching the border, like the peg's) and one along v."""
+    rng = np.random.default_rng(seed)
+    rows, cols = np.mgrid[0:synthetic.IMAGE_HEIGHT, 0:synthetic.IMAGE_WIDTH]
+    peg = (cols < 90) & (np.abs(rows - 100) < 2 + 8 * (90 - cols) / 90)
+    holes = [(40.0, 30.0), (180.0, 60.0), (150.0, 200.0), (60.0, 210.0), (200.0, 120.0)]
+    frames = []
+    for du, dv in shifts:
+        image = synthetic.render_holes([(u + du, v + dv, R) for u, v in holes], background=200.0,
+                                       noise_sigma=1.0, rng=rng).astype(float)
+        image -= 90 * np.clip(rows + 0.5 - (160.0 + dv), 0, 1)  # the block's face below the edge
+        image -= 40 * np.clip(cols + 0.5 - (215.0 + du), 0, 1)  # and a side face: a vertical edge
+        image[peg] = 110 + rng.normal(0, 1.0, peg.sum())
+        frames.append(np.clip(image, 0, 255).astype(np.uint8))
+    return frames, peg, rows, cols
+
+
+def test_self_mask_needs_the_scene_to_move_across_an_edge():
+    # +u and back (the block's edge slides along itself), then +v and back (it is crossed).
+    out_and_back = [k * 0.5 for k in range(13)] + [6.0 - k * 0.5 for k in range(1, 13)]
+    shifts = [(d, 0.0) for d in [0.0] + out_and_back] + [(0.0, d) for d in out_and_back]
+    frames, peg, rows, cols = probe_frames(shifts)
+    mask = SelfMask()
+    along_only = 1 + len(out_and_back)
+    for image in frames[:along_only]:
+        mask.update(image)
+    assert mask.ready
+    edge_band = (np.abs(rows - 160) <= 2) | (np.abs(cols - 215) <= 2)
+    assert not (mask.mask.astype(bool) & edge_band).any(), 'an edge the scene slid along is not the peg'
+    for image in frames[along_only:]:
+        mask.update(image)
+    learned = mask.mask.astype(bool)
+    assert not (learned & edge_band).any()
+    assert (learned & peg).sum() >= 0.95 * peg.sum()
+
+
 def test_self_mask_ignores_a_still_scene():
     frames, _ = peg_frames()
     mask = SelfMask(SelfMaskConfig(min_motion_frames=3))
