@@ -23,6 +23,7 @@ Targets (issue 9), product loop over 50 trials: success (aligned and inserted) >
 lateral error median <= 0.05 mm and max <= 0.2 mm, every failure listed with its cause.
 
     python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops both] [--rtf 2] [--only N,M]
+                                     [--preset realistic]
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ from peg_align_control.launcher import (
     load_config,
 )
 from peg_align_control.report import save_figure
-from puma_sim import camera
+from puma_sim import camera, presets
 from puma_sim.params import SimParams
 from puma_sim.world import SimWorld
 
@@ -219,15 +220,16 @@ def describe(scene: dict) -> str:
 
 # --- one trial ------------------------------------------------------------------------------------
 
-def run_trial(scene: dict, loop: str, rtf: float, out: Path) -> dict:
+def run_trial(scene: dict, loop: str, rtf: float, out: Path, preset: str | None = None) -> dict:
     client_options, server_overrides = LOOPS[loop]
     overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in {**scene, 'real_time_factor': rtf}.items()]
-    config = load_config(default_config(), [*overrides, *server_overrides])
+    config = load_config(default_config(), [*overrides, *server_overrides], [preset] if preset else [])
     client = executable_path('peg_align_control', 'align_client')
     (out / 'result.json').unlink(missing_ok=True)  # a result left from an earlier run is not this one's
     out.mkdir(parents=True, exist_ok=True)
     # to reproduce the trial: launcher $(cat launcher_args.txt) -- align_client --sim-target --sim-truth
-    launcher_args = [f'-p {shlex.quote(o)}' for o in [*overrides, *server_overrides]]
+    launcher_args = ([f'--preset {preset}'] if preset else []) + [f'-p {shlex.quote(o)}' for o in
+                                                                  [*overrides, *server_overrides]]
     (out / 'launcher_args.txt').write_text(' '.join(launcher_args) + '\n')
     wall = time.monotonic()
     with Graph(config, out / 'logs', quiet=True) as graph:
@@ -350,6 +352,7 @@ def main(argv=None):
     ap.add_argument('--loops', choices=('both', *LOOPS), default='both')
     ap.add_argument('--rtf', type=float, default=2.0, help='simulator real-time factor')
     ap.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_align')
+    ap.add_argument('--preset', help="a simulator preset over the scenes, e.g. 'realistic'")
     ap.add_argument('--only', type=lambda s: {int(t) for t in s.split(',')}, default=None, metavar='N,M',
                     help='run only these trials (the scenes are drawn as in the full run: to reproduce one)')
     args = ap.parse_args(argv)
@@ -359,12 +362,15 @@ def main(argv=None):
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
     loops = tuple(LOOPS) if args.loops == 'both' else (args.loops,)
     rng = np.random.default_rng(args.seed)
+    preset = presets.preset_parameters(args.preset) if args.preset else {}
     started = time.monotonic()
     import pybullet  # noqa: F401  (it prints its build time when imported: before the table, not in it)
 
     print(f'bench_align: {args.trials} trials, loops {", ".join(loops)}, real-time factor {args.rtf:g}, '
           f'rng seed {args.seed}, ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}')
     print(f'machine: {machine()}')
+    print(f'simulator preset: {args.preset}: ' + ', '.join(f'{k} {v}' for k, v in preset.items())
+          + ' (over the scene draws)' if args.preset else 'simulator preset: none (the plain scene)')
     print('goal defaults: sweep 90 deg at 0.5 rad/s, probe 5 mm, tolerance 1 px^2, 256x242 camera at 30 Hz')
     print(f'kept: every scene whose target hole is >= {CLICK_MARGIN_PX:g} px inside the first frame and '
           f'>= {PEG_CLEAR_PX:g} px outside the peg\'s image, with the start in the workspace\n')
@@ -376,14 +382,16 @@ def main(argv=None):
     for trial in range(args.trials):
         while True:
             scene = draw_scene(rng)
-            why, view = examine(SimParams(**scene))
+            # A preset's settings (its camera's noise and blur) win over the scene's draws.
+            scene.update({k: v for k, v in preset.items() if k in scene})
+            why, view = examine(SimParams(**{**preset, **scene}))
             if not why:
                 break
             redrawn[why] = redrawn.get(why, 0) + 1
         if args.only is not None and trial not in args.only:
             continue
         for loop in loops:
-            r = run_trial(scene, loop, args.rtf, args.out / f'trial{trial}-{loop}')
+            r = run_trial(scene, loop, args.rtf, args.out / f'trial{trial}-{loop}', args.preset)
             r.update(trial=trial, loop=loop, scene=scene, hazards=view.hazards(), tags=view.tags(),
                      view=view.__dict__)
             rows.append(r)

@@ -13,6 +13,7 @@
    against the image position (a scale error of the render against the truth shows there).
 
     python benchmarks/bench_vision.py [--frames 400] [--arcs 400] [--samples 100] [--noise 0.5]
+                                      [--preset realistic]
 """
 
 import argparse
@@ -127,17 +128,20 @@ def bench_fit(n_arcs: int, n_samples: int, noise: float, rng) -> None:
         print(f'    {name:24s} {mc:24.3f} px {mc / ref_c:6.1f}x   {ma:22.3f} px {ma / ref_a:6.1f}x')
 
 
-def bench_sim(seeds) -> None:
+def bench_sim(seeds, preset: str | None = None) -> None:
     try:
+        from puma_sim import presets
         from puma_sim.params import SimParams
         from puma_sim.world import SimWorld
     except ImportError as err:
         print(f'\n[3] skipped: puma_sim is not importable ({err})')
         return
-    print('\n[3] tracker vs puma_sim truth, quarter turn in 94 frames from the start pose, default render')
+    settings = presets.preset_parameters(preset) if preset else {}
+    print('\n[3] tracker vs puma_sim truth, quarter turn in 94 frames from the start pose, '
+          + (f'preset {preset}: {settings}' if preset else 'default render'))
     rows = []
     for seed in seeds:
-        world = SimWorld(SimParams(seed=seed))
+        world = SimWorld(SimParams(**{**settings, 'seed': seed}))
         x, y, z, theta0 = world.start_tip()
         world.set_joints(world.tool_down_joints(x, y, z, theta0))
         image = world.render()
@@ -182,13 +186,14 @@ def main() -> None:
     parser.add_argument('--noise', type=float, default=0.5)
     parser.add_argument('--seed', type=int, default=1)
     parser.add_argument('--sim-seeds', type=int, nargs='*', default=[-1, 1, 2, 3])
+    parser.add_argument('--preset', help="[3] on a simulator preset, e.g. 'realistic'")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     cv2.setNumThreads(1)
     print(f'bench_vision: {machine()}; OpenCV threads 1; seed {args.seed}')
     bench_tracker(args.frames, rng)
     bench_fit(args.arcs, args.samples, args.noise, rng)
-    bench_sim(args.sim_seeds)
+    bench_sim(args.sim_seeds, args.preset)
 
 
 if __name__ == '__main__':

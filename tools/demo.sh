@@ -5,6 +5,7 @@
 # verdict and where the figures are. Everything it starts is stopped when it ends (Ctrl-C too).
 #   bash tools/demo.sh                      the default scene
 #   bash tools/demo.sh -p puma_sim_node.seed=3 [-- align_client options...]
+#   bash tools/demo.sh --preset realistic   the realistic scene and camera (any launcher option works)
 #   bash tools/demo.sh --record run1        also record the run into the rosbag2 bag run1/
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)

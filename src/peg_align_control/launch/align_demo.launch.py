@@ -1,28 +1,45 @@
 """The alignment graph for a full ROS 2 install: `ros2 launch peg_align_control align_demo.launch.py`.
 
 A thin mirror of the `launcher` executable (which is what runs here, where `launch` is not
-installed): the same four nodes, each reading its section of config/align_demo.yaml.
-Unlike `launcher`, this passes the YAML as is, so keep align_server's hole_top_z_m,
-probe_length_m and workspace_min_m / workspace_max_m consistent with puma_sim's scene if you change it.
+installed): the same four nodes, each reading its section of config/align_demo.yaml, and
+`preset:=realistic` lays the simulator's preset (puma_sim's config/realistic.yaml) over it, as
+`launcher --preset realistic` does. Unlike `launcher`, this passes the YAML as is, so keep
+align_server's hole_top_z_m, probe_length_m and workspace_min_m / workspace_max_m consistent
+with puma_sim's scene if you change it.
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+NODES = (('puma_sim', 'puma_sim_node', 'puma_sim_node'),
+         ('peg_align_vision', 'tracker_node', 'tracker'),
+         ('peg_align_vision', 'ellipse_fitter_node', 'ellipse_fitter'),
+         ('peg_align_control', 'align_server', 'align_server'))
+
+
+def _nodes(context):
+    config = LaunchConfiguration('config').perform(context)
+    preset = LaunchConfiguration('preset').perform(context)
+    files = [config]
+    if preset:
+        path = os.path.join(get_package_share_directory('puma_sim'), 'config', preset + '.yaml')
+        if not os.path.isfile(path):
+            raise RuntimeError(f"no simulator preset '{preset}' ({path} does not exist)")
+        files.append(path)  # later files win: the preset over the config
+    return [Node(package=pkg, executable=exe, name=name, parameters=files, output='screen')
+            for pkg, exe, name in NODES]
 
 
 def generate_launch_description():
     default = os.path.join(get_package_share_directory('peg_align_control'), 'config', 'align_demo.yaml')
-    config = LaunchConfiguration('config')
-    nodes = [('puma_sim', 'puma_sim_node', 'puma_sim_node'),
-             ('peg_align_vision', 'tracker_node', 'tracker'),
-             ('peg_align_vision', 'ellipse_fitter_node', 'ellipse_fitter'),
-             ('peg_align_control', 'align_server', 'align_server')]
-    return LaunchDescription(
-        [DeclareLaunchArgument('config', default_value=default, description='parameters YAML')]
-        + [Node(package=pkg, executable=exe, name=name, parameters=[config], output='screen')
-           for pkg, exe, name in nodes])
+    return LaunchDescription([
+        DeclareLaunchArgument('config', default_value=default, description='parameters YAML'),
+        DeclareLaunchArgument('preset', default_value='',
+                              description="simulator preset over the config, e.g. 'realistic'"),
+        OpaqueFunction(function=_nodes),
+    ])

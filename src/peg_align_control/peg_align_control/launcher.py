@@ -3,6 +3,7 @@
     launcher                                  run until Ctrl-C
     launcher -p puma_sim_node.seed=3 -- align_client --sim-target --sim-truth
                                               run a command against the graph, then stop it
+    launcher --preset realistic               the simulator's realistic scene and camera
 
 Each node is a separate process (its installed executable, as `ros2 run` starts it) in its
 own process group, with its output in <log-dir>/<node>.log. The launcher waits for each
@@ -11,9 +12,10 @@ SIGTERM, then SIGKILL, newest first. `launch/align_demo.launch.py` is the same g
 full ROS 2 install.
 
 The YAML is a ROS 2 parameters file keyed by node name (so every node can read its own
-section from the same file). Two align_server parameters follow from the simulator's unless
-given: hole_top_z_m (table + block height), probe_length_m, and workspace_min_m / workspace_max_m
-(the driver's workspace box).
+section from the same file). A preset is a parameters overlay shipped with the simulator
+(puma_sim's config/<name>.yaml), applied over the YAML and under the -p overrides. Some
+align_server parameters follow from the simulator's unless given: hole_top_z_m (table + block
+height), probe_length_m, and workspace_min_m / workspace_max_m (the driver's workspace box).
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import yaml
 from peg_align_control import names as control_names
 from peg_align_vision import names as vision_names
 from puma_sim import names as sim_names
+from puma_sim import presets
 
 CONFIG_NAME = 'align_demo.yaml'
 SIM_NODE = 'puma_sim_node'
@@ -63,9 +66,18 @@ def default_config() -> Path:
     return Path(get_package_share_directory('peg_align_control')) / 'config' / CONFIG_NAME
 
 
-def load_config(path: Path, overrides=()) -> dict:
-    """The parameters file with `node.param=value` overrides (values parsed as YAML)."""
-    config = yaml.safe_load(Path(path).read_text()) or {}
+def _merge(config: dict, overlay: dict) -> None:
+    for node, section in overlay.items():
+        params = config.setdefault(node, {}).setdefault('ros__parameters', {})
+        params.update(section.get('ros__parameters', {}))
+
+
+def load_config(path: Path, overrides=(), preset_names=()) -> dict:
+    """The parameters file, each named preset over it, then `node.param=value` overrides (values
+    parsed as YAML)."""
+    config = presets.read_parameters_file(path)
+    for name in preset_names:
+        _merge(config, presets.read_parameters_file(presets.preset_path(name)))
     for item in overrides:
         key, sep, text = item.partition('=')
         node, dot, param = key.partition('.')
@@ -165,6 +177,8 @@ def parse_args(argv):
     ap.add_argument('--config', type=Path, help=f'parameters YAML (default: the installed {CONFIG_NAME})')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NODE.NAME=VALUE',
                     help='override one parameter (repeatable)')
+    ap.add_argument('--preset', action='append', default=[], metavar='NAME',
+                    help="a simulator preset over the YAML, e.g. 'realistic' (puma_sim's config/NAME.yaml)")
     ap.add_argument('--log-dir', type=Path, help='where the node logs go (default: a new temp folder)')
     ap.add_argument('--ready-timeout', type=float, default=90.0, help='s per node')
     ap.add_argument('command', nargs=argparse.REMAINDER, help='-- a command to run against the graph')
@@ -206,7 +220,7 @@ def main(argv=None):
     interrupt_on_signals()
     code = 0
     try:
-        config = load_config(args.config or default_config(), args.param)
+        config = load_config(args.config or default_config(), args.param, args.preset)
         log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix='peg_align_'))
         with Graph(config, log_dir) as graph:
             graph.start(args.ready_timeout)

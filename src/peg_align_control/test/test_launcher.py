@@ -1,0 +1,41 @@
+"""The launcher's configuration: presets under -p overrides, clear errors (no processes started)."""
+
+import pytest
+import yaml
+
+from peg_align_control.launcher import default_config, load_config
+from puma_sim import presets
+
+
+def sim(config):
+    return config['puma_sim_node']['ros__parameters']
+
+
+def test_the_realistic_preset_is_installed_and_lies_over_the_config():
+    assert 'realistic' in presets.preset_paths()
+    assert 'puma_sim' not in presets.preset_paths()  # the full defaults are not a preset
+    shipped = presets.preset_parameters('realistic')
+    assert shipped['scene_style'] != 'plain' and shipped['distortion_k1'] < 0 and shipped['exposure_s'] > 0
+    plain = sim(load_config(default_config()))
+    config = load_config(default_config(), ['puma_sim_node.noise_sigma=0.25'], ['realistic'])
+    for name, value in shipped.items():
+        if name != 'noise_sigma':
+            assert sim(config)[name] == value
+    assert sim(config)['noise_sigma'] == 0.25  # -p wins over the preset
+    assert {k: v for k, v in sim(config).items() if k not in shipped} == \
+        {k: v for k, v in plain.items() if k not in shipped}
+
+
+def test_unknown_preset_and_bad_files_are_refused_with_a_reason(tmp_path):
+    with pytest.raises(ValueError, match="no simulator preset 'glossy'.*realistic"):
+        load_config(default_config(), [], ['glossy'])
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('puma_sim_node: [1, 2]\n')
+    with pytest.raises(ValueError, match='not a ROS 2 parameters file'):
+        load_config(bad)
+    bad.write_text('puma_sim_node: {ros__parameters: {seed: 3}\n')  # unclosed
+    with pytest.raises(ValueError, match='cannot read parameters file'):
+        load_config(bad)
+    good = tmp_path / 'good.yaml'
+    good.write_text(yaml.safe_dump({'puma_sim_node': {'ros__parameters': {'seed': 3}}}))
+    assert sim(load_config(good))['seed'] == 3
