@@ -258,7 +258,8 @@ class _Procedure:
             target = projective if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
             if self.position == 1:
                 self._check_axis_in_view(projective)
-            verdict = self.condition.check(fit.size_px2, fit.size_noise_px2, fit.size_sigma_px2)
+            verdict = self.condition.check(fit.size_px2, fit.size_noise_px2, fit.size_sigma_px2,
+                                           row.swept_rad / s.sweep_angle_rad)
             if verdict.aligned and not verdict.apply_last_step:
                 return Outcome.ALIGNED, f'aligned at position {self.position}: {verdict.reason}'
             if isinstance(jacobian, JacobianSingularError):

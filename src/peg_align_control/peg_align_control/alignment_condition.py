@@ -14,7 +14,10 @@ Noise-aware rule (STOP_RULE_NOISE_AWARE, the default):
    although the ellipse is already below what the camera can resolve; another position then
    cannot do better, because each position's centre estimate carries the same noise. That
    branch is capped at `noise_cap_factor` times the tolerance so that a garbage track (huge
-   residual, hence huge sigma) is never called aligned.
+   residual, hence huge sigma) is never called aligned, and it needs a sweep of at least
+   `MIN_NOISE_ARC_SHARE` of the goal's sweep angle: a planned sweep cut short (the hole next to
+   the peg's image) fits a poorly determined ellipse, and its large sigma is ignorance, not
+   evidence of a point.
 2. Either way the step J^-1((C, F) - p) computed from that last sweep is applied before
    stopping: the centre is the best estimate of the axis image there is, so the final error
    becomes the centre's uncertainty (plus a Jacobian error times a sub-pixel step) instead of
@@ -44,6 +47,7 @@ class StopRule(IntEnum):
 
 K_SIGMA = 2.0  # one-sided: a point feature passes ~95% of sweeps
 NOISE_CAP_FACTOR = 10.0  # the noise branch never accepts S above 10 x tolerance
+MIN_NOISE_ARC_SHARE = 2.0 / 3.0  # ... nor from a sweep shorter than this share of the goal's
 
 
 @dataclass(frozen=True)
@@ -75,7 +79,8 @@ class AlignmentCondition:
                    self.noise_cap_factor * self.size_tolerance_px2)
 
     def check(self, size_px2: float, size_noise_px2: float = math.nan,
-              size_sigma_px2: float = math.nan) -> Verdict:
+              size_sigma_px2: float = math.nan, arc_share: float = 1.0) -> Verdict:
+        """`arc_share`: the sweep's turn over the goal's sweep angle."""
         tol = self.size_tolerance_px2
         if not math.isfinite(size_px2):
             return Verdict(False, False, f'size {size_px2} px^2 is not a number')
@@ -85,6 +90,9 @@ class AlignmentCondition:
         if self.rule == StopRule.PAPER:
             return Verdict(False, False, f'size {size_px2:.3g} px^2 > tolerance {tol:.3g} px^2')
         bound = self.noise_bound_px2(size_noise_px2, size_sigma_px2)
+        if size_px2 <= bound and arc_share < MIN_NOISE_ARC_SHARE:
+            return Verdict(False, False, f'size {size_px2:.3g} px^2 > tolerance {tol:.3g} px^2, from a sweep '
+                                         f'of {arc_share:.0%} of the sweep angle: too short to call it noise')
         if size_px2 <= bound:
             return Verdict(True, True,
                            f'size {size_px2:.3g} px^2 is within the fit noise of a point '

@@ -31,6 +31,14 @@ def test_noise_branch_is_capped_so_a_garbage_fit_is_not_aligned():
     assert not rule.check(400.0, size_noise_px2=500.0, size_sigma_px2=300.0).aligned
 
 
+def test_noise_branch_needs_most_of_a_sweep():
+    rule = AlignmentCondition(StopRule.NOISE_AWARE, 1.0)
+    assert rule.check(6.0, 0.94, 3.48, arc_share=1.0).aligned
+    short = rule.check(6.0, 0.94, 3.48, arc_share=19 / 90)  # a planned sweep cut to 19 deg
+    assert not short.aligned and 'too short' in short.reason
+    assert rule.check(0.8, 0.94, 3.48, arc_share=0.1).aligned  # below the tolerance: the paper's test
+
+
 def test_nan_size_is_never_aligned():
     assert not AlignmentCondition().check(math.nan).aligned
 

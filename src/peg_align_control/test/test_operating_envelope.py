@@ -196,7 +196,7 @@ def test_next_chunk_stops_short_of_the_border():
 
 
 def test_next_chunk_keeps_clear_of_the_mask_and_stops_when_occluded():
-    looks = [Look(0.0, 100.0, 100.0, 30.0), Look(0.1, 105.0, 100.0, 20.0)]  # closing at 100 px/rad
+    looks = [Look(0.0, 100.0, 100.0, 30.0), Look(0.1, 110.0, 100.0, 20.0)]  # closing at 100 px/rad
     assert next_chunk(looks, math.pi / 2, LIMITS).turn_rad == pytest.approx((20 - 6) / 100)
     looks = [Look(0.0, 100.0, 100.0, 30.0), Look(0.1, 110.0, 100.0, 29.0)]  # closing slowly: 20 px chunk
     assert next_chunk(looks, math.pi / 2, LIMITS).turn_rad == pytest.approx(0.2)
@@ -211,6 +211,13 @@ def test_next_chunk_keeps_clear_of_the_mask_and_stops_when_occluded():
     assert next_chunk([near], math.pi / 2, LIMITS).turn_rad == LIMITS.first_chunk_rad
     away = next_chunk([near, Look(0.035, 103.0, 100.0, 5.0)], math.pi / 2, LIMITS)
     assert away.turn_rad > 0 and not away.reason
-    closer = next_chunk([near, Look(0.035, 97.0, 100.0, 3.0)], math.pi / 2, LIMITS)
+    closer = next_chunk([near, Look(0.035, 97.0, 100.0, 2.5)], math.pi / 2, LIMITS)
     assert closer.turn_rad == 0.0 and "peg's image" in closer.reason
+    # Next to the axis image the hole hardly moves: a clearance change within the pixel
+    # quantum is no approach, and a hole cannot approach faster than it moves.
+    still = next_chunk([Look(0.0, 100.0, 100.0, 5.0), Look(0.035, 100.2, 100.0, 4.3)], math.pi / 2, LIMITS)
+    assert still.turn_rad > 0 and not still.reason
+    slow = next_chunk([Look(0.0, 100.0, 100.0, 9.0), Look(0.1, 101.0, 100.0, 7.5)], math.pi / 2, LIMITS)
+    assert slow.turn_rad == pytest.approx(0.15)  # approaching at 10 px/rad (its speed), not 15
+    assert next_chunk([near, Look(0.035, 100.0, 100.0, 1.5)], math.pi / 2, LIMITS).turn_rad == 0.0
     assert next_chunk([Look(0.0, 100.0, 100.0)], 0.01, LIMITS).turn_rad == 0.01
