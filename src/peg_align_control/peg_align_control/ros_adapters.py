@@ -40,7 +40,7 @@ from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
 from peg_align_vision import image_ellipse
 from peg_align_vision import names as vision_names
-from peg_align_vision.node_support import call_with_resend
+from peg_align_vision.node_support import RESEND_S, call_with_resend
 from puma_sim import kinematics
 from puma_sim import names as sim_names
 
@@ -59,13 +59,14 @@ def wait_for(future, timeout_s: float, what: str):
     return future.result()
 
 
-def call_service(client, request, timeout_s: float, what: str):
-    """The service's response (a fresh client's lost first answer resent), or WaitTimeout."""
+def call_service(client, request, timeout_s: float, what: str, resend: bool = True):
+    """The service's response, or WaitTimeout. A fresh client's request is resent while
+    unanswered (call_with_resend), unless `resend` is False: for one that must not run twice."""
     if not client.wait_for_service(timeout_sec=timeout_s):
         raise WaitTimeout(f'timeout: service {client.srv_name} ({what}) is not available '
                           f'after {timeout_s:g} s: is the node running?')
     try:
-        return call_with_resend(client, request, timeout_s, _done_within)
+        return call_with_resend(client, request, timeout_s, _done_within, RESEND_S if resend else None)
     except TimeoutError as err:
         raise WaitTimeout(f'timeout: {what} did not answer: {err}') from err
 
@@ -252,8 +253,10 @@ class RosVision:
     def _command(self, command: int) -> SweepControl.Response:
         names = {0: 'START', 1: 'PAUSE', 2: 'RESUME', 3: 'STOP'}
         request = SweepControl.Request(command=command, sweep_id=self._sweep_id)
-        # STOP waits for frames still in flight on the fitter's side: give it extra time.
-        response = call_service(self._sweep, request, self._timeout_s + 2.0, f'sweep {names[command]}')
+        # STOP waits for frames still in flight on the fitter's side: give it extra time. Never
+        # resent: a second START would open another sweep than the one whose id is taken.
+        response = call_service(self._sweep, request, self._timeout_s + 2.0, f'sweep {names[command]}',
+                                resend=False)
         if not response.success:
             raise FitFailed(f'the fitter refused sweep {names[command]}: {response.message}')
         return response

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.task import Future
 
 BAD_PARAMETERS_EXIT = 2
 
@@ -76,32 +77,44 @@ def call_with_resend(client, request, timeout_s: float, wait: Callable[[object, 
                      resend_s: float | None = RESEND_S):
     """client.call_async(request) and wait for the answer: the response, or TimeoutError after timeout_s.
 
-    `wait(future, seconds) -> bool` waits for the future: on an event set by an executor spinning
+    `wait(future, seconds) -> bool` waits for a future: on an event set by an executor spinning
     in another thread, or by spinning the node itself.
 
     Why resend: a client is "ready" once the server's request reader has matched it, but the
     server's response writer may not yet have matched the client's response reader; the rmw then
     drops the response ("failed to send response (timeout)"), so the first call on a fresh client
-    can go unanswered for good under load. While a client has never been answered, a request not
-    answered within resend_s is dropped and sent again. The server has then usually run it twice:
-    resend_s=None for a request that must not run twice. After a client's first answer a lost
-    reply is a real fault and nothing is resent (SweepControl STOP, for one, is not idempotent).
+    can go unanswered for good under load. While a client has never been answered, the request
+    is sent again every resend_s, the earlier ones left pending: a server that is only slow (a
+    loaded machine) answers the first, and that answer is taken. The server may then run the
+    request more than once: resend_s=None for a request that must not run twice. After a
+    client's first answer nothing is resent (a lost reply is then a real fault).
     """
     deadline = time.monotonic() + timeout_s
-    sent = 0
-    while True:
-        resend = resend_s is not None and client not in _answered
+    answered = Future()  # done with the first response to any of the requests
+    pending: list = []
+
+    def send():
         future = client.call_async(request)
-        sent += 1
-        left = max(0.0, deadline - time.monotonic())
-        if not wait(future, min(left, resend_s) if resend else left):
-            client.remove_pending_request(future)
-        if future.done():  # also when answered just as the wait gave up
-            _answered.add(client)
-            return future.result()
-        if not resend or time.monotonic() >= deadline:
-            raise TimeoutError(f'service {client.srv_name}: no answer within {timeout_s:g} s '
-                               f'({sent} request{"s" if sent > 1 else ""} sent)')
+        future.add_done_callback(lambda done: answered.done() or answered.set_result(done.result()))
+        pending.append(future)
+
+    try:
+        send()
+        while True:
+            resend = resend_s is not None and client not in _answered
+            left = max(0.0, deadline - time.monotonic())
+            wait(answered, min(left, resend_s) if resend else left)
+            if answered.done():
+                _answered.add(client)
+                return answered.result()
+            if not resend or time.monotonic() >= deadline:
+                raise TimeoutError(f'service {client.srv_name}: no answer within {timeout_s:g} s '
+                                   f'({len(pending)} request{"s" if len(pending) > 1 else ""} sent)')
+            send()
+    finally:
+        for future in pending:
+            if not future.done():
+                client.remove_pending_request(future)
 
 
 def run_node(make_node, args=None, threads: int = 1) -> int:
