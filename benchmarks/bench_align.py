@@ -50,7 +50,7 @@ from peg_align_control.launcher import (
     load_config,
 )
 from peg_align_control.report import save_figure
-from puma_sim import camera, presets
+from puma_sim import presets
 from puma_sim.params import SimParams
 from puma_sim.world import SimWorld
 
@@ -95,7 +95,7 @@ def probe_clearance_px(world: SimWorld, hole) -> float:
     points = (world.tip_pose() @ np.column_stack([np.zeros((len(heights), 2)), -heights,
                                                    np.ones(len(heights))]).T).T[:, :3]
     T_cam = world.camera_pose()
-    u, v, front = camera.project(T_cam, world.intrinsics, points)
+    u, v, front = world.project(points)  # through the lens, as hole.u, hole.v are
     depth = (points - T_cam[:3, 3]) @ T_cam[:3, 2]
     radius_px = world.intrinsics.focal_px * probe.radius_at(heights) / depth
     gaps = np.hypot(u - hole.u, v - hole.v) - radius_px
@@ -192,8 +192,7 @@ def examine(params: SimParams) -> tuple[str, UserView | None]:
                     views.append((-math.inf, math.inf))
             sweeps.append(np.min(np.array(views), axis=0))
         world.set_joints(world.tool_down_joints(x, y, z, theta0))
-        u, v, front = camera.project(world.camera_pose(), world.intrinsics,
-                                     np.array([[x, y, world.geometry.block_top_z]]))
+        u, v, front = world.project(np.array([[x, y, world.geometry.block_top_z]]))
         axis = border_margin_px(u[0], v[0], params) if front[0] else -math.inf
         probe_out = any(not a <= c <= b for c, a, b in
                         ((x + PROBE_STEP_M, lo[0], hi[0]), (y + PROBE_STEP_M, lo[1], hi[1])))

@@ -19,7 +19,6 @@ import numpy as np
 
 from peg_align_control.axis_image import projective_centre
 from peg_align_vision import image_ellipse
-from puma_sim import camera
 from puma_sim.params import SimParams
 from puma_sim.world import SimWorld
 
@@ -40,7 +39,7 @@ def measure(params: SimParams, noise_px: float, rng) -> dict | None:
                 return None
             u.append(hole.u)
             v.append(hole.v)
-        au, av, _ = camera.project(world.camera_pose(), world.intrinsics, [[x, y, hole_z]])
+        au, av, _ = world.project([[x, y, hole_z]])
     finally:
         world.close()
     u = np.array(u) + rng.normal(0.0, noise_px, SAMPLES)

@@ -16,8 +16,11 @@
   <exec_depend>peg_align_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-pybullet</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <!-- test_scene_style.py checks the tracker still finds the holes on each scene style -->
+  <test_depend>peg_align_vision</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

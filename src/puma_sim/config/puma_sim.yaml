@@ -18,6 +18,8 @@ puma_sim_node:
     block_size_xy: [0.12, 0.1]
     # index of the hole the start pose is placed from and the default insertion verdict is judged against
     target_hole: 0
+    # look of the table and block: plain (untextured grey block, table not drawn), machined (fly-cut aluminium block on a painted steel table) or wood (painted wood block on a beech bench); the textured styles are lit by a fixed lamp with gloss and soft shadows
+    scene_style: 'plain'
     # m, flange to peg tip along the joint-6 axis
     probe_length_m: 0.11
     # m, diameter of the straight tip
@@ -58,8 +60,22 @@ puma_sim_node:
     window_px: 16
     # px, Gaussian blur of the rendered frame (0 = none)
     blur_sigma_px: 0.0
-    # grey levels, Gaussian sensor noise (0 = none)
+    # grey levels, read noise: Gaussian, the same at every brightness (0 = none)
     noise_sigma: 0.0
+    # grey levels^2 per grey level, shot noise: variance = noise_sigma^2 + this x grey level (a small CMOS sensor: about 0.05-0.1; 0 = none)
+    shot_noise_gain: 0.0
+    # Brown-Conrady radial k1 (OpenCV model, coordinates normalised by the focal length camera_fov_rad gives; < 0 = barrel). Read-only, as are k2, p1, p2: a lens does not change in use, and its resampling map is built once
+    distortion_k1: 0.0
+    # Brown-Conrady radial k2 (r^4 term); with k1 < 0 at a wide field of view it must be large enough that the lens does not fold before the image corner (a refusal names the value needed)
+    distortion_k2: 0.0
+    # Brown-Conrady tangential p1 (lens decentring)
+    distortion_p1: 0.0
+    # Brown-Conrady tangential p2 (lens decentring)
+    distortion_p2: 0.0
+    # fraction of brightness lost at the image corners (cos^4-shaped falloff from the centre; 0 = none)
+    vignetting: 0.0
+    # s, exposure ending at each frame's stamp: the frame integrates the image motion during it (motion blur; the peg, rigid with the camera, stays sharp; 0 = none; at most the frame period)
+    exposure_s: 0.0
     # m/s, default peg-tip speed of move_to
     max_linear_speed: 0.05
     # rad/s, default joint-6 rate of move_to

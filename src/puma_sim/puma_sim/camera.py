@@ -11,6 +11,10 @@ TinyRenderer samples at pixel corners (sim-notes.md), which after averaging ss x
 the image 1/(2 ss) px off that model (+ in u, - in v). `projection_matrix` shifts the frustum
 by exactly that, so every rendering (any supersampling, full frame or sub-window) follows the
 model above and ground truth needs no correction.
+
+`project` is that pinhole model. The lens (lens.py: distortion, vignetting) and the sensor
+(sensor.py: motion blur, noise) act on the rendered pinhole frame in `render_frame`; ground
+truth goes through the same distortion (`SimWorld.project`).
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from puma_sim import lens, sensor
 
 # Randomised mount ranges (issue 3): offset from the joint-6 axis, tilt, roll.
 OFFSET_RANGE_M = (0.030, 0.080)
@@ -142,40 +148,81 @@ class RenderSettings:
     window_ss: int = 4         # supersampling of the windows around the holes (0 = no windows)
     window_px: int = 16        # side of each window, px
     blur_sigma_px: float = 0.0
-    noise_sigma: float = 0.0   # grey levels (0..255)
+    noise_sigma: float = 0.0   # grey levels (0..255), read noise
+    distortion: lens.Distortion = lens.Distortion()
+    vignetting: float = 0.0    # fraction of brightness lost at the image corners
+    exposure_s: float = 0.0    # motion blur over this exposure (0 = none)
+    shot_noise_gain: float = 0.0  # grey levels^2 of noise variance per grey level of signal
+
+    @classmethod
+    def from_params(cls, p) -> RenderSettings:
+        """The settings a SimParams (params.py) asks for: the one place that maps them."""
+        return cls(full_ss=p.full_supersampling, window_ss=p.window_supersampling, window_px=p.window_px,
+                   blur_sigma_px=p.blur_sigma_px, noise_sigma=p.noise_sigma,
+                   distortion=lens.Distortion(p.distortion_k1, p.distortion_k2, p.distortion_p1,
+                                              p.distortion_p2),
+                   vignetting=p.vignetting, exposure_s=p.exposure_s, shot_noise_gain=p.shot_noise_gain)
 
 
+# The plain scene's light. A textured scene (scene.SceneLook) brings its own lamp.
 LIGHT = dict(lightDirection=[0.3, -0.2, 1.0], lightColor=[1.0, 1.0, 1.0], lightDistance=2.0,
              shadow=0, lightAmbientCoeff=0.55, lightDiffuseCoeff=0.45, lightSpecularCoeff=0.0)
+LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)  # Rec. 601: a mono sensor's grey from RGB
 
 
 def render_grey(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics,
-                window: tuple[int, int, int, int], ss: int) -> np.ndarray:
-    """Float grey image (h x w, 0..255) of one window, rendered at ss and averaged down."""
+                window: tuple[int, int, int, int], ss: int, coverage_of: int | None = None,
+                look=None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Float grey image (h x w, 0..255) of one window, rendered at ss and averaged down.
+
+    With `coverage_of` (a pybullet body id) the result is (grey, coverage): coverage is the
+    fraction of each pixel that body covers, from pybullet's segmentation mask. With `look` (a
+    textured scene's scene.SceneLook) the renderer draws under the look's lamp and the look
+    composites its ray-cast surfaces, shadows and gloss into every sample before averaging.
+    """
     _, _, w, h = window
+    flags = pb.ER_NO_SEGMENTATION_MASK if coverage_of is None else 0
     result = pb.getCameraImage(w * ss, h * ss, viewMatrix=view_matrix(T_base_cam),
                                projectionMatrix=projection_matrix(intr, window, ss),
-                               renderer=pb.ER_TINY_RENDERER, flags=pb.ER_NO_SEGMENTATION_MASK,
-                               physicsClientId=client, **LIGHT)
+                               renderer=pb.ER_TINY_RENDERER, flags=flags, physicsClientId=client,
+                               **(LIGHT if look is None else look.renderer_light()))
     rgb = np.asarray(result[2], dtype=np.uint8).reshape(h * ss, w * ss, 4)
-    # Every surface and the light are grey, so R = G = B: one channel is the grey level (and
-    # averaging three costs more than the rest of the conversion).
-    grey = rgb[:, :, 0].astype(np.float32) * SENSOR_GAIN
-    if ss > 1:
-        grey = grey.reshape(h, ss, w, ss).mean(axis=(1, 3))
-    return grey
+    if look is None:
+        # Every surface and the light are grey, so R = G = B: one channel is the grey level (and
+        # averaging three costs more than the rest of the conversion).
+        grey = rgb[:, :, 0].astype(np.float32) * SENSOR_GAIN
+    else:
+        grey = rgb[:, :, :3].astype(np.float32) @ LUMA  # the sensor's grey of any colour drawn
+        depth = np.asarray(result[3], dtype=np.float32).reshape(h * ss, w * ss)
+        grey = look.shade(grey, depth, T_base_cam, intr, window, ss) * SENSOR_GAIN
+    grey = _pixels(grey, ss)
+    if coverage_of is None:
+        return grey
+    covered = (np.asarray(result[4]).reshape(h * ss, w * ss) == coverage_of).astype(np.float32)
+    return grey, _pixels(covered, ss)
 
 
-def hole_windows(u, v, intr: Intrinsics, size: int) -> list[tuple[int, int, int, int]]:
-    """Windows of `size` px centred on each (u, v) inside the image, clipped; overlaps merged."""
+def _pixels(samples: np.ndarray, ss: int) -> np.ndarray:
+    """Average ss x ss blocks of samples into pixels."""
+    if ss == 1:
+        return samples
+    h, w = samples.shape[0] // ss, samples.shape[1] // ss
+    return samples.reshape(h, ss, w, ss).mean(axis=(1, 3))
+
+
+def hole_windows(u, v, bounds: tuple[int, int, int, int], size: int) -> list[tuple[int, int, int, int]]:
+    """Windows of `size` px centred on each (u, v), clipped to `bounds` (col0, row0, width, height:
+    the rendered canvas); overlaps merged."""
+    b0, b1 = bounds[0], bounds[1]
+    b2, b3 = b0 + bounds[2], b1 + bounds[3]
     boxes = []
     for ui, vi in zip(np.atleast_1d(u), np.atleast_1d(v)):
         if not (np.isfinite(ui) and np.isfinite(vi)):
             continue
         c0 = int(round(ui)) - size // 2
         r0 = int(round(vi)) - size // 2
-        c1, r1 = min(intr.width, c0 + size), min(intr.height, r0 + size)
-        c0, r0 = max(0, c0), max(0, r0)
+        c1, r1 = min(b2, c0 + size), min(b3, r0 + size)
+        c0, r0 = max(b0, c0), max(b1, r0)
         if c1 > c0 and r1 > r0:
             boxes.append([c0, r0, c1, r1])
     merged = True
@@ -194,20 +241,71 @@ def hole_windows(u, v, intr: Intrinsics, size: int) -> list[tuple[int, int, int,
     return [(c0, r0, c1 - c0, r1 - r0) for c0, r0, c1, r1 in boxes]
 
 
+def camera_matrix(intr: Intrinsics, window: tuple[int, int, int, int]) -> np.ndarray:
+    """3x3 K of the pinhole model in the pixel coordinates of a rendered window."""
+    cu, cv = intr.center
+    f = intr.focal_px
+    return np.array([[f, 0.0, cu - window[0]], [0.0, f, cv - window[1]], [0.0, 0.0, 1.0]])
+
+
 def render_frame(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics, settings: RenderSettings,
-                 feature_uv=((), ()), rng: np.random.Generator | None = None) -> np.ndarray:
-    """The mono8 frame: whole image at full_ss, windows around feature_uv at window_ss."""
-    full = (0, 0, intr.width, intr.height)
-    image = render_grey(pb, client, T_base_cam, intr, full, settings.full_ss)
+                 feature_uv=((), ()), rng: np.random.Generator | None = None,
+                 motion: sensor.CameraMotion | None = None, look=None) -> np.ndarray:
+    """The mono8 frame (`look`: a textured scene's, see render_grey), in the order light meets
+    them: the pinhole scene (the canvas at full_ss, windows around feature_uv, pinhole positions,
+    at window_ss), motion blur over the exposure (when `motion` says how the camera moved), the
+    lens's distortion, vignetting, the optical blur (blur_sigma_px), then the sensor's noise.
+    With every effect at 0 this is exactly the pinhole rendering (no resampling at all)."""
+    warp = None if settings.distortion.is_zero else lens.lens_warp(intr, settings.distortion)
+    canvas = warp.canvas if warp else (0, 0, intr.width, intr.height)
+    motions = []
+    if motion is not None and settings.exposure_s > 0:
+        W, H = intr.width - 1, intr.height - 1  # the blur's length is measured over the image
+        corners = np.array([[0, 0], [W, 0], [0, H], [W, H], [W / 2, H / 2]], dtype=float) - canvas[:2]
+        motions = sensor.blur_motions(camera_matrix(intr, canvas), T_base_cam, motion, corners)
+
+    def render(window, ss):
+        """(pixels, their ss x ss samples or None) of one pinhole window."""
+        if warp is None and not motions:  # the pinhole frame exactly as before lenses existed
+            return render_grey(pb, client, T_base_cam, intr, window, ss, look=look), None
+        samples = _render_samples(pb, client, T_base_cam, intr, window, ss, motion, motions, look)
+        return _pixels(samples, ss), samples
+
+    image, _ = render(canvas, settings.full_ss)
+    supersampled = []
     if settings.window_ss > settings.full_ss and settings.window_px > 0:
-        for c0, r0, w, h in hole_windows(*feature_uv, intr, settings.window_px):
-            image[r0:r0 + h, c0:c0 + w] = render_grey(pb, client, T_base_cam, intr, (c0, r0, w, h),
-                                                      settings.window_ss)
+        for window in hole_windows(*feature_uv, canvas, settings.window_px):
+            c0, r0, w, h = window
+            pixels, samples = render(window, settings.window_ss)
+            image[r0 - canvas[1]:r0 - canvas[1] + h, c0 - canvas[0]:c0 - canvas[0] + w] = pixels
+            supersampled.append((window, samples))
+    if warp:
+        image = warp.apply(image)
+        for window, samples in supersampled:
+            warp.refine(image, samples, window, settings.window_ss)
+    if settings.vignetting > 0:
+        image = image * lens.vignetting_gain(intr.width, intr.height, settings.vignetting)
     if settings.blur_sigma_px > 0:
         import cv2
 
         image = cv2.GaussianBlur(image, (0, 0), settings.blur_sigma_px)
-    if settings.noise_sigma > 0:
-        rng = rng or np.random.default_rng()
-        image = image + rng.normal(0.0, settings.noise_sigma, image.shape).astype(np.float32)
+    if settings.noise_sigma > 0 or settings.shot_noise_gain > 0:
+        image = sensor.add_noise(image, settings.noise_sigma, settings.shot_noise_gain,
+                                 rng or np.random.default_rng())
     return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+
+
+def _render_samples(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics,
+                    window: tuple[int, int, int, int], ss: int, motion: sensor.CameraMotion | None,
+                    motions: list[np.ndarray], look=None) -> np.ndarray:
+    """The ss x ss samples per pixel of one window, not averaged, with the exposure's motion blur
+    when `motions` is not empty: blurring and bending the samples rather than their pixel averages
+    smooths by a fraction of a sample, not of a pixel, so a hole keeps its supersampling."""
+    # The samples are the pixels of a camera ss times finer: the same matrices at ss = 1.
+    fine_intr = Intrinsics(intr.width * ss, intr.height * ss, intr.focal_px * ss)
+    fine = tuple(ss * n for n in window)
+    if not motions:
+        return render_grey(pb, client, T_base_cam, fine_intr, fine, 1, look=look)
+    grey, still = render_grey(pb, client, T_base_cam, fine_intr, fine, 1, coverage_of=motion.rigid_body,
+                              look=look)
+    return sensor.motion_blur(grey, still, camera_matrix(fine_intr, fine), motions)

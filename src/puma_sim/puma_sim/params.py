@@ -10,6 +10,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields, replace
 
+from puma_sim import camera, lens
+from puma_sim.scene import SCENE_STYLES
+
 
 def _p(default, description, lo=None, hi=None, read_only=True, **kw):
     meta = dict(description=description, lo=lo, hi=hi, read_only=read_only)
@@ -32,6 +35,10 @@ class SimParams:
     block_size_xy: list = _p([0.12, 0.10], 'm, block size along X, Y')
     target_hole: int = _p(0, 'index of the hole the start pose is placed from and the default '
                              'insertion verdict is judged against', 0, 64)
+    scene_style: str = _p('plain', 'look of the table and block: plain (untextured grey block, table not '
+                                   'drawn), machined (fly-cut aluminium block on a painted steel table) or '
+                                   'wood (painted wood block on a beech bench); the textured styles are '
+                                   'lit by a fixed lamp with gloss and soft shadows')
     # --- probe ---
     probe_length_m: float = _p(0.11, 'm, flange to peg tip along the joint-6 axis', 0.05, 0.2)
     probe_tip_diameter_m: float = _p(0.001, 'm, diameter of the straight tip', 0.0002, 0.0045)
@@ -60,8 +67,26 @@ class SimParams:
     window_px: int = _p(16, 'px, side of the supersampled window around each hole', 4, 64)
     blur_sigma_px: float = _p(0.0, 'px, Gaussian blur of the rendered frame (0 = none)', 0.0, 5.0,
                               read_only=False)
-    noise_sigma: float = _p(0.0, 'grey levels, Gaussian sensor noise (0 = none)', 0.0, 50.0,
-                            read_only=False)
+    noise_sigma: float = _p(0.0, 'grey levels, read noise: Gaussian, the same at every brightness (0 = none)',
+                            0.0, 50.0, read_only=False)
+    # --- lens and sensor (lens.py, sensor.py) ---
+    shot_noise_gain: float = _p(0.0, 'grey levels^2 per grey level, shot noise: variance = noise_sigma^2 + '
+                                     'this x grey level (a small CMOS sensor: about 0.05-0.1; 0 = none)',
+                                0.0, 5.0, read_only=False)
+    distortion_k1: float = _p(0.0, 'Brown-Conrady radial k1 (OpenCV model, coordinates normalised by '
+                                   'the focal length camera_fov_rad gives; < 0 = barrel). Read-only, as are '
+                                   'k2, p1, p2: a lens does not change in use, and its resampling map is '
+                                   'built once', -1.0, 1.0)
+    distortion_k2: float = _p(0.0, 'Brown-Conrady radial k2 (r^4 term); with k1 < 0 at a wide field of '
+                                   'view it must be large enough that the lens does not fold before the '
+                                   'image corner (a refusal names the value needed)', -1.0, 1.0)
+    distortion_p1: float = _p(0.0, 'Brown-Conrady tangential p1 (lens decentring)', -0.05, 0.05)
+    distortion_p2: float = _p(0.0, 'Brown-Conrady tangential p2 (lens decentring)', -0.05, 0.05)
+    vignetting: float = _p(0.0, 'fraction of brightness lost at the image corners (cos^4-shaped falloff '
+                                'from the centre; 0 = none)', 0.0, 0.9, read_only=False)
+    exposure_s: float = _p(0.0, "s, exposure ending at each frame's stamp: the frame integrates the image "
+                                'motion during it (motion blur; the peg, rigid with the camera, stays sharp; '
+                                '0 = none; at most the frame period)', 0.0, 0.1, read_only=False)
     # --- robot driver ---
     max_linear_speed: float = _p(0.05, 'm/s, default peg-tip speed of move_to', 0.001, 0.5,
                                  read_only=False)
@@ -86,6 +111,8 @@ class SimParams:
     def problems(self) -> list[str]:
         """Cross-field checks; empty when the set is consistent."""
         out = []
+        if self.scene_style not in SCENE_STYLES:
+            out.append(f'scene_style {self.scene_style!r} is not one of: {", ".join(SCENE_STYLES)}')
         for f in fields(self):
             value, lo, hi = getattr(self, f.name), f.metadata['lo'], f.metadata['hi']
             if isinstance(value, float) and not math.isfinite(value):
@@ -112,6 +139,17 @@ class SimParams:
                            f'({getattr(self, name):g})')
         if self.probe_tip_diameter_m >= self.hole_diameter_m + 0.002:
             out.append('probe_tip_diameter_m is far wider than the holes')
+        if self.camera_rate_hz > 0 and self.exposure_s > 1.0 / self.camera_rate_hz:
+            out.append(f'exposure_s ({self.exposure_s:g}) is longer than the frame period '
+                       f'(1 / camera_rate_hz = {1.0 / self.camera_rate_hz:g} s)')
+        lens_fields = ('image_width', 'image_height', 'camera_fov_rad', 'distortion_k1', 'distortion_k2',
+                       'distortion_p1', 'distortion_p2')
+        if not any(p.startswith(lens_fields) for p in out):  # the lens check needs sane values
+            intr = camera.Intrinsics.from_fov(self.image_width, self.image_height, self.camera_fov_rad)
+            problem = lens.imaging_problem(intr, lens.Distortion(self.distortion_k1, self.distortion_k2,
+                                                                 self.distortion_p1, self.distortion_p2))
+            if problem:
+                out.append(problem)
         return out
 
     def with_updates(self, **changes) -> SimParams:

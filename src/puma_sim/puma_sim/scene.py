@@ -8,10 +8,12 @@ shapes carry the same cavities (a 16-gon around each hole) for contact queries.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
+from puma_sim import kinematics, lighting, raycast, texture
 from puma_sim.kinematics import quaternion_xyzw
 
 RING_SEGMENTS = 16       # boxes around each hole; their inner faces are tangent to the hole
@@ -23,6 +25,30 @@ MAX_COMPOUND = 16        # shapes per pybullet compound collision shape
 BLOCK_GREY = (0.55, 0.55, 0.55, 1.0)
 HOLE_DARK = (0.03, 0.03, 0.03, 1.0)
 PROBE_GREY = (0.88, 0.88, 0.88, 1.0)
+
+# The scene's look (parameter scene_style): 'plain' is the untextured scene with no table drawn;
+# the others are textured (texture.py) and lit by LAMP with shadows and gloss (lighting.py).
+# LAMP is 35 deg from vertical, as a cell's lamp is placed so that the arm does not shadow its
+# own work: the wrist's shadow falls about 50 mm from the point under the tool. At 20 deg (the
+# plain scene's light) it reached the target hole at the aligned pose, and the tracker, whose
+# occlusion test compares a hole's darkness with its recent past, lost the hole there.
+SCENE_STYLES = ('plain', *texture.STYLES)
+LAMP = lighting.Light(direction=(0.5, -0.45, 1.0), ambient=0.6, diffuse=0.45, angular_radius_rad=0.05)
+# Gloss of each style's faces: (peak, roughness along the grain, across it) with the grain along x.
+GLOSS = {'machined': {'top': (0.45, 0.08, 0.30), 'sides': (0.30, 0.10, 0.30), 'table': (0.12, 0.25, 0.25)},
+         'wood': {'top': (0.18, 0.20, 0.20), 'sides': (0.15, 0.20, 0.20), 'table': (0.05, 0.40, 0.40)}}
+# What of the arm the lamp makes a shadow of, besides the probe: (radius, from, to) m along the
+# joint-6 axis above the flange (the wrist), the camera's body behind its optical centre, and
+# the forearm (radius, m) from the wrist centre to the elbow.
+WRIST_CASTER = (0.04, -0.02, 0.08)
+CAMERA_CASTER = (0.014, 0.0, 0.035)
+FOREARM_RADIUS_M = 0.045
+# TinyRenderer (pybullet 3.2.7) draws a GEOM_CYLINDER this much wider in radius than asked
+# (measured for radii 0.5-10 mm, seen from above: 0.5 -> 1.47, 1 -> 1.94, 4 -> 4.90 mm; a
+# GEOM_MESH disc or a GEOM_SPHERE comes out at its size). So each hole's dark disc, as today, is
+# about 3.9 mm across for a 2 mm hole, and the probe is drawn fatter than it is: the textures'
+# chamfer rings and the shadows follow what is drawn.
+RENDERED_CYLINDER_GROWTH_M = 0.00095
 
 
 @dataclass(frozen=True)
@@ -156,13 +182,18 @@ class SceneBodies:
     plugs: list[int]         # render client: the holes' dark discs
     probe_visual: int        # render client
     probe_collision: int     # collision client
+    look: SceneLook | None = None  # what a textured style adds to each rendering (None: plain)
 
 
 def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
-                probe: ProbeGeometry, probe_top_m: float) -> SceneBodies:
+                probe: ProbeGeometry, probe_top_m: float, style: str = 'plain',
+                T_flange_cam: np.ndarray | None = None) -> SceneBodies:
     """Create the bodies; the probe (up to `probe_top_m` above its tip) is placed later with
-    `place_probe`."""
+    `place_probe`. `style` is one of SCENE_STYLES; a textured one needs the camera's mount
+    (`T_flange_cam`: the camera's body casts a shadow too)."""
     problems = g.problems()
+    if style not in SCENE_STYLES:
+        problems.append(f'scene style {style!r} is not one of {", ".join(SCENE_STYLES)}')
     if problems:
         raise ValueError('; '.join(problems))
     (cx, cy), (sx, sy) = g.block_center_xy, g.block_size_xy
@@ -173,12 +204,18 @@ def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
                                physicsClientId=cc)
     boxes = _block_boxes(g)
     block_parts = [table, *_collision_bodies(pb, cc, boxes)]
-    # Visual: TinyRenderer's cost is in the pixels it fills, so the table is not drawn (the
-    # white background is the uniformly lit table top), the block is one box, and each hole is a
-    # thin dark disc just above the top face: the shadow a deep 2 mm hole shows from any angle.
+    # Visual: TinyRenderer's cost is in the pixels it fills, so the plain style draws no table
+    # (the white background is the uniformly lit table top) and the block as one box; a textured
+    # style ray-casts both instead (raycast.py) and the renderer draws only the probe and the
+    # holes. Each hole is a thin dark disc just above the top face: the shadow a deep 2 mm hole
+    # shows from any angle.
     rc = render_client
-    _visual_box(pb, rc, (sx / 2, sy / 2, g.block_height_m / 2),
-                (cx, cy, g.table_height_m + g.block_height_m / 2), BLOCK_GREY)
+    look = None
+    if style == 'plain':
+        _visual_box(pb, rc, (sx / 2, sy / 2, g.block_height_m / 2),
+                    (cx, cy, g.table_height_m + g.block_height_m / 2), BLOCK_GREY)
+    else:
+        look = _textured_scene(g, style, probe, T_flange_cam)
     plug_vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=g.hole_diameter_m / 2, length=1e-5,
                                     rgbaColor=list(HOLE_DARK), physicsClientId=rc)
     plugs = [pb.createMultiBody(0.0, -1, plug_vis, [x, y, g.block_top_z + PLUG_ABOVE_TOP_M],
@@ -189,7 +226,7 @@ def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
     pb.changeVisualShape(probe_visual, -1, rgbaColor=list(PROBE_GREY), physicsClientId=rc)
     probe_collision = pb.createMultiBody(0.0, _probe_shape(pb, cc, sections, visual=False), -1,
                                          [0, 0, -1], physicsClientId=cc)
-    return SceneBodies(rc, cc, block_parts, plugs, probe_visual, probe_collision)
+    return SceneBodies(rc, cc, block_parts, plugs, probe_visual, probe_collision, look)
 
 
 def probe_top_in_front_of(probe: ProbeGeometry, T_flange_cam: np.ndarray, clearance_m: float) -> float:
@@ -238,6 +275,8 @@ def place_probe(pb, bodies: SceneBodies, T_base_tip: np.ndarray) -> None:
     pb.resetBasePositionAndOrientation(bodies.probe_visual, pos, quat, physicsClientId=bodies.render_client)
     pb.resetBasePositionAndOrientation(bodies.probe_collision, pos, quat,
                                        physicsClientId=bodies.collision_client)
+    if bodies.look is not None:
+        bodies.look.place_arm(T_base_tip)
 
 
 def probe_touches_block(pb, bodies: SceneBodies, margin_m: float = 0.0) -> bool:
@@ -245,6 +284,104 @@ def probe_touches_block(pb, bodies: SceneBodies, margin_m: float = 0.0) -> bool:
     return any(pb.getClosestPoints(bodies.probe_collision, other, margin_m,
                                    physicsClientId=bodies.collision_client)
                for other in bodies.block_parts)
+
+
+# --- the textured styles ----------------------------------------------------------------------
+
+@dataclass
+class SceneLook:
+    """What a textured style adds to a rendering: camera.render_grey lights the renderer's part
+    (the probe, the holes' discs) with `renderer_light` and hands its samples to `shade`, which
+    composites the ray-cast block and table (raycast.py) and the lamp's shadows and gloss."""
+
+    flat: raycast.FlatScene
+    probe: ProbeGeometry
+    T_flange_cam: np.ndarray
+    top_texture: texture.Texture
+    top_origin_xy: tuple[float, float]
+
+    def renderer_light(self) -> dict:
+        return self.flat.lighting.light.renderer_kwargs()
+
+    def shade(self, grey, depth, T_base_cam, intr, window, ss):
+        return self.flat.shade(grey, depth, T_base_cam, intr.focal_px, intr.center, window, ss)
+
+    def marks_xy(self) -> list[texture.Mark]:
+        """The block top's dark marks in base_link (m)."""
+        x0, y0 = self.top_origin_xy
+        return [replace(m, x=m.x + x0, y=m.y + y0) for m in self.top_texture.marks]
+
+    def place_arm(self, T_base_tip: np.ndarray) -> None:
+        """Shadow casters where the arm now is: the probe (to the flange), the wrist, the camera's
+        body and the forearm (its elbow from the arm's one configuration, kinematics.inverse)."""
+        p = self.probe
+        up = -T_base_tip[:3, 2]
+        tip = T_base_tip[:3, 3]
+        flange = tip + p.length_m * up
+        grow = RENDERED_CYLINDER_GROWTH_M  # the shadow of the probe that is drawn
+        r_tip, r_shank = p.tip_diameter_m / 2 + grow, p.shank_diameter_m / 2 + grow
+        z_taper = p.tip_length_m + p.taper_length_m
+        radius, a, b = WRIST_CASTER
+        casters = [lighting.Capsule(tip, tip + p.tip_length_m * up, r_tip, r_tip),
+                   lighting.Capsule(tip + p.tip_length_m * up, tip + z_taper * up, r_tip, r_shank),
+                   lighting.Capsule(tip + z_taper * up, flange, r_shank, r_shank),
+                   lighting.Capsule(flange + a * up, flange + b * up, radius, radius)]
+        T_flange = T_base_tip.copy()
+        T_flange[:3, 3] = flange
+        T_cam = T_flange @ self.T_flange_cam
+        radius, a, b = CAMERA_CASTER
+        back = -T_cam[:3, 2]
+        casters.append(lighting.Capsule(T_cam[:3, 3] + a * back, T_cam[:3, 3] + b * back, radius, radius))
+        try:
+            q = kinematics.inverse(T_flange, 0.0)
+        except ValueError:  # a pose the arm cannot take: no forearm shadow
+            q = None
+        if q is not None:
+            T_elbow = np.eye(4)
+            for theta, link in zip(q[:3], kinematics.DH[:3]):
+                T_elbow = T_elbow @ kinematics.dh_transform(theta, link)
+            casters.append(lighting.Capsule(flange, T_elbow[:3, 3], FOREARM_RADIUS_M, FOREARM_RADIUS_M))
+        self.flat.lighting.set_casters(casters)
+
+
+@lru_cache(maxsize=4)
+def _surface_textures(style: str, size_xy, height_m: float, holes_xy, hole_radius_m: float):
+    """The block top's, the sides' and the table's textures and pyramids (a second SimWorld with the
+    same geometry reuses them: generating them takes about a second)."""
+    top = texture.block_top(style, size_xy, holes_xy, hole_radius_m, LAMP)
+    sides = texture.block_sides(style, 2 * (size_xy[0] + size_xy[1]), height_m)
+    table = texture.table(style)
+    return top, top.pyramid(), sides.pyramid(), table.pyramid()
+
+
+def _textured_scene(g: SceneGeometry, style: str, probe: ProbeGeometry, T_flange_cam) -> SceneLook:
+    """The block and the table for ray casting, their textures, and the lamp over them."""
+    if T_flange_cam is None:
+        raise ValueError(f'scene style {style!r} needs the camera mount (T_flange_cam)')
+    (cx, cy), (sx, sy) = g.block_center_xy, g.block_size_xy
+    x0, y0, x1, y1 = cx - sx / 2, cy - sy / 2, cx + sx / 2, cy + sy / 2
+    zt, zb = g.block_top_z, g.table_height_m
+    top_tex, top, sides, table = _surface_textures(
+        style, (sx, sy), g.block_height_m, tuple((x - x0, y - y0) for x, y in g.holes_xy),
+        g.hole_diameter_m / 2 + RENDERED_CYLINDER_GROWTH_M)
+    gloss = GLOSS[style]
+
+    def face(axis, level, outward, kind, grain_axis, albedo, *mapping):
+        peak, along, across = gloss[kind]
+        return raycast.TexturedFace(lighting.Face(axis, level, outward, peak, (along, across), grain_axis),
+                                    albedo, *mapping)
+
+    # Texture coordinates (u axis, sign, offset, v axis, origin): the top's from its corner, the
+    # sides' strip anticlockwise (seen from above) from (x0, y0) and up from the table.
+    faces = {(2, 1.0): face(2, zt, 1.0, 'top', 0, top, 0, 1.0, -x0, 1, y0),
+             (1, -1.0): face(1, y0, -1.0, 'sides', 0, sides, 0, 1.0, -x0, 2, zb),
+             (0, 1.0): face(0, x1, 1.0, 'sides', 1, sides, 1, 1.0, sx - y0, 2, zb),
+             (1, 1.0): face(1, y1, 1.0, 'sides', 0, sides, 0, -1.0, sx + sy + x1, 2, zb),
+             (0, -1.0): face(0, x0, -1.0, 'sides', 1, sides, 1, -1.0, 2 * sx + sy + y1, 2, zb)}
+    table_face = face(2, zb, 1.0, 'table', 0, table, 0, 1.0, 0.0, 1, 0.0)
+    shading = lighting.Lighting(LAMP, [lighting.Box((x0, y0, zb), (x1, y1, zt))])
+    flat = raycast.FlatScene(np.array([x0, y0, zb]), np.array([x1, y1, zt]), faces, table_face, shading)
+    return SceneLook(flat, probe, np.asarray(T_flange_cam, dtype=float), top_tex, (x0, y0))
 
 
 # --- insertion verdict from exact geometry ----------------------------------------------------

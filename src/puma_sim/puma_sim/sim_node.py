@@ -152,10 +152,7 @@ class PumaSimNode(Node):
             return SetParametersResult(successful=False, reason='; '.join(problems))
         with self._lock:
             self.params = candidate
-            self.world.render_settings = RenderSettings(
-                full_ss=candidate.full_supersampling, window_ss=candidate.window_supersampling,
-                window_px=candidate.window_px, blur_sigma_px=candidate.blur_sigma_px,
-                noise_sigma=candidate.noise_sigma)
+            self.world.render_settings = RenderSettings.from_params(candidate)
             if 'real_time_factor' in updates:
                 self.pacer.set_rate(candidate.real_time_factor, self._step * self._dt)
         return SetParametersResult(successful=True)
@@ -181,7 +178,7 @@ class PumaSimNode(Node):
             now = self._step * self._dt
             self.motion.advance(now)
             q = self.motion.q.copy()
-            self.world.set_joints(q)
+            self.world.set_joints(q, now)  # timed: the camera's exposure integrates the motion
         t = stamp(now)
         self._clock_pub.publish(Clock(clock=t))
         if self._step % self._js_every == 0:

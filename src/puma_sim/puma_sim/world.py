@@ -7,16 +7,21 @@
     image = world.render()            # uint8, H x W, mono
     for hole in world.hole_truth():   # HoleTruth(x, y, z, u, v, in_view)
         ...
+
+Image positions in the truth go through the lens's distortion (`project`), as the rendered
+frames do. Motion blur (exposure_s) needs the arm's motion: `set_joints(q, t_s)` with the
+simulated time records it; `set_joints(q)` without a time is a jump (the next frame is sharp).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from puma_sim import camera, kinematics, scene
+from puma_sim import camera, kinematics, lens, scene, sensor
 from puma_sim.params import SimParams
 
 
@@ -71,16 +76,15 @@ class SimWorld:
         self.probe_top_m = scene.probe_top_in_front_of(self.probe, self.T_flange_cam, PROBE_CLEARANCE_M)
         try:
             self.bodies = scene.build_scene(pb, self.client, self.collision_client, self.geometry, self.probe,
-                                            self.probe_top_m)
+                                            self.probe_top_m, p.scene_style, self.T_flange_cam)
         except Exception:
             self.close()
             raise
         self.intrinsics = camera.Intrinsics.from_fov(p.image_width, p.image_height, p.camera_fov_rad)
-        self.render_settings = camera.RenderSettings(
-            full_ss=p.full_supersampling, window_ss=p.window_supersampling, window_px=p.window_px,
-            blur_sigma_px=p.blur_sigma_px, noise_sigma=p.noise_sigma)
+        self.render_settings = camera.RenderSettings.from_params(p)
         self._rng = np.random.default_rng(None if p.seed < 0 else p.seed + 1)
         self._collided = False
+        self._timed_joints = deque()  # (t_s, q) of the recent timed set_joints calls, oldest first
         self.q = np.zeros(6)
         self.set_joints(self.start_joints())
 
@@ -98,8 +102,10 @@ class SimWorld:
     def tool_down_joints(self, x, y, z, theta6) -> np.ndarray:
         return kinematics.tool_down_joints(x, y, z, theta6, self.params.probe_length_m)
 
-    def set_joints(self, q) -> None:
+    def set_joints(self, q, t_s: float | None = None) -> None:
+        """Move the arm to q; t_s (simulated s) records the motion for the exposure's blur."""
         self.q = np.array(q, dtype=float).reshape(6)
+        self._record_motion(t_s)
         T_tip = self.tip_pose()
         scene.place_probe(self._pb, self.bodies, T_tip)
         verdict = self._judge(T_tip, self.params.target_hole)
@@ -114,14 +120,23 @@ class SimWorld:
     def tip_pose(self) -> np.ndarray:
         return kinematics.tip_pose(self.q, self.params.probe_length_m)
 
-    def camera_pose(self) -> np.ndarray:
-        """4x4 base_link -> camera optical frame."""
-        return self.flange_pose() @ self.T_flange_cam
+    def camera_pose(self, q=None) -> np.ndarray:
+        """4x4 base_link -> camera optical frame (at joints q, default the current ones)."""
+        return kinematics.forward(self.q if q is None else q) @ self.T_flange_cam
 
     # --- camera ---
+    def project(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where base_link points (N x 3) appear in the frame: (u, v, in_front), through the lens.
+
+        The one projection for truth: the rendered frames show the points exactly there.
+        """
+        u, v, front = camera.project(self.camera_pose(), self.intrinsics, points)
+        u, v = lens.distort_pixels(self.intrinsics, self.render_settings.distortion, u, v)
+        return u, v, front & np.isfinite(u)
+
     def hole_truth(self) -> list[HoleTruth]:
         centres = self.geometry.hole_centres()
-        u, v, front = camera.project(self.camera_pose(), self.intrinsics, centres)
+        u, v, front = self.project(centres)
         inside = camera.in_image(u, v, self.intrinsics) & front
         return [HoleTruth(float(c[0]), float(c[1]), float(c[2]), float(ui), float(vi), bool(ok))
                 for c, ui, vi, ok in zip(centres, u, v, inside)]
@@ -129,10 +144,43 @@ class SimWorld:
     def render(self) -> np.ndarray:
         """The wrist camera's mono8 frame (H x W) at the current joints."""
         T = self.camera_pose()
-        u, v, front = camera.project(T, self.intrinsics, self.geometry.hole_centres())
-        keep = front & camera.in_image(u, v, self.intrinsics, margin_px=-self.params.window_px / 2)
+        # Windows around the holes whose image is in (or near) the frame, placed at their pinhole
+        # positions: the supersampled windows are rendered before the lens bends them.
+        centres = self.geometry.hole_centres()
+        u, v, front = camera.project(T, self.intrinsics, centres)
+        ud, vd, _ = self.project(centres)
+        keep = front & camera.in_image(ud, vd, self.intrinsics, margin_px=-self.params.window_px / 2)
         return camera.render_frame(self._pb, self.client, T, self.intrinsics, self.render_settings,
-                                   (u[keep], v[keep]), self._rng)
+                                   (u[keep], v[keep]), self._rng, self._exposure_motion(), self.bodies.look)
+
+    def _record_motion(self, t_s: float | None) -> None:
+        history = self._timed_joints
+        if t_s is None or (history and t_s <= history[-1][0]):
+            history.clear()  # a jump, or time restarted: no motion to blur
+        if t_s is None:
+            return
+        history.append((float(t_s), self.q.copy()))
+        horizon = t_s - 1.0 / self.params.camera_rate_hz  # exposure_s is at most the frame period
+        while len(history) > 2 and history[1][0] <= horizon:
+            history.popleft()
+
+    def _exposure_motion(self) -> sensor.CameraMotion | None:
+        """The camera's motion over the exposure ending now (None: no exposure, or no motion)."""
+        exposure, history = self.render_settings.exposure_s, self._timed_joints
+        if exposure <= 0 or len(history) < 2:
+            return None
+        times = np.array([t for t, _ in history])
+        joints = np.array([q for _, q in history])
+        t_end = times[-1]
+
+        def joints_at(fraction: float) -> np.ndarray:
+            t = t_end - (1.0 - fraction) * exposure  # held at the oldest record before it
+            return np.array([np.interp(t, times, joints[:, j]) for j in range(6)])
+
+        if np.array_equal(joints_at(0.0), joints[-1]):
+            return None
+        return sensor.CameraMotion(pose_at=lambda fraction: self.camera_pose(joints_at(fraction)),
+                                   plane_z=self.geometry.block_top_z, rigid_body=self.bodies.probe_visual)
 
     # --- ground truth ---
     def _judge(self, T_tip, hole: int) -> scene.Insertion:
