@@ -187,14 +187,15 @@ def test_bad_images_are_skipped_with_a_reason(vision, ros_node):
 def test_nan_theta_and_missing_joint_are_reported(vision, ros_node):
     _, fitter = vision
     robot = FakeRobot(ros_node, synthetic.PinholeSweep())
-    for _ in range(5):
-        robot.frame(0.0, joint_theta=math.nan, spin_s=0.1)
-    fitter.wait_for_output('non-finite joint sample', timeout=5.0)
+    # Published until the fitter reports it: a new publisher's first messages can go before
+    # discovery has matched it to the fitter's subscription.
+    nan_reported = spin_until(ros_node, lambda: robot.frame(0.0, joint_theta=math.nan, spin_s=0.1)
+                              or 'non-finite joint sample' in fitter.output(), timeout=15.0)
+    assert nan_reported, fitter.output()
     other = ros_node.create_publisher(JointState, names.JOINT_STATES_TOPIC, 10)
-    for _ in range(5):
-        other.publish(JointState(name=['joint_1'], position=[0.0]))
-        spin_until(ros_node, lambda: False, timeout=0.1)
-    fitter.wait_for_output("joint state without a position for 'joint_6'", timeout=5.0)
+    missing = "joint state without a position for 'joint_6'"
+    assert spin_until(ros_node, lambda: other.publish(JointState(name=['joint_1'], position=[0.0]))
+                      or missing in fitter.output(), timeout=15.0), fitter.output()
     assert fitter.returncode is None
 
 
