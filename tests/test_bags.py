@@ -99,7 +99,7 @@ class Listener:
     def __init__(self, node):
         self.images, self.joints, self.clock = [], [], []
         node.create_subscription(Image, sim_names.IMAGE_TOPIC, self.images.append, qos_profile_sensor_data)
-        node.create_subscription(JointState, sim_names.JOINT_STATES_TOPIC, self.joints.append, 10)
+        node.create_subscription(JointState, sim_names.JOINT_STATES_TOPIC, self.joints.append, 100)
         node.create_subscription(Clock, sim_names.CLOCK_TOPIC,
                                  lambda m: self.clock.append(m.clock.sec * 10**9 + m.clock.nanosec), 100)
 

@@ -24,13 +24,12 @@ interval boundaries then equal the original ones exactly.
 
 Tolerance. With the same frames, selection and boundaries the computation is the same floating
 point sequence, so the ellipses agree to ~1e-12. The one thing DDS can change is a camera frame
-lost on the best-effort topic (replay on a loaded machine). Dropping k of n samples moves a
-least-squares coefficient by about sigma_coef * sqrt(k/n), under sigma_coef / 1.8 for
-k/n <= MAX_LOST_FRACTION (0.3; an overloaded CI machine once dropped 35 of 125); the recorded
-ellipse carries its centre's 1-sigma (center_sigma_px, from the fit residual), and the A, B, D,
-E coefficients have the same order of uncertainty on a quarter-turn arc. So the live tolerance
-is 3 * center_sigma_px + 1e-6 px for every coefficient, with at most that fraction of the
-samples missing.
+lost on the best-effort topic (replay on a loaded machine): the sweep then has fewer samples
+(at most MAX_LOST_FRACTION of them; an overloaded CI machine once dropped 35 of 125). The
+tracker's position on a frame does not depend on which frames came before (checked: bit-equal
+to 3e-14 px with 30% of the frames skipped), so every live sample must be one of the recorded ones (same
+theta; u, v to 1e-9 px), and the live ellipse must be the fit of exactly those recorded samples, to
+OFFLINE_TOL_PX.
 
 Offline. The tracked positions must equal the recorded ones bit for bit, and fitting them with
 the fitter's own theta (sample_theta) must give the recorded coefficients to 1e-6 px (theta
@@ -67,6 +66,9 @@ BAG = Path(os.environ.get('PEG_ALIGN_REPLAY_BAG', Path(__file__).parent / 'data'
 COEFFICIENTS = ('a', 'b', 'c', 'd', 'e', 'f')
 OFFLINE_TOL_PX = 1e-6
 MAX_LOST_FRACTION = 0.3
+# Half speed: the tracker (self-mask, occlusion checks) needs more than a frame period per frame
+# on a loaded 2-core machine, and a frame it is busy for is lost on the best-effort topic.
+REPLAY_RATE = 0.5
 # Interval edges are put this far outside the run's first and last frame (well under the
 # camera's frame period): robust to either convention of the fitter's interval ends.
 EDGE_NS = 1_000_000
@@ -242,7 +244,7 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
 
     play = launch('peg_align_control', 'bag_play', args=[
         str(BAG), '--topics', sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
-        '--pause-at', *map(str, pause_at)])
+        '--rate', str(REPLAY_RATE), '--pause-at', *map(str, pause_at)])
     commands = {'start': SweepControl.Request.START, 'pause': SweepControl.Request.PAUSE,
                 'resume': SweepControl.Request.RESUME, 'stop': SweepControl.Request.STOP}
     resume = ros_node.create_client(Trigger, '/bag_play/resume')
@@ -276,7 +278,15 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
         assert got.valid, got.message
         assert (1 - MAX_LOST_FRACTION) * recorded.n_samples <= got.n_samples <= recorded.n_samples, \
             (got.n_samples, got.n_dropped, fitter.output()[-2000:])
-        tol = 3.0 * recorded.center_sigma_px + 1e-6
+        # The recorded samples the live sweep also got (a frame lost on the best-effort camera
+        # topic removes its sample): the live fit must be their fit.
+        recorded_samples = {t: (u, v) for t, u, v in zip(recorded.sample_theta, recorded.sample_u,
+                                                         recorded.sample_v)}
+        live = list(zip(got.sample_theta, got.sample_u, got.sample_v))
+        strays = [(t, u, v, recorded_samples.get(t)) for t, u, v in live
+                  if not np.allclose(recorded_samples.get(t, (np.inf, np.inf)), (u, v), rtol=0, atol=1e-9)]
+        assert not strays, (got.sweep_id, len(strays), strays[:3])
+        expected = image_ellipse.fit(*np.array(live).T)
         for name in COEFFICIENTS:
-            assert getattr(got, name) == pytest.approx(getattr(recorded, name), abs=tol), \
-                (name, got.sweep_id, tol, fitter.output()[-2000:])
+            assert getattr(got, name) == pytest.approx(getattr(expected, name), abs=OFFLINE_TOL_PX), \
+                (name, got.sweep_id, got.n_samples, recorded.n_samples)
