@@ -9,7 +9,9 @@
 
 3. If puma_sim is importable: the tracker on frames rendered by the simulator (default render
    settings) against its projected hole truth, over a quarter turn at 0.5 rad/s and 30 Hz from
-   the alignment's start pose, for a few camera-mount seeds; plus a linear fit of the error
+   the alignment's start pose, for a few camera-mount seeds, tracked as tracker_node tracks (frame
+   times, theta, the self-mask learned from the same frames; each frame blurred over the
+   preset's exposure as the arm turns); plus a linear fit of the error
    against the image position (a scale error of the render against the truth shows there).
 
     python benchmarks/bench_vision.py [--frames 400] [--arcs 400] [--samples 100] [--noise 0.5]
@@ -25,7 +27,7 @@ import time
 import cv2
 import numpy as np
 
-from peg_align_vision import image_ellipse, synthetic, tracker
+from peg_align_vision import image_ellipse, self_mask, synthetic, tracker
 
 
 def machine() -> str:
@@ -137,36 +139,52 @@ def bench_sim(seeds, preset: str | None = None) -> None:
         print(f'\n[3] skipped: puma_sim is not importable ({err})')
         return
     settings = presets.preset_parameters(preset) if preset else {}
-    print('\n[3] tracker vs puma_sim truth, quarter turn in 94 frames from the start pose, '
+    print('\n[3] tracker vs puma_sim truth, quarter turn in 94 frames at 30 Hz (0.5 rad/s) from the start '
+          'pose, tracked as tracker_node does (frame times, theta, the self-mask learned from the frames), '
           + (f'preset {preset}: {settings}' if preset else 'default render'))
+    frame_s = 1.0 / 30.0
     rows = []
     for seed in seeds:
         world = SimWorld(SimParams(**{**settings, 'seed': seed}))
         x, y, z, theta0 = world.start_tip()
-        world.set_joints(world.tool_down_joints(x, y, z, theta0))
+        world.set_joints(world.tool_down_joints(x, y, z, theta0), 0.0)
         image = world.render()
         width, height = image.shape[1], image.shape[0]
+        mask = self_mask.SelfMask()
+        mask.update(image)
         tracks = {}
         for index, hole in enumerate(world.hole_truth()):
             if hole.in_view and min(hole.u, hole.v, width - 1 - hole.u, height - 1 - hole.v) >= 10:
                 tracks[index] = tracker.WindowTracker()
-                tracks[index].start(image, hole.u, hole.v)
-        errors, lost = [], 0
-        for theta in theta0 + np.linspace(0.0, math.pi / 2, 95)[1:]:
-            world.set_joints(world.tool_down_joints(x, y, z, theta))
+                tracks[index].start(image, hole.u, hole.v, 0.0, theta0)
+        errors, mid_errors, occluded, lost = [], [], 0, 0
+        turn_rate = (math.pi / 2) / (94 * frame_s)
+        for k, theta in enumerate(theta0 + np.linspace(0.0, math.pi / 2, 95)[1:], start=1):
+            world.set_joints(world.tool_down_joints(x, y, z, theta), k * frame_s)  # the exposure's blur
             image, truth = world.render(), world.hole_truth()
+            # Where the holes were half-way through the exposure (the stamp is its end).
+            mid_u, mid_v, _ = world.project(world.geometry.hole_centres(), world.tool_down_joints(
+                x, y, z, theta - 0.5 * world.render_settings.exposure_s * turn_rate))
+            mask.update(image)
             for index, track in tracks.items():
-                result = track.update(image)
-                if result.state is not tracker.TrackState.TRACKING:
+                if track.state is tracker.TrackState.LOST:
+                    continue
+                result = track.update(image, k * frame_s, theta, mask.mask, mask.scene_moving)
+                if result.state is tracker.TrackState.OCCLUDED:
+                    occluded += 1
+                if result.state is tracker.TrackState.LOST:
                     lost += 1
+                if result.state is not tracker.TrackState.TRACKING:
                     continue
                 hole = truth[index]
                 errors.append(math.hypot(result.u - hole.u, result.v - hole.v))
+                mid_errors.append(math.hypot(result.u - mid_u[index], result.v - mid_v[index]))
                 rows.append((hole.u - (width - 1) / 2, hole.v - (height - 1) / 2,
                              result.u - hole.u, result.v - hole.v))
         print(f'    seed {seed:2d} ({world.render_settings}): {len(tracks)} holes, {len(errors)} '
-              f'measurements, {lost} lost frames (holes leaving), error median {np.median(errors):.3f} px, '
-              f'max {np.max(errors):.3f} px')
+              f'measurements, {occluded} occluded frames, {lost} tracks lost (holes leaving the image), '
+              f'error median {np.median(errors):.3f} px, max {np.max(errors):.3f} px; against the '
+              f'mid-exposure truth median {np.median(mid_errors):.3f} px, max {np.max(mid_errors):.3f} px')
         world.close()
     data = np.array(rows)
     design = np.column_stack((data[:, 0], data[:, 1], np.ones(len(data))))

@@ -99,18 +99,20 @@ def ros_node(ros_context, request):
 
 @pytest.fixture
 def graph(launch, ros_node):
-    """start(presets=(), **sim_overrides): the product's graph (puma_sim_node, tracker, fitter,
-    align_server) with its own configuration (config/align_demo.yaml through the launcher's
-    loader), the simulator presets named, and these puma_sim_node parameters; each node waited
+    """start(presets=(), server=None, **sim_overrides): the product's graph (puma_sim_node,
+    tracker, fitter, align_server) with its own configuration (config/align_demo.yaml through the
+    launcher's loader), the simulator presets named, these align_server parameters (a dict) and
+    these puma_sim_node parameters; each node waited
     for until it logged its ready line, then until the tracker has camera images (before that
     the server rejects every goal)."""
     from peg_align_control.launcher import GRAPH, default_config, load_config
     from peg_align_interfaces.srv import DetectFeatures
     from peg_align_vision import names as vision_names
 
-    def start(presets=(), **sim):
+    def start(presets=(), server=None, **sim):
         sim = {'real_time_factor': REAL_TIME_FACTOR, **sim}
-        overrides = [f'puma_sim_node.{k}={v}' for k, v in sim.items()]
+        overrides = ([f'puma_sim_node.{k}={v}' for k, v in sim.items()]
+                     + [f'align_server.{k}={v}' for k, v in (server or {}).items()])
         config = load_config(default_config(), overrides, presets)
         for spec in GRAPH:
             node = launch(spec.package, spec.executable, config[spec.name]['ros__parameters'], name=spec.name)

@@ -75,3 +75,21 @@ def test_bad_goals_are_rejected_and_one_goal_runs_at_a_time_and_cancel_stops(gra
     assert again.accepted
     wait_future(ros_node, again.cancel_goal_async(), 10.0)
     wait_future(ros_node, again.get_result_async(), 30.0)
+
+
+def test_a_simulator_slower_than_real_time_does_not_time_out_its_moves(graph, ros_node):
+    # A quarter-turn sweep at 0.5 rad/s is 3.1 s of robot time, 12.6 s of wall time at a quarter
+    # of real time: more than twice its duration plus timeout_s on the wall. The server judges a
+    # move's duration on the robot's clock, so the sweep completes and the loop goes on.
+    graph(real_time_factor=0.25, server={'timeout_s': 2.0})
+    hole = sim_truth(ros_node, 0).holes[0]
+    feedback = []
+    handle = send_goal(ros_node, align_action(ros_node), lambda m: feedback.append(m.feedback),
+                       feature_u=hole.u, feature_v=hole.v)
+    assert handle.accepted
+    result = handle.get_result_async()
+    swept = (Align.Feedback.PHASE_FITTING, Align.Feedback.PHASE_STEPPING)
+    assert spin_until(ros_node, lambda: result.done() or any(f.phase in swept for f in feedback), 90.0)
+    assert not result.done(), result.result().result.message
+    wait_future(ros_node, handle.cancel_goal_async(), 10.0)
+    assert wait_future(ros_node, result, 30.0).result.outcome == Align.Result.OUTCOME_CANCELED

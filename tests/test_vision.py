@@ -39,12 +39,19 @@ class FakeRobot:
         self.images = node.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_sensor_data)
         self.rng = np.random.default_rng(4)
         self.shift_px = (0.0, 0.0)  # an extra image shift, as a probe translation would make
+        self.feature_stamps = set()  # of the tracker's features: frame(..., tracked=True) waits for its own
+        node.create_subscription(FeaturePoint, names.FEATURE_TOPIC, lambda m: self.feature_stamps.add(
+            (m.header.stamp.sec, m.header.stamp.nanosec)), 100)
 
     def truth(self, theta):
         u, v = self.camera.feature(theta)
         return float(u[0]) + self.shift_px[0], float(v[0]) + self.shift_px[1]
 
-    def frame(self, theta, encoding='mono8', width=synthetic.IMAGE_WIDTH, spin_s=0.02, joint_theta=None):
+    def frame(self, theta, encoding='mono8', width=synthetic.IMAGE_WIDTH, spin_s=0.02, joint_theta=None,
+              tracked=False):
+        """Publish one frame; with `tracked`, wait until the tracker has answered it (lockstep: a
+        loaded machine would otherwise drop frames at the tracker, and the track's dropped-frame
+        rules are unit-tested, not what this test is about)."""
         self.t += FRAME_DT_S
         stamp = self._stamp()
         self.clock.publish(Clock(clock=stamp))
@@ -65,7 +72,12 @@ class FakeRobot:
         msg.step = pixels.strides[0]
         msg.data = pixels.tobytes()
         self.images.publish(msg)
-        spin_until(self.node, lambda: False, timeout=spin_s, step=0.005)
+        if tracked:
+            key = (stamp.sec, stamp.nanosec)
+            assert spin_until(self.node, lambda: key in self.feature_stamps, timeout=10.0, step=0.002), \
+                f'no feature for the frame at {self.t:.3f} s'
+        else:
+            spin_until(self.node, lambda: False, timeout=spin_s, step=0.005)
 
     def tick_clock(self):
         self.clock.publish(Clock(clock=self._stamp()))
@@ -114,17 +126,17 @@ def test_select_sweep_and_fit(vision, ros_node):
     assert started.success and started.sweep_id > 0
     thetas = np.linspace(0.0, math.pi / 2, 61)
     for theta in thetas[:31]:
-        robot.frame(theta)
+        robot.frame(theta, tracked=True)
     # Mid-sweep probe: collection paused while the image shifts (a translation); excluded.
     assert call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.PAUSE,
                                                               sweep_id=started.sweep_id)).success
     for shift in (1.0, 2.0, 3.0, 2.0, 1.0, 0.0):
         robot.shift_px = (shift, 0.0)
-        robot.frame(thetas[30])
+        robot.frame(thetas[30], tracked=True)
     assert call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.RESUME,
                                                               sweep_id=started.sweep_id)).success
     for theta in thetas[31:]:
-        robot.frame(theta)
+        robot.frame(theta, tracked=True)
     robot.tick_clock()
     spin_until(ros_node, lambda: False, timeout=0.2)
     stopped = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,

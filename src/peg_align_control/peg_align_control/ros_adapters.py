@@ -59,6 +59,25 @@ def wait_for(future, timeout_s: float, what: str):
     return future.result()
 
 
+def wait_on_clock(future, clock, limit_s: float, stall_s: float, what: str, poll_s: float = 0.05):
+    """Block until an rclpy future is done, `limit_s` judged on `clock` (the robot's: sim time
+    under use_sim_time, which may run far slower than the wall), or WaitTimeout. A clock that
+    stands still for `stall_s` of wall time (a stalled simulator) also ends the wait."""
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    start = last = clock.now().nanoseconds
+    last_moved = time.monotonic()
+    while not (future.done() or done.wait(poll_s)):
+        now = clock.now().nanoseconds
+        if now != last:
+            last, last_moved = now, time.monotonic()
+        elif time.monotonic() - last_moved > stall_s:
+            raise WaitTimeout(f'timeout: {what}: the robot clock stood still for {stall_s:g} s')
+        if (now - start) * 1e-9 > limit_s:
+            raise WaitTimeout(f'timeout: {what} did not come within {limit_s:g} s of robot time')
+    return future.result()
+
+
 def call_service(client, request, timeout_s: float, what: str, resend: bool = True):
     """The service's response, or WaitTimeout. A fresh client's request is resent while
     unanswered (call_with_resend), unless `resend` is False: for one that must not run twice."""
@@ -131,13 +150,15 @@ class RosRobot:
             self._goal_handle = handle
         if self._canceled:  # canceled while the goal was on its way
             self.stop()
-        # Bounded by the motion's own duration at the commanded speeds, plus slack.
+        # Bounded by the motion's own duration at the commanded speeds, plus slack, on the
+        # robot's clock (a simulator may run slower than real time).
         here = self.pose()
         duration = (math.dist((here.x, here.y, here.z), (x, y, z)) / speed
                     + abs(theta6 - here.theta6) / self._turn_rate)
         limit = 2.0 * duration + self._timeout_s
         try:
-            response = wait_for(handle.get_result_async(), limit, 'move_to result')
+            response = wait_on_clock(handle.get_result_async(), self._node.get_clock(), limit,
+                                     self._timeout_s, 'move_to result')
         finally:
             with self._lock:
                 self._goal_handle = None

@@ -91,7 +91,7 @@ class Measurement:
     radius_px: float
     contrast: float  # grey levels below the local background
     roundness: float  # 0..1, minor/major second-moment ratio of the darkness (axis ratio squared)
-    darkness: float = 0.0  # grey levels x px^2: the feature's total darkness (its visible "ink")
+    darkness: float = 0.0  # px^2: the feature's total darkness (its visible "ink") / its surround's grey
     touches_mask: bool = False  # the feature's region reaches the peg's self-mask
 
 
@@ -128,6 +128,9 @@ def _closing_kernel(radius_px: float) -> np.ndarray:
     step edges. No wider than needed: it also fills a dark surface's corners within its reach."""
     size = 2 * math.ceil(max(radius_px, 1.0) + 1.0) + 1
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+
+
+SURROUND_PERCENTILE = 90  # of the window's local background: its bright level
 
 
 def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
@@ -190,6 +193,14 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
     total = moments['m00']
     if total <= 0.0:
         raise MeasureFailed('the dark region has no net darkness (noise only)')
+    # The lens's vignetting and the light's falloff scale a hole's darkness with its surround's
+    # brightness: in units of that brightness it stays the hole's own as it crosses the image.
+    # The surround is the window's bright level (the peg's silhouette, a dark step edge beside
+    # the hole, must not lower it: the hole sliding under it would keep its relative darkness).
+    scene = closed[r0 - e0:r1 - e0, c0 - f0:c1 - f0]
+    if masked is not None and masked.any():
+        scene = scene[masked == 0]
+    surround = max(float(np.percentile(scene, SURROUND_PERCENTILE)), 1.0) if scene.size else 1.0
     mu_x, mu_y = moments['m10'] / total, moments['m01'] / total
     # The shape comes from the dark part alone: brighter-than-surround rim pixels would make
     # the signed second moments negative (and the roundness below meaningless or 0/0).
@@ -206,7 +217,7 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
                * min(1.0, config.max_radius_px / max(radius, 1e-9)))
     return Measurement(u=float(c0 + mu_x), v=float(r0 + mu_y), quality=float(quality),
                        radius_px=float(radius), contrast=contrast, roundness=float(roundness),
-                       darkness=float(total), touches_mask=touches_mask)
+                       darkness=float(total / surround), touches_mask=touches_mask)
 
 
 MAX_EXTRAPOLATION_INTERVALS = 4

@@ -214,3 +214,24 @@ def test_detect_lists_the_holes_best_first_and_nothing_in_noise():
 def test_config_refuses_bad_values(bad):
     with pytest.raises(ValueError):
         WindowTracker(TrackerConfig(**bad))
+
+
+def test_a_hole_crossing_into_the_vignetted_corner_stays_tracked():
+    # The lens darkens the corners (vignetting 0.5 at the corner): the hole's darkness falls with
+    # its surround's brightness, not because anything covers it.
+    rng = np.random.default_rng(7)
+    rows, cols = np.mgrid[0:synthetic.IMAGE_HEIGHT, 0:synthetic.IMAGE_WIDTH]
+    r2 = ((cols - 128.0) ** 2 + (rows - 121.0) ** 2) / (128.0 ** 2 + 121.0 ** 2)
+    gain = 1.0 - 0.5 * r2
+
+    def vignetted(p):
+        return np.clip(np.round(frame(p, background=220.0) * gain + rng.normal(0, 1.0, gain.shape)),
+                       0, 255).astype(np.uint8)
+
+    path = [np.array([128.0, 121.0]) + s * np.array([-110.0, -103.0]) for s in np.linspace(0, 1, 45)]
+    track = WindowTracker()
+    assert track.start(vignetted(path[0]), *path[0]).state is TrackState.TRACKING
+    for k, p in enumerate(path[1:], start=1):
+        result = track.update(vignetted(p), k / 30.0)
+        assert result.state is TrackState.TRACKING, (k, result.reason)
+        assert math.hypot(result.u - p[0], result.v - p[1]) < 0.3

@@ -125,12 +125,13 @@ class SimWorld:
         return kinematics.forward(self.q if q is None else q) @ self.T_flange_cam
 
     # --- camera ---
-    def project(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Where base_link points (N x 3) appear in the frame: (u, v, in_front), through the lens.
+    def project(self, points, q=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where base_link points (N x 3) appear in the frame: (u, v, in_front), through the lens,
+        at joints q (default the current ones).
 
         The one projection for truth: the rendered frames show the points exactly there.
         """
-        u, v, front = camera.project(self.camera_pose(), self.intrinsics, points)
+        u, v, front = camera.project(self.camera_pose(q), self.intrinsics, points)
         u, v = lens.distort_pixels(self.intrinsics, self.render_settings.distortion, u, v)
         return u, v, front & np.isfinite(u)
 
