@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from peg_align_control.launcher import (
+from peg_align_bringup.launcher import (
     Graph,
     default_config,
     executable_path,

@@ -105,9 +105,9 @@ def graph(launch, ros_node):
     these puma_sim_node parameters; each node waited
     for until it logged its ready line, then until the tracker has camera images (before that
     the server rejects every goal)."""
-    from peg_align_control.launcher import GRAPH, default_config, load_config
+    from peg_align_bringup.launcher import GRAPH, default_config, load_config
+    from peg_align_common import vision_names
     from peg_align_interfaces.srv import DetectFeatures
-    from peg_align_vision import names as vision_names
 
     def start(presets=(), server=None, **sim):
         sim = {'real_time_factor': REAL_TIME_FACTOR, **sim}

@@ -142,7 +142,7 @@ def call_service(node, client, request, timeout=10.0, resend=True):
     """A service's response, spinning the test node; TimeoutError if there is none. A fresh
     client's lost first answer is resent (node_support.call_with_resend): resend=False for a
     request the server must not run twice."""
-    from peg_align_vision.node_support import RESEND_S, call_with_resend
+    from peg_align_common.node_support import RESEND_S, call_with_resend
 
     assert client.wait_for_service(timeout_sec=10.0), f'{client.srv_name} not available'
     return call_with_resend(client, request, timeout, lambda f, t: spin_until(node, f.done, t),

@@ -18,10 +18,12 @@ from peg_align_control import names
 from peg_align_interfaces.action import Align
 
 
-@pytest.mark.parametrize('seed, target_hole', [(-1, 0), (0, 1), (2, 2), (3, 3)],
-                         ids=['default', 'seed0-hole1', 'seed2-hole2', 'seed3-hole3'])
-def test_aligns_and_inserts(graph, ros_node, seed, target_hole):
-    graph(seed=seed, target_hole=target_hole)
+@pytest.mark.parametrize('seed, target_hole, encoding', [(-1, 0, 'mono8'), (0, 1, 'mono8'), (2, 2, 'rgb8'),
+                                                          (3, 3, 'mono8')],
+                         ids=['default', 'seed0-hole1', 'seed2-hole2-rgb8', 'seed3-hole3'])
+def test_aligns_and_inserts(graph, ros_node, seed, target_hole, encoding):
+    # One scene with a colour camera's encoding: the tracker converts it to grey.
+    graph(seed=seed, target_hole=target_hole, image_encoding=encoding)
     start = sim_truth(ros_node, target_hole)
     hole = start.holes[target_hole]
     assert start.lateral_error == pytest.approx(0.1, abs=0.002)  # the paper's ~100 mm start

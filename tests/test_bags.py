@@ -15,9 +15,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 
 from harness import executable_path, spin_until
-from peg_align_control import bag_io
+from peg_align_bag_tools import bag_io
+from peg_align_common import vision_names
 from peg_align_interfaces.msg import FeaturePoint
-from peg_align_vision import names as vision_names
 from puma_sim import names as sim_names
 
 N_FRAMES = 30
@@ -33,7 +33,7 @@ def image(k):
 
 def test_record_then_sigterm_leaves_a_complete_bag(launch, ros_node, tmp_path):
     out = tmp_path / 'rec'
-    rec = launch('peg_align_control', 'bag_record', args=['-o', str(out)])
+    rec = launch('peg_align_bag_tools', 'bag_record', args=['-o', str(out)])
     images = ros_node.create_publisher(Image, sim_names.IMAGE_TOPIC, qos_profile_sensor_data)
     features = ros_node.create_publisher(FeaturePoint, vision_names.FEATURE_TOPIC, 50)
     rec.wait_for_output('bag_record ready')
@@ -60,7 +60,7 @@ def test_record_then_sigterm_leaves_a_complete_bag(launch, ros_node, tmp_path):
 
 def test_record_refuses_an_existing_output(tmp_path):
     (tmp_path / 'taken').mkdir()
-    run = subprocess.run([str(executable_path('peg_align_control', 'bag_record')), '-o',
+    run = subprocess.run([str(executable_path('peg_align_bag_tools', 'bag_record')), '-o',
                           str(tmp_path / 'taken')], capture_output=True, text=True, timeout=30)
     assert run.returncode == 2
     assert 'exists already' in run.stderr and 'Traceback' not in run.stderr
@@ -107,7 +107,7 @@ class Listener:
 def test_play_republishes_the_bag_clock_and_messages(launch, ros_node, tmp_path):
     bag = synthetic_bag(tmp_path / 'syn')
     heard = Listener(ros_node)
-    play = launch('peg_align_control', 'bag_play', args=[str(bag), '--rate', '2'])
+    play = launch('peg_align_bag_tools', 'bag_play', args=[str(bag), '--rate', '2'])
     assert spin_until(ros_node, lambda: 'bag_play done' in play.output(), timeout=30), play.output()
     spin_until(ros_node, lambda: len(heard.joints) == len(heard.clock) == N_FRAMES, timeout=3.0)
     assert play.proc.wait(10) == 0
@@ -120,7 +120,7 @@ def test_play_republishes_the_bag_clock_and_messages(launch, ros_node, tmp_path)
 def test_play_synthesizes_a_clock_from_bag_time_and_filters_topics(launch, ros_node, tmp_path):
     bag = synthetic_bag(tmp_path / 'syn', with_clock=True)
     heard = Listener(ros_node)
-    play = launch('peg_align_control', 'bag_play',
+    play = launch('peg_align_bag_tools', 'bag_play',
                   args=[str(bag), '--topics', sim_names.JOINT_STATES_TOPIC, '--clock', 'auto'])
     assert spin_until(ros_node, lambda: 'bag_play done' in play.output(), timeout=30), play.output()
     spin_until(ros_node, lambda: len(heard.joints) == N_FRAMES, timeout=2.0)
@@ -131,7 +131,7 @@ def test_play_synthesizes_a_clock_from_bag_time_and_filters_topics(launch, ros_n
 
 
 def run_play(bag):
-    return subprocess.run([str(executable_path('peg_align_control', 'bag_play')), str(bag)],
+    return subprocess.run([str(executable_path('peg_align_bag_tools', 'bag_play')), str(bag)],
                           capture_output=True, text=True, timeout=60)
 
 

@@ -1,7 +1,7 @@
 """CI replay of the recorded alignment (tests/data/alignment_default, see tests/data/README.md).
 
-1. Offline, no ROS running: the pure modules (peg_align_vision.tracker, .sweep, .image_ellipse)
-   run over the bag's images and joint states and must give the recorded features and the
+1. Offline, no ROS running: the pure modules (peg_align_vision.tracker, .self_mask, .sweep,
+   .image_ellipse) run over the bag's images and joint states, as tracker_node runs them, and must give the recorded features and the
    recorded final image-ellipses.
 2. Live: bag_play replays camera, joint states and clock into freshly started tracker_node and
    ellipse_fitter_node processes; the test makes the select and sweep calls the align server
@@ -53,12 +53,12 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from harness import call_service, spin_until
-from peg_align_control import bag_io
+from peg_align_bag_tools import bag_io
+from peg_align_common import contract, vision_names
 from peg_align_control import names as control_names
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
-from peg_align_vision import image_ellipse, tracker
-from peg_align_vision import names as vision_names
+from peg_align_vision import image_ellipse, self_mask, tracker
 from peg_align_vision.sweep import JointAngleBuffer, SweepCollector
 from puma_sim import names as sim_names
 
@@ -72,7 +72,7 @@ REPLAY_RATE = 0.5
 # Interval edges are put this far outside the run's first and last frame (well under the
 # camera's frame period): robust to either convention of the fitter's interval ends.
 EDGE_NS = 1_000_000
-THETA = vision_names.THETA_JOINT
+THETA = contract.THETA_JOINT
 
 
 @dataclass
@@ -155,14 +155,20 @@ def test_offline_pure_modules_reproduce_the_recorded_features_and_ellipses():
     frame_msg, (u0, v0) = selection(rec)
     config = tracker.TrackerConfig()
     best, _ = tracker.nearest(tracker.detect(pixels(frame_msg), config), u0, v0)
+    # As tracker_node tracks: frame times, theta6 at each frame's stamp (the simulator publishes
+    # a joint state at every frame's stamp), a self-mask learned anew from the select on.
+    theta_at = {s: theta for _, s, theta in rec.joints}
     track = tracker.WindowTracker(config)
-    t0 = seconds(bag_io.stamp_ns(frame_msg.header.stamp))  # the node gives frame times too
-    assert track.start(pixels(frame_msg), best.u, best.v, t0).state is tracker.TrackState.TRACKING
+    t0 = bag_io.stamp_ns(frame_msg.header.stamp)
+    assert track.start(pixels(frame_msg), best.u, best.v, seconds(t0), theta_at[t0]).state \
+        is tracker.TrackState.TRACKING
+    mask = self_mask.SelfMask()
     processed = {s for _, s, _ in rec.features}  # the frames the original tracker saw
     offline = {}
     for _, stamp, img in rec.images:
         if stamp in processed:
-            result = track.update(pixels(img), seconds(stamp))
+            mask.update(pixels(img))
+            result = track.update(pixels(img), seconds(stamp), theta_at[stamp], mask.mask, mask.scene_moving)
             offline[stamp] = (result.u, result.v, result.state is tracker.TrackState.TRACKING)
     for _, stamp, m in rec.features:
         if m.state == FeaturePoint.STATE_TRACKING:
@@ -242,7 +248,7 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
     sweep = ros_node.create_client(SweepControl, vision_names.SWEEP_SERVICE)
     assert detect.wait_for_service(10) and sweep.wait_for_service(10)
 
-    play = launch('peg_align_control', 'bag_play', args=[
+    play = launch('peg_align_bag_tools', 'bag_play', args=[
         str(BAG), '--topics', sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
         '--rate', str(REPLAY_RATE), '--pause-at', *map(str, pause_at)])
     commands = {'start': SweepControl.Request.START, 'pause': SweepControl.Request.PAUSE,

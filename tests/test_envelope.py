@@ -78,11 +78,11 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     from rclpy.action import ActionClient
 
     from harness import spin_until
-    from peg_align_control.launcher import GRAPH, default_config, load_config
+    from peg_align_bringup.launcher import GRAPH, default_config, load_config
+    from peg_align_common import vision_names
     from peg_align_interfaces.action import MoveTo
     from peg_align_interfaces.msg import FeaturePoint
     from peg_align_interfaces.srv import SelectFeature
-    from peg_align_vision import names as vision_names
     from puma_sim import names as sim_names
 
     params = SCENES['behind-peg']

@@ -6,7 +6,7 @@ started as their installed executables with a parameters file, as `ros2 run` wou
 
 import pytest
 
-from peg_align_vision.node_support import BAD_PARAMETERS_EXIT
+from peg_align_common.node_support import BAD_PARAMETERS_EXIT
 
 CASES = [
     ('peg_align_vision', 'tracker_node', {'window_px': 4}, 'window_px'),               # out of range

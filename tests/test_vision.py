@@ -18,9 +18,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 
 from harness import call_service, spin_until
+from peg_align_common import contract
+from peg_align_common import vision_names as names
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
-from peg_align_vision import image_ellipse, names, synthetic
+from peg_align_vision import image_ellipse, synthetic
 
 HOLE_RADIUS_PX = 1.3
 T0_S = 100.0
@@ -35,13 +37,13 @@ class FakeRobot:
         self.node, self.camera = node, camera
         self.t = T0_S
         self.clock = node.create_publisher(Clock, CLOCK_TOPIC, 10)
-        self.joints = node.create_publisher(JointState, names.JOINT_STATES_TOPIC, 10)
-        self.images = node.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_sensor_data)
+        self.joints = node.create_publisher(JointState, contract.JOINT_STATES_TOPIC, 10)
+        self.images = node.create_publisher(Image, contract.IMAGE_TOPIC, qos_profile_sensor_data)
         self.rng = np.random.default_rng(4)
         self.shift_px = (0.0, 0.0)  # an extra image shift, as a probe translation would make
-        self.feature_stamps = set()  # of the tracker's features: frame(..., tracked=True) waits for its own
-        node.create_subscription(FeaturePoint, names.FEATURE_TOPIC, lambda m: self.feature_stamps.add(
-            (m.header.stamp.sec, m.header.stamp.nanosec)), 100)
+        self.features = {}  # the tracker's, by frame stamp: frame(..., tracked=True) waits for its own
+        node.create_subscription(FeaturePoint, names.FEATURE_TOPIC, lambda m: self.features.setdefault(
+            (m.header.stamp.sec, m.header.stamp.nanosec), m), 100)
 
     def truth(self, theta):
         u, v = self.camera.feature(theta)
@@ -49,14 +51,14 @@ class FakeRobot:
 
     def frame(self, theta, encoding='mono8', width=synthetic.IMAGE_WIDTH, spin_s=0.02, joint_theta=None,
               tracked=False):
-        """Publish one frame; with `tracked`, wait until the tracker has answered it (lockstep: a
-        loaded machine would otherwise drop frames at the tracker, and the track's dropped-frame
-        rules are unit-tested, not what this test is about)."""
+        """Publish one frame; with `tracked`, wait until the tracker has answered it and return its
+        FeaturePoint (lockstep: a loaded machine would otherwise drop frames at the tracker, and
+        the track's dropped-frame rules are unit-tested, not what this test is about)."""
         self.t += FRAME_DT_S
         stamp = self._stamp()
         self.clock.publish(Clock(clock=stamp))
         reported = float(theta) if joint_theta is None else joint_theta
-        joint = JointState(name=['joint_1', names.THETA_JOINT], position=[0.3, reported])
+        joint = JointState(name=['joint_1', contract.THETA_JOINT], position=[0.3, reported])
         joint.header.stamp = stamp
         self.joints.publish(joint)
         u, v = self.truth(theta)
@@ -65,17 +67,15 @@ class FakeRobot:
                                         width=width, noise_sigma=1.0, rng=self.rng)
         msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding=encoding)
         msg.header.stamp, msg.header.frame_id = stamp, 'camera'
-        if encoding == 'rgb8':
-            pixels = np.repeat(pixels[:, :, None], 3, axis=2)
-        elif encoding == '16UC1':
-            pixels = pixels.astype(np.uint16) * 256
+        pixels = encoded(pixels, encoding)
         msg.step = pixels.strides[0]
         msg.data = pixels.tobytes()
         self.images.publish(msg)
         if tracked:
             key = (stamp.sec, stamp.nanosec)
-            assert spin_until(self.node, lambda: key in self.feature_stamps, timeout=10.0, step=0.002), \
+            assert spin_until(self.node, lambda: key in self.features, timeout=10.0, step=0.002), \
                 f'no feature for the frame at {self.t:.3f} s'
+            return self.features[key]
         else:
             spin_until(self.node, lambda: False, timeout=spin_s, step=0.005)
 
@@ -85,6 +85,19 @@ class FakeRobot:
     def _stamp(self):
         sec = int(math.floor(self.t))
         return Time(sec=sec, nanosec=int(round((self.t - sec) * 1e9)))
+
+
+def encoded(grey: np.ndarray, encoding: str) -> np.ndarray:
+    """A grey frame as a camera driver would send it in `encoding` (raw rows)."""
+    if encoding in ('rgb8', 'bgr8', 'rgba8', 'bgra8'):
+        return np.dstack([grey] * 3 + ([np.full_like(grey, 255)] if encoding.endswith('a8') else []))
+    if encoding in ('mono16', '16UC1'):
+        return grey.astype(np.uint16) * 256
+    if encoding == 'yuv422_yuy2':  # Y U Y V, no colour
+        packed = np.full((grey.shape[0], 2 * grey.shape[1]), 128, np.uint8)
+        packed[:, 0::2] = grey
+        return packed
+    return grey  # mono8, and the bytes of encodings the tracker refuses
 
 
 @pytest.fixture
@@ -183,10 +196,10 @@ def test_bad_images_are_skipped_with_a_reason(vision, ros_node):
         robot.frame(0.0, spin_s=0.1)
     u0, v0 = robot.truth(0.0)
     assert call_service(ros_node, select, SelectFeature.Request(u=u0, v=v0)).success
-    robot.frame(0.0, encoding='rgb8')
-    robot.frame(0.0, encoding='16UC1')
-    tracker.wait_for_output("encoding 'rgb8' is not supported", timeout=5.0)
+    robot.frame(0.0, encoding='16UC1')  # generic 16 bit (a depth image), not grey
+    robot.frame(0.0, encoding='bayer_rggb8')
     tracker.wait_for_output("encoding '16UC1' is not supported", timeout=5.0)
+    tracker.wait_for_output("encoding 'bayer_rggb8' is not supported", timeout=5.0)
     robot.frame(0.0, width=200)
     tracker.wait_for_output('image size changed to 200x242', timeout=5.0)
     features.clear()
@@ -194,6 +207,23 @@ def test_bad_images_are_skipped_with_a_reason(vision, ros_node):
     assert spin_until(ros_node, lambda: features, timeout=5.0), 'the tracker stopped after bad input'
     assert features[-1].state == FeaturePoint.STATE_TRACKING
     assert tracker.returncode is None
+
+
+def test_every_common_camera_encoding_is_tracked(vision, ros_node):
+    robot = FakeRobot(ros_node, synthetic.PinholeSweep())
+    select = ros_node.create_client(SelectFeature, names.SELECT_SERVICE)
+    assert select.wait_for_service(timeout_sec=10.0)
+    for _ in range(10):
+        robot.frame(0.0, spin_s=0.1)
+    assert call_service(ros_node, select, SelectFeature.Request(u=robot.truth(0.0)[0],
+                                                                v=robot.truth(0.0)[1])).success
+    thetas = iter(np.linspace(0.0, 0.3, 40))
+    for encoding in ('rgb8', 'bgr8', 'rgba8', 'bgra8', 'mono16', 'yuv422_yuy2', 'mono8'):
+        for _ in range(5):
+            theta = next(thetas)
+            f = robot.frame(theta, encoding=encoding, tracked=True)
+            assert f.state == FeaturePoint.STATE_TRACKING, (encoding, f.message)
+            assert math.hypot(f.u - robot.truth(theta)[0], f.v - robot.truth(theta)[1]) < 0.2, encoding
 
 
 def test_nan_theta_and_missing_joint_are_reported(vision, ros_node):
@@ -204,7 +234,7 @@ def test_nan_theta_and_missing_joint_are_reported(vision, ros_node):
     nan_reported = spin_until(ros_node, lambda: robot.frame(0.0, joint_theta=math.nan, spin_s=0.1)
                               or 'non-finite joint sample' in fitter.output(), timeout=15.0)
     assert nan_reported, fitter.output()
-    other = ros_node.create_publisher(JointState, names.JOINT_STATES_TOPIC, 10)
+    other = ros_node.create_publisher(JointState, contract.JOINT_STATES_TOPIC, 10)
     missing = "joint state without a position for 'joint_6'"
     assert spin_until(ros_node, lambda: other.publish(JointState(name=['joint_1'], position=[0.0]))
                       or missing in fitter.output(), timeout=15.0), fitter.output()

@@ -61,7 +61,8 @@ def test_executables_are_where_ros2_run_looks():
     """Each ament_python package's console scripts sit in <prefix>/lib/<package>/."""
     from ament_index_python.packages import get_package_prefix
 
-    for package in ('puma_sim', 'peg_align_vision', 'peg_align_control'):
+    for package in ('peg_align_common', 'puma_sim', 'peg_align_vision', 'peg_align_control',
+                    'peg_align_bringup', 'peg_align_bag_tools'):
         prefix = Path(get_package_prefix(package))
         setup_cfg = (ROOT / 'src' / package / 'setup.cfg').read_text()
         assert f'install_scripts=$base/lib/{package}' in setup_cfg

@@ -32,15 +32,15 @@ if [ -n "$record" ] && [ -e "$record" ]; then
   echo "[demo] ERROR: $record exists already: choose a new bag path" >&2; exit 2
 fi
 [ "${1:-}" = -- ] && shift
-BIN="$ROOT/ros_ws/install/peg_align_control/lib/peg_align_control"
+lib() { echo "$ROOT/ros_ws/install/$1/lib/$1/$2"; }  # where `ros2 run <package> <executable>` looks
 echo "[demo] starting the graph (logs in $OUT/logs) and aligning with the target hole"
-client=("$BIN/align_client" --sim-target --sim-truth --figures "$OUT/figures" --json "$OUT/result.json" "$@")
+client=("$(lib peg_align_control align_client)" --sim-target --sim-truth --figures "$OUT/figures" --json "$OUT/result.json" "$@")
 if [ -z "$record" ]; then
-  exec "$BIN/launcher" --log-dir "$OUT/logs" "${launcher_args[@]}" -- "${client[@]}"
+  exec "$(lib peg_align_bringup launcher)" --log-dir "$OUT/logs" "${launcher_args[@]}" -- "${client[@]}"
 fi
 # The recorder is one more process against the graph: started first (topic discovery takes a
 # second or two), stopped with SIGINT after the client, which closes the bag complete.
 echo "[demo] recording the run into $record"
-exec "$BIN/launcher" --log-dir "$OUT/logs" "${launcher_args[@]}" -- bash -c \
+exec "$(lib peg_align_bringup launcher)" --log-dir "$OUT/logs" "${launcher_args[@]}" -- bash -c \
   '"$1" -o "$2" & rec=$!; sleep 3; "${@:3}"; code=$?; kill -INT $rec; wait $rec; exit $code' \
-  _ "$BIN/bag_record" "$record" "${client[@]}"
+  _ "$(lib peg_align_bag_tools bag_record)" "$record" "${client[@]}"

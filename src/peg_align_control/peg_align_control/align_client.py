@@ -29,13 +29,12 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 
+from peg_align_common import contract, vision_names
+from peg_align_common.node_support import call_with_resend
 from peg_align_control import names, report
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
-from peg_align_vision import names as vision_names
-from peg_align_vision.node_support import call_with_resend
-from puma_sim import names as sim_names
 
 GOAL = Align.Goal()  # the interface's defaults, shown in --help
 SIM_NODE = 'puma_sim_node'
@@ -78,7 +77,7 @@ class AlignClient:
         self.track: list[tuple[float, float]] = []
         self.ellipses: dict[int, ImageEllipse] = {}
         self.rejections: list[str] = []
-        node.create_subscription(Image, sim_names.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
+        node.create_subscription(Image, contract.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
         node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, self._on_feature, 100)
         node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC, self._on_ellipse, 10)
         rosout_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -139,7 +138,7 @@ class AlignClient:
                   f'Y {fb.y * 1e3:8.2f} mm{size}', flush=True)
 
     def sim_truth(self, hole: int = -1):
-        client = self.node.create_client(GetSimTruth, sim_names.GET_TRUTH_SERVICE)
+        client = self.node.create_client(GetSimTruth, contract.SIM_TRUTH_SERVICE)
         if not client.wait_for_service(timeout_sec=5.0):
             return None
         return self.call(client, GetSimTruth.Request(target_hole=hole), 10.0)

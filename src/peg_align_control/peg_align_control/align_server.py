@@ -24,6 +24,8 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from peg_align_common import contract
+from peg_align_common.node_support import Spec, declare, run_node
 from peg_align_control import names
 from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feedback, run_alignment
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
@@ -31,14 +33,17 @@ from peg_align_control.protocols import AlignmentFailure, Outcome
 from peg_align_control.ros_adapters import RosRobot, RosVision
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import PositionRecord
-from peg_align_vision.node_support import Spec, declare, run_node
-from puma_sim.params import SimParams
 
-_SIM = SimParams()
+# The demo cell's layout (the simulator's defaults; test_align_server_defaults checks they agree).
+# A real cell sets its own (the launcher fills them from the simulator's configuration).
+DEMO_HOLE_TOP_Z_M = 0.12
+DEMO_WORKSPACE_MIN_M = (0.40, -0.15, 0.09)
+DEMO_WORKSPACE_MAX_M = (0.70, 0.15, 0.22)
+
 PARAMS = (
-    Spec('probe_length_m', _SIM.probe_length_m, 'm, flange to peg tip along joint 6 (the robot\'s tool)',
-         0.0, 1.0, read_only=True),
-    Spec('hole_top_z_m', _SIM.table_height_m + _SIM.block_height_m,
+    Spec('joint_name', contract.THETA_JOINT, 'the final-axis joint the tool turns about (its angle is '
+         'move_to\'s theta6)', read_only=True),
+    Spec('hole_top_z_m', DEMO_HOLE_TOP_Z_M,
          'm, base_link Z of the holes\' top openings (the work surface): where insertion depth '
          'is measured from. A fact of the cell layout, not of the camera', -1.0, 2.0),
     Spec('linear_speed_m_s', 0.02, 'm/s, peg-tip speed of probe, step and insertion moves', 0.001, 0.5),
@@ -55,10 +60,10 @@ PARAMS = (
     Spec('planned_sweeps', AlignmentSettings.planned_sweeps,
          'probe at the sweep start, plan sweeps to keep the hole in view and clear of the peg, check '
          'that the axis image is in view (false = the paper\'s mid-sweep probes and fixed sweeps)'),
-    Spec('workspace_min_m', [float(x) for x in _SIM.workspace_min],
+    Spec('workspace_min_m', list(DEMO_WORKSPACE_MIN_M),
          'm, peg-tip box lower corner X, Y, Z (base_link) that probes and steps stay inside: the '
          'robot\'s workspace, a fact of the cell'),
-    Spec('workspace_max_m', [float(x) for x in _SIM.workspace_max], 'm, peg-tip box upper corner X, Y, Z'),
+    Spec('workspace_max_m', list(DEMO_WORKSPACE_MAX_M), 'm, peg-tip box upper corner X, Y, Z'),
     Spec('timeout_s', 10.0, 's (wall clock), bound on every service call, goal acceptance and sensor '
          'wait; moves get their commanded duration twice plus this', 0.5, 600.0),
 )
@@ -104,7 +109,7 @@ class AlignServer(Node):
         self.p = declare(self, [replace(spec, read_only=True) for spec in PARAMS])
         self._workspace = workspace_box(self.p['workspace_min_m'], self.p['workspace_max_m'])
         group = ReentrantCallbackGroup()
-        self.robot = RosRobot(self, group, probe_length_m=self.p['probe_length_m'],
+        self.robot = RosRobot(self, group, joint_name=self.p['joint_name'],
                               linear_speed=self.p['linear_speed_m_s'], turn_rate=self.p['turn_rate_rad_s'],
                               timeout_s=self.p['timeout_s'])
         self.vision = RosVision(self, group, probe_frames=self.p['probe_frames'],

@@ -99,8 +99,9 @@ class Pose:
 class Sweep:
     """One closed sweep: the image-ellipse fit and the samples it was fitted to.
 
-    `fit` is a `peg_align_vision.image_ellipse.ImageEllipseFit` (or anything with its fields:
-    c, f, size_px2, area_px2, rms_px, size_sigma_px2, size_noise_px2).
+    `fit` is anything with the fields of `peg_align_vision.image_ellipse.ImageEllipseFit` the loop
+    reads (a, b, c, d, e, f, size_px2, area_px2, rms_px, size_sigma_px2, size_noise_px2): the
+    fit itself in the unit tests, the fitter's ImageEllipse message over ROS.
     """
 
     sweep_id: int

@@ -1,4 +1,5 @@
-"""The Robot and Vision protocols over ROS: /puma/move_to, /joint_states, the tracker, the fitter.
+"""The Robot and Vision protocols over ROS: the robot contract (move_to, tool pose, joint states),
+the tracker, the fitter.
 
 The alignment procedure is sequential and blocking, so it runs inside the action's execute
 callback on a MultiThreadedExecutor with a ReentrantCallbackGroup: while that thread waits
@@ -6,8 +7,8 @@ here (on a threading.Event, always with a timeout), the executor's other threads
 responses, results and messages it waits for. Nothing here may be used from a
 single-threaded executor.
 
-What the robot "knows" is its own joint state and the results of its moves (forward kinematics
-plus the probe length), never the simulator's ground truth.
+What the robot "knows" is what its driver reports (the tool pose, the final joint's angle, the
+results of its moves), never the simulator's ground truth.
 """
 
 from __future__ import annotations
@@ -18,10 +19,13 @@ import time
 from collections import deque
 
 from action_msgs.msg import GoalStatus
+from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
+from peg_align_common import contract, vision_names
+from peg_align_common.node_support import RESEND_S, call_with_resend
 from peg_align_control.action_client import SerializedActionClient
 from peg_align_control.protocols import (
     Canceled,
@@ -38,11 +42,6 @@ from peg_align_control.protocols import (
 from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
-from peg_align_vision import image_ellipse
-from peg_align_vision import names as vision_names
-from peg_align_vision.node_support import RESEND_S, call_with_resend
-from puma_sim import kinematics
-from puma_sim import names as sim_names
 
 
 def _done_within(future, timeout_s: float) -> bool:
@@ -95,39 +94,55 @@ def stamp_s(stamp) -> float:
 
 
 class RosRobot:
-    """Robot protocol: MoveTo goals for motion, /joint_states + forward kinematics for the pose."""
+    """Robot protocol over the robot contract (peg_align_common.contract, docs/robot-driver.md):
+    MoveTo goals for motion; the driver's tool pose (PoseStamped) and the final joint's angle
+    (JointState) for the pose. No kinematics: the driver knows its arm and its tool."""
 
-    def __init__(self, node, group, *, probe_length_m: float, linear_speed: float, turn_rate: float,
+    def __init__(self, node, group, *, joint_name: str, linear_speed: float, turn_rate: float,
                  timeout_s: float):
         self._node = node
-        self._probe_length_m = probe_length_m
+        self._joint_name = joint_name
         self._linear_speed, self._turn_rate = linear_speed, turn_rate
         self._timeout_s = timeout_s
-        self._client = SerializedActionClient(node, MoveTo, sim_names.MOVE_TO_ACTION, callback_group=group)
+        self._client = SerializedActionClient(node, MoveTo, contract.MOVE_TO_ACTION, callback_group=group)
         self._lock = threading.Lock()
-        self._joints: dict[str, float] = {}
+        self._tool: PoseStamped | None = None
+        self._theta: float | None = None
         self._goal_handle = None
         self._canceled = False
-        node.create_subscription(JointState, sim_names.JOINT_STATES_TOPIC, self._on_joints,
+        node.create_subscription(PoseStamped, contract.TOOL_POSE_TOPIC, self._on_tool,
+                                 qos_profile_sensor_data, callback_group=group)
+        node.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints,
                                  qos_profile_sensor_data, callback_group=group)
 
-    def _on_joints(self, msg: JointState):
+    def _on_tool(self, msg: PoseStamped):
         with self._lock:
-            self._joints.update(zip(msg.name, msg.position))
+            self._tool = msg
+
+    def _on_joints(self, msg: JointState):
+        if self._joint_name in msg.name:
+            with self._lock:
+                self._theta = float(msg.position[list(msg.name).index(self._joint_name)])
 
     def pose(self) -> Pose:
         deadline = time.monotonic() + self._timeout_s
         while True:
             with self._lock:
-                q = [self._joints.get(name) for name in sim_names.JOINT_NAMES]
-            if None not in q:
+                tool, theta = self._tool, self._theta
+            if tool is not None and theta is not None:
                 break
             if time.monotonic() > deadline:
-                raise WaitTimeout(f'timeout: no {sim_names.JOINT_STATES_TOPIC} with all of '
-                                  f'{sim_names.JOINT_NAMES} within {self._timeout_s:g} s')
+                missing = []
+                if tool is None:
+                    missing.append(f'tool pose on {self._node.resolve_topic_name(contract.TOOL_POSE_TOPIC)}')
+                if theta is None:
+                    missing.append(f'{self._joint_name} on '
+                                   f'{self._node.resolve_topic_name(contract.JOINT_STATES_TOPIC)}')
+                raise WaitTimeout(f'timeout: no {" and no ".join(missing)} within {self._timeout_s:g} s: '
+                                  f'is the robot driver running?')
             time.sleep(0.02)
-        tip = kinematics.tip_pose(q, self._probe_length_m)
-        return Pose(float(tip[0, 3]), float(tip[1, 3]), float(tip[2, 3]), float(q[5]))
+        p = tool.pose.position
+        return Pose(float(p.x), float(p.y), float(p.z), theta)
 
     def begin(self):
         """A new goal: forget an earlier cancel."""
@@ -137,7 +152,7 @@ class RosRobot:
         if self._canceled:
             raise Canceled('canceled by request')
         if not self._client.wait_for_server(timeout_sec=self._timeout_s):
-            raise WaitTimeout(f'timeout: action {sim_names.MOVE_TO_ACTION} is not available after '
+            raise WaitTimeout(f'timeout: action {contract.MOVE_TO_ACTION} is not available after '
                               f'{self._timeout_s:g} s: is the robot driver running?')
         speed = linear_speed or self._linear_speed
         goal = MoveTo.Goal(x=x, y=y, z=z, theta6=theta6, max_linear_speed=speed,
@@ -297,11 +312,6 @@ class RosVision:
         ellipse = self._command(SweepControl.Request.STOP).ellipse
         if not ellipse.valid:
             raise FitFailed(f'sweep {ellipse.sweep_id}: {ellipse.message}')
-        samples = (tuple(ellipse.sample_theta), tuple(ellipse.sample_u), tuple(ellipse.sample_v))
-        # The same fit the fitter ran, on the samples it used: gives the fields the message does
-        # not carry (size_noise_px2 for the noise-aware stop rule).
-        try:
-            fit = image_ellipse.fit(*samples)
-        except image_ellipse.FitRefused as refused:
-            raise FitFailed(f'sweep {ellipse.sweep_id}: {refused}') from refused
-        return Sweep(ellipse.sweep_id, fit, *samples)
+        # The fitter's message carries every field the loop reads: no re-fit here.
+        return Sweep(ellipse.sweep_id, ellipse, tuple(ellipse.sample_theta), tuple(ellipse.sample_u),
+                     tuple(ellipse.sample_v))

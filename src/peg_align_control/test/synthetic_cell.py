@@ -10,7 +10,6 @@ Nothing of this geometry is visible to the controller, as with the real camera.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,39 +24,11 @@ from peg_align_control.protocols import (
     RobotRefused,
     Sweep,
 )
+from peg_align_vision import synthetic
 from peg_align_vision.image_ellipse import FitRefused, fit
+from peg_align_vision.synthetic import TIP_TO_FLANGE_M, CameraMount  # noqa: F401  (the tests' names)
 
-IMAGE_W, IMAGE_H = 256, 242
-TIP_TO_FLANGE_M = 0.12
-
-
-def rot_z(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rot_y(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-TOOL_DOWN = np.diag([1.0, -1.0, -1.0])  # flange z along -Z world
-
-
-@dataclass(frozen=True)
-class CameraMount:
-    offset_m: float = 0.05  # from the joint-6 axis
-    azimuth_rad: float = 0.3  # where around the axis
-    tilt_rad: float = math.radians(10)  # optical axis leaning towards the rotation axis
-    roll_rad: float = 0.7  # about the optical axis
-    height_m: float = 0.03  # above the flange
-    focal_px: float = 121 / math.tan(math.radians(25))  # 50 deg vertical field of view
-
-    @classmethod
-    def random(cls, rng: np.random.Generator) -> CameraMount:
-        return cls(offset_m=rng.uniform(0.03, 0.08), azimuth_rad=rng.uniform(-math.pi, math.pi),
-                   tilt_rad=math.radians(rng.uniform(0, 25)), roll_rad=rng.uniform(-math.pi, math.pi),
-                   focal_px=121 / math.tan(math.radians(rng.uniform(22, 28))))
+IMAGE_W, IMAGE_H = synthetic.IMAGE_WIDTH, synthetic.IMAGE_HEIGHT
 
 
 class SweepSamples:
@@ -114,16 +85,9 @@ class SyntheticCell(SweepSamples):
     # --- geometry -------------------------------------------------------------------------
     def project(self, pose: Pose) -> np.ndarray | None:
         """Noise-free image position of the hole at a robot pose, None when not in view."""
-        m = self.mount
-        r_flange = rot_z(pose.theta6) @ TOOL_DOWN
-        flange = np.array([pose.x, pose.y, pose.z + TIP_TO_FLANGE_M])
-        in_flange = rot_z(m.azimuth_rad) @ np.array([m.offset_m, 0.0, -m.height_m])
-        r_cam = r_flange @ rot_z(m.azimuth_rad) @ rot_y(-m.tilt_rad) @ rot_z(m.roll_rad)
-        pc = r_cam.T @ (self.hole - (flange + r_flange @ in_flange))
-        if pc[2] <= 1e-3:
+        uv = self.mount.project(pose.x, pose.y, pose.z, pose.theta6, self.hole)
+        if uv is None:
             return None
-        uv = np.array([m.focal_px * pc[0] / pc[2] + (IMAGE_W - 1) / 2,
-                       m.focal_px * pc[1] / pc[2] + (IMAGE_H - 1) / 2])
         inside = 3 <= uv[0] <= IMAGE_W - 4 and 3 <= uv[1] <= IMAGE_H - 4
         return uv if inside else None
 

@@ -4,7 +4,6 @@ import matplotlib.image as mpimg
 import numpy as np
 
 from peg_align_control import report
-from peg_align_control.launcher import GRAPH, load_config
 
 
 def rows():
@@ -34,22 +33,3 @@ def test_figures_are_written_and_read_back(tmp_path):
         image = mpimg.imread(path)
         assert image.shape[0] > 300 and image.std() > 0.01  # a real picture, not blank
 
-
-def test_launcher_config_derives_the_servers_cell_facts(tmp_path):
-    config = tmp_path / 'c.yaml'
-    config.write_text('puma_sim_node:\n  ros__parameters:\n    table_height_m: 0.08\n'
-                      '    block_height_m: 0.04\n    probe_length_m: 0.11\n')
-    loaded = load_config(config, ['puma_sim_node.seed=3', 'align_server.timeout_s=20.0'])
-    assert loaded['puma_sim_node']['ros__parameters']['seed'] == 3
-    server = loaded['align_server']['ros__parameters']
-    assert server['hole_top_z_m'] == 0.12 and server['probe_length_m'] == 0.11 and server['timeout_s'] == 20.0
-    assert [spec.name for spec in GRAPH] == ['puma_sim_node', 'tracker', 'ellipse_fitter', 'align_server']
-
-
-def test_launcher_refuses_an_override_for_no_node(tmp_path):
-    import pytest
-
-    config = tmp_path / 'c.yaml'
-    config.write_text('{}\n')
-    with pytest.raises(ValueError, match="no node 'camera'"):
-        load_config(config, ['camera.fov=1'])

@@ -23,6 +23,8 @@ float64 area_px2           # px^2, enclosed area pi * |a e - b d| (NOT the paper
 float64 rms_px             # px, rms residual of the fit
 float64 center_sigma_px    # px, 1-sigma uncertainty of the centre (from the residual)
 float64 size_sigma_px2     # px^2, 1-sigma uncertainty of size_px2
+float64 size_noise_px2     # px^2, the size_px2 that noise alone gives a perfectly aligned feature
+                           # (the noise-aware stop rule's floor)
 uint32 n_samples           # samples used
 uint32 n_dropped           # features dropped (no joint state at their stamp, lost, NaN)
 float64 theta_start        # rad, unwrapped joint-6 angle of the first sample

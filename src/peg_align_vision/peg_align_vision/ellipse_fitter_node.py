@@ -19,17 +19,19 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
+from peg_align_common import contract
+from peg_align_common import vision_names as names
+from peg_align_common.node_support import Spec, ThrottledWarnings, declare, run_node
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import SweepControl
-from peg_align_vision import image_ellipse, names
-from peg_align_vision.node_support import Spec, ThrottledWarnings, declare, run_node
+from peg_align_vision import image_ellipse
 from peg_align_vision.sweep import JointAngleBuffer, SweepCollector, SweepError
 
 JOINT_STATES_DEPTH = 200  # > 3 s of joint states at 60 Hz
 THROTTLE_S = 5.0
 
 PARAMS = (
-    Spec('joint_name', names.THETA_JOINT, 'the final-axis joint whose angle the ellipse is fitted against',
+    Spec('joint_name', contract.THETA_JOINT, 'the final-axis joint whose angle the ellipse is fitted against',
          read_only=True),
     Spec('joint_buffer_s', 60.0, 'joint-state history kept for pairing, s (stamp clock)', 1.0, 3600.0,
          read_only=True),
@@ -65,6 +67,7 @@ def ellipse_message(sweep, final: bool, frame_id: str) -> ImageEllipse:
     msg.center_u, msg.center_v = fit.c, fit.f
     msg.size_px2, msg.area_px2, msg.rms_px = fit.size_px2, fit.area_px2, fit.rms_px
     msg.center_sigma_px, msg.size_sigma_px2 = fit.center_sigma_px, fit.size_sigma_px2
+    msg.size_noise_px2 = fit.size_noise_px2
     msg.theta_start, msg.theta_span = fit.theta_start, fit.theta_span
     return msg
 
@@ -92,7 +95,7 @@ class EllipseFitterNode(Node):
         streams = MutuallyExclusiveCallbackGroup()
         # Reliable and deep (as robot drivers publish it): a dropped joint state under load is a
         # gap in theta6, and features inside a gap are dropped.
-        self.create_subscription(JointState, names.JOINT_STATES_TOPIC, self._on_joints,
+        self.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints,
                                  JOINT_STATES_DEPTH, callback_group=streams)
         self.create_subscription(FeaturePoint, names.FEATURE_TOPIC, self._on_feature, 100,
                                  callback_group=streams)

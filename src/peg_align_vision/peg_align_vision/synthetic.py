@@ -105,3 +105,39 @@ class PinholeSweep:
             u = u + rng.normal(0.0, noise_px, n)
             v = v + rng.normal(0.0, noise_px, n)
         return theta, u, v
+
+
+TIP_TO_FLANGE_M = 0.12  # peg tip to flange along joint 6
+TOOL_DOWN = np.diag([1.0, -1.0, -1.0])  # flange z along -Z world
+
+
+@dataclass(frozen=True)
+class CameraMount:
+    """A pinhole wrist camera on a tool-down flange that turns with joint 6 (no lens, no arm):
+    the geometry of the control tests' synthetic cell and of the contract's test driver."""
+
+    offset_m: float = 0.05  # from the joint-6 axis
+    azimuth_rad: float = 0.3  # where around the axis
+    tilt_rad: float = math.radians(10)  # optical axis leaning towards the rotation axis
+    roll_rad: float = 0.7  # about the optical axis
+    height_m: float = 0.03  # above the flange
+    focal_px: float = 121 / math.tan(math.radians(25))  # 50 deg vertical field of view
+
+    @classmethod
+    def random(cls, rng: np.random.Generator) -> CameraMount:
+        return cls(offset_m=rng.uniform(0.03, 0.08), azimuth_rad=rng.uniform(-math.pi, math.pi),
+                   tilt_rad=math.radians(rng.uniform(0, 25)), roll_rad=rng.uniform(-math.pi, math.pi),
+                   focal_px=121 / math.tan(math.radians(rng.uniform(22, 28))))
+
+    def project(self, x: float, y: float, z: float, theta6: float, point) -> np.ndarray | None:
+        """Image (u, v) of a world point with the peg tip at (x, y, z) and joint 6 at theta6, in a
+        IMAGE_WIDTH x IMAGE_HEIGHT image; None when it is behind the camera."""
+        r_flange = _rot('z', theta6) @ TOOL_DOWN
+        flange = np.array([x, y, z + TIP_TO_FLANGE_M])
+        in_flange = _rot('z', self.azimuth_rad) @ np.array([self.offset_m, 0.0, -self.height_m])
+        r_cam = r_flange @ _rot('z', self.azimuth_rad) @ _rot('y', -self.tilt_rad) @ _rot('z', self.roll_rad)
+        pc = r_cam.T @ (np.asarray(point, dtype=float) - (flange + r_flange @ in_flange))
+        if pc[2] <= 1e-3:
+            return None
+        return np.array([self.focal_px * pc[0] / pc[2] + (IMAGE_WIDTH - 1) / 2,
+                         self.focal_px * pc[1] / pc[2] + (IMAGE_HEIGHT - 1) / 2])

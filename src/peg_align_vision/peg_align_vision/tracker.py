@@ -332,9 +332,14 @@ class WindowTracker:
         limit = min(self.config.max_jump_px + REACQUIRE_GROWTH_PX_S * self._occluded_s,
                     max(self.config.max_jump_px, self.config.window_px / 2 - 1.5))
         places = [p]
-        if self._anchor is not None and (theta is None or self._anchor[2] is None
-                                         or abs(wrap_angle(theta - self._anchor[2])) <= THETA_STILL_RAD):
-            places.append(np.array(self._anchor[:2]))  # joint 6 where it was: the hole may be too
+        # Joint 6 where it was and the scene at rest (a probe went out and came back): the hole
+        # may be where it was last measured. Not while the scene still moves: in a translation
+        # every hole's image moves alike, and a neighbour that trails the hidden one along the
+        # motion passes through its last place (a long step made it so on a realistic scene).
+        if (self._anchor is not None and moving is not True
+                and (theta is None or self._anchor[2] is None
+                     or abs(wrap_angle(theta - self._anchor[2])) <= THETA_STILL_RAD)):
+            places.append(np.array(self._anchor[:2]))
         why = ''
         for place in places:
             found = self._measure_near(image, place, place, place, mask, limit)

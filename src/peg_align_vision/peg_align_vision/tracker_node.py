@@ -1,6 +1,6 @@
 """tracker_node: the moving-window tracker on the camera stream (wiring only; see tracker.py).
 
-Subscribes the mono8 camera image (sensor-data QoS), serves /tracker/select and
+Subscribes the camera image (sensor-data QoS; any encoding grey_image.py takes), serves /tracker/select and
 /tracker/detect, and once a feature is selected publishes a FeaturePoint on /tracker/feature
 for every processed frame, stamped with the frame's stamp, TRACKING, OCCLUDED or LOST, with
 mask_clearance_px from the peg's self-mask (self_mask.py) learned from the same stream. Joint 6's
@@ -20,15 +20,17 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 
+from peg_align_common import contract
+from peg_align_common import vision_names as names
+from peg_align_common.node_support import Spec, ThrottledWarnings, declare, run_node
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature
-from peg_align_vision import names, self_mask, tracker
-from peg_align_vision.node_support import Spec, ThrottledWarnings, declare, run_node
+from peg_align_vision import grey_image, self_mask, tracker
+from peg_align_vision.grey_image import BadImage
 from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan
 
 JOINT_STATES_DEPTH = 200  # as the fitter: reliable and deep
 
-MONO8_ENCODINGS = ('mono8', '8UC1')
 THROTTLE_S = 5.0
 
 TRACKER_PARAMS = (
@@ -69,25 +71,15 @@ MASK_PARAMS = (
 NODE_PARAMS = (
     Spec('select_radius_px', 10.0, 'select: default max distance to the nearest candidate, px',
          0.5, 1000.0),
-    Spec('joint_name', names.THETA_JOINT, "the final-axis joint whose angle predicts an occluded hole's path",
+    Spec('joint_name', contract.THETA_JOINT,
+         "the final-axis joint whose angle predicts an occluded hole's path",
          read_only=True),
 )
 
 
-class BadImage(ValueError):
-    """An image the tracker cannot use; str() says why."""
-
-
-def image_to_array(msg: Image) -> np.ndarray:
-    """A mono8 sensor_msgs/Image as a (height, width) uint8 view; BadImage otherwise."""
-    if msg.encoding not in MONO8_ENCODINGS:
-        raise BadImage(f"image encoding '{msg.encoding}' is not supported: the tracker needs mono8 "
-                       f'(8-bit grey); configure the camera for mono8')
-    if msg.height == 0 or msg.width == 0 or msg.step < msg.width or len(msg.data) < msg.step * msg.height:
-        raise BadImage(f'malformed image: {msg.width}x{msg.height}, step {msg.step}, '
-                       f'{len(msg.data)} bytes')
-    rows = np.frombuffer(msg.data, np.uint8, count=msg.step * msg.height).reshape(msg.height, msg.step)
-    return rows[:, :msg.width]
+def image_to_grey(msg: Image) -> np.ndarray:
+    """The frame as the (height, width) uint8 grey image the tracker measures; BadImage otherwise."""
+    return grey_image.to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data, bool(msg.is_bigendian))
 
 
 def stamp_s(header) -> float:
@@ -111,11 +103,12 @@ class TrackerNode(Node):
         self._size: tuple[int, int] | None = None  # (width, height) of the first frame
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
         self._publisher = self.create_publisher(FeaturePoint, names.FEATURE_TOPIC, 50)
-        self.create_subscription(Image, names.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
-        self.create_subscription(JointState, names.JOINT_STATES_TOPIC, self._on_joints, JOINT_STATES_DEPTH)
+        self.create_subscription(Image, contract.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
+        self.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints, JOINT_STATES_DEPTH)
         self.create_service(SelectFeature, names.SELECT_SERVICE, self._on_select)
         self.create_service(DetectFeatures, names.DETECT_SERVICE, self._on_detect)
-        self.get_logger().info(f'{names.TRACKER_READY} (image {self.resolve_topic_name(names.IMAGE_TOPIC)}, '
+        image_topic = self.resolve_topic_name(contract.IMAGE_TOPIC)
+        self.get_logger().info(f'{names.TRACKER_READY} (image {image_topic}, '
                                f'window {self._tracker.config.window_px} px)')
 
     @staticmethod
@@ -151,7 +144,7 @@ class TrackerNode(Node):
 
     def _on_image(self, msg: Image) -> None:
         try:
-            frame = image_to_array(msg)
+            frame = image_to_grey(msg)
             if self._size is None:
                 self._size = (msg.width, msg.height)
             elif self._size != (msg.width, msg.height):

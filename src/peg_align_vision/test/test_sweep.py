@@ -5,7 +5,6 @@ import math
 import numpy as np
 import pytest
 
-from peg_align_vision import names
 from peg_align_vision.image_ellipse import FitRefused
 from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan, SweepCollector, SweepError
 
@@ -99,10 +98,3 @@ def test_commands_refused_with_reasons():
     with pytest.raises(SweepError, match='already paused'):
         collector.pause(0, 2.5)
 
-
-def test_input_defaults_match_the_simulator_names():
-    """Vision does not import puma_sim at run time; its defaults must still agree with it."""
-    sim_names = pytest.importorskip('puma_sim.names')
-    assert names.IMAGE_TOPIC == sim_names.IMAGE_TOPIC
-    assert names.JOINT_STATES_TOPIC == sim_names.JOINT_STATES_TOPIC
-    assert names.THETA_JOINT == sim_names.THETA_JOINT

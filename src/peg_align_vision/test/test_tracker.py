@@ -235,3 +235,20 @@ def test_a_hole_crossing_into_the_vignetted_corner_stays_tracked():
         result = track.update(vignetted(p), k / 30.0)
         assert result.state is TrackState.TRACKING, (k, result.reason)
         assert math.hypot(result.u - p[0], result.v - p[1]) < 0.3
+
+
+def test_a_neighbour_trailing_a_hidden_hole_through_a_translation_is_not_taken():
+    # The arm translates: both holes' images move alike, 2 px per frame. The tracked hole goes
+    # behind something at frame 10; its neighbour, 20 px behind on the same line, passes through
+    # the place where the hole was last measured 10 frames later, while the scene still moves.
+    rng = np.random.default_rng(11)
+    track = WindowTracker()
+    start = np.array([60.0, 120.0])
+    assert track.start(frame(start), *start, 0.0, 0.3).state is TrackState.TRACKING
+    for k in range(1, 40):
+        hole = start + (2.0 * k, 0.0)
+        neighbour = hole - (20.0, 0.0)
+        holes = [neighbour] if k >= 10 else [hole, neighbour]
+        result = track.update(frame(*holes, noise=1.0, rng=rng), k / 30.0, 0.3, moving=True)
+        if result.state is TrackState.TRACKING:
+            assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)

@@ -52,6 +52,8 @@ puma_sim_node:
     image_height: 242
     # Hz of simulated time; sim_rate_hz must be a multiple
     camera_rate_hz: 30.0
+    # encoding of the published camera image: mono8, or rgb8 (the grey frame in all three channels, as a colour camera driver sends it)
+    image_encoding: 'mono8'
     # samples per pixel side for the whole frame
     full_supersampling: 1
     # samples per pixel side in the windows around the holes (<= full_supersampling: no windows)

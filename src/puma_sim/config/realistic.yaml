@@ -1,7 +1,7 @@
 # puma_sim_node preset "realistic": a scene and camera as hard as a real cell's.
 # An overlay: only what differs from the defaults (config/puma_sim.yaml).
 #   launcher --preset realistic          (also tools/demo.sh and the benchmarks: --preset realistic)
-#   ros2 launch peg_align_control align_demo.launch.py preset:=realistic
+#   ros2 launch peg_align_bringup align_demo.launch.py preset:=realistic
 #   ros2 run puma_sim puma_sim_node --ros-args --params-file <share>/puma_sim/config/realistic.yaml
 puma_sim_node:
   ros__parameters:

@@ -1,14 +1,21 @@
-"""Names of the robot driver's ROS interface: the one place other packages import them from."""
+"""Names of the simulated robot's ROS interface: the one place other packages import them from.
+
+The simulator is a robot driver and a camera driver: it serves the robot and camera contract
+(peg_align_common.contract) under its default names, and adds its own evaluation service.
+"""
+
+from peg_align_common.contract import (  # noqa: F401  (the driver's names are the contract's)
+    BASE_FRAME,
+    CLOCK_TOPIC,
+    IMAGE_TOPIC,
+    JOINT_STATES_TOPIC,
+    MOVE_TO_ACTION,
+    THETA_JOINT,
+    TOOL_POSE_TOPIC,
+)
+from peg_align_common.contract import SIM_TRUTH_SERVICE as GET_TRUTH_SERVICE  # noqa: F401  (evaluation only)
 
 JOINT_NAMES = tuple(f'joint_{i}' for i in range(1, 7))
-THETA_JOINT = 'joint_6'  # the final axis the wrist camera turns with
 
-BASE_FRAME = 'base_link'
 FLANGE_FRAME = 'flange'
 CAMERA_OPTICAL_FRAME = 'wrist_camera_optical_frame'
-
-JOINT_STATES_TOPIC = '/joint_states'
-IMAGE_TOPIC = '/wrist_camera/image_raw'
-CLOCK_TOPIC = '/clock'
-MOVE_TO_ACTION = '/puma/move_to'
-GET_TRUTH_SERVICE = '/puma_sim/get_truth'  # evaluation only: the controller never calls it

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field, fields, replace
 from puma_sim import camera, lens
 from puma_sim.scene import SCENE_STYLES
 
+IMAGE_ENCODINGS = ('mono8', 'rgb8')
+
 
 def _p(default, description, lo=None, hi=None, read_only=True, **kw):
     meta = dict(description=description, lo=lo, hi=hi, read_only=read_only)
@@ -61,6 +63,8 @@ class SimParams:
     image_width: int = _p(256, 'px', 16, 2048)
     image_height: int = _p(242, 'px', 16, 2048)
     camera_rate_hz: float = _p(30.0, 'Hz of simulated time; sim_rate_hz must be a multiple', 1.0, 120.0)
+    image_encoding: str = _p('mono8', 'encoding of the published camera image: mono8, or rgb8 (the grey '
+                                      'frame in all three channels, as a colour camera driver sends it)')
     full_supersampling: int = _p(1, 'samples per pixel side for the whole frame', 1, 6)
     window_supersampling: int = _p(4, 'samples per pixel side in the windows around the holes '
                                       '(<= full_supersampling: no windows)', 1, 8)
@@ -111,6 +115,8 @@ class SimParams:
     def problems(self) -> list[str]:
         """Cross-field checks; empty when the set is consistent."""
         out = []
+        if self.image_encoding not in IMAGE_ENCODINGS:
+            out.append(f'image_encoding {self.image_encoding!r} is not one of: {", ".join(IMAGE_ENCODINGS)}')
         if self.scene_style not in SCENE_STYLES:
             out.append(f'scene_style {self.scene_style!r} is not one of: {", ".join(SCENE_STYLES)}')
         for f in fields(self):

@@ -15,9 +15,10 @@ import threading
 import time
 from dataclasses import fields
 
+import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, Quaternion
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -88,6 +89,7 @@ class PumaSimNode(Node):
         # Deep: a reliable subscriber that falls behind under load (the ellipse fitter) gets every
         # joint state late rather than a gap in theta6.
         self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES_TOPIC, 100)
+        self._tool_pub = self.create_publisher(PoseStamped, names.TOOL_POSE_TOPIC, 10)
         self._image_pub = self.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_sensor_data)
         group = ReentrantCallbackGroup()
         self._action = ActionServer(self, MoveTo, names.MOVE_TO_ACTION, execute_callback=self._execute,
@@ -182,13 +184,18 @@ class PumaSimNode(Node):
         t = stamp(now)
         self._clock_pub.publish(Clock(clock=t))
         if self._step % self._js_every == 0:
-            self._joint_pub.publish(JointState(header=self._header(t, names.BASE_FRAME),
-                                               name=list(names.JOINT_NAMES), position=q.tolist()))
+            # frame_id empty: joint positions are in no frame (as robot_state_publisher expects).
+            self._joint_pub.publish(JointState(header=self._header(t, ''), name=list(names.JOINT_NAMES),
+                                               position=q.tolist()))
+            self._tool_pub.publish(PoseStamped(header=self._header(t, names.BASE_FRAME),
+                                               pose=pose_msg(tip_pose(q, self.params.probe_length_m))))
         if self._step % self._cam_every == 0:
             image = self.world.render()
-            h, w = image.shape
+            if self.params.image_encoding == 'rgb8':
+                image = np.repeat(image[:, :, None], 3, axis=2)
+            h, w = image.shape[:2]
             msg = Image(header=self._header(t, names.CAMERA_OPTICAL_FRAME), height=h, width=w,
-                        encoding='mono8', is_bigendian=0, step=w)
+                        encoding=self.params.image_encoding, is_bigendian=0, step=image.strides[0])
             msg.data = image.tobytes()
             self._image_pub.publish(msg)
         self.pacer.wait(now)

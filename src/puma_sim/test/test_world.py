@@ -173,6 +173,7 @@ def test_bad_parameter_sets_are_explained():
     assert any('target_hole' in p for p in SimParams(target_hole=9).problems())
     assert any('multiple' in p for p in SimParams(camera_rate_hz=7.0).problems())
     assert any('workspace' in p for p in SimParams(workspace_min=[0.9, 0, 0]).problems())
+    assert any("image_encoding 'bgr16'" in p for p in SimParams(image_encoding='bgr16').problems())
     with pytest.raises(ValueError, match='hole_xy'):
         SimWorld(SimParams(hole_xy=[0.5, 0.0, 0.6]))
 

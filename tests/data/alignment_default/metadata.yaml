@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 38843666356
+    nanoseconds: 43207286290
   files:
   - duration:
-      nanoseconds: 38843666356
-    message_count: 9250
+      nanoseconds: 43207286290
+    message_count: 12167
     path: alignment_default.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797185250970623995
-  message_count: 9250
+      nanoseconds_since_epoch: 1797206554952152969
+  message_count: 12167
   relative_file_paths:
   - alignment_default.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797185250970623995
+    nanoseconds_since_epoch: 1797206554952152969
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 1173
+  - message_count: 1232
     topic_metadata:
       name: /wrist_camera/image_raw
       offered_qos_profiles:
@@ -42,7 +42,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 2343
+  - message_count: 2463
     topic_metadata:
       name: /joint_states
       offered_qos_profiles:
@@ -65,7 +65,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 4645
+  - message_count: 4926
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -88,7 +88,30 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 1041
+  - message_count: 2460
+    topic_metadata:
+      name: /puma/tool_pose
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 0
+        durability: volatile
+        history: unknown
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
+      serialization_format: cdr
+      type: geometry_msgs/msg/PoseStamped
+      type_description_hash: 
+        RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
+  - message_count: 1038
     topic_metadata:
       name: /tracker/feature
       offered_qos_profiles:
@@ -133,7 +156,7 @@ rosbag2_bagfile_information:
       serialization_format: cdr
       type: peg_align_interfaces/msg/ImageEllipse
       type_description_hash: 
-        RIHS01_f19289d8078aafa9e9bbb4edc3db63dfb938d68c2b3222da1c80735c31fa6a81
+        RIHS01_0927398e3c5ce17e1a5a22062c3ff99569040bdff87f23dc88b654b8742a942e
   - message_count: 16
     topic_metadata:
       name: /align/_action/feedback

@@ -15,7 +15,7 @@ The YAML is a ROS 2 parameters file keyed by node name (so every node can read i
 section from the same file). A preset is a parameters overlay shipped with the simulator
 (puma_sim's config/<name>.yaml), applied over the YAML and under the -p overrides. Some
 align_server parameters follow from the simulator's unless given: hole_top_z_m (table + block
-height), probe_length_m, and workspace_min_m / workspace_max_m (the driver's workspace box).
+height) and workspace_min_m / workspace_max_m (the driver's workspace box).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ from pathlib import Path
 
 import yaml
 
+from peg_align_common import vision_names
 from peg_align_control import names as control_names
-from peg_align_vision import names as vision_names
 from puma_sim import names as sim_names
 from puma_sim import presets
 
@@ -63,7 +63,7 @@ GRAPH = (
 def default_config() -> Path:
     from ament_index_python.packages import get_package_share_directory
 
-    return Path(get_package_share_directory('peg_align_control')) / 'config' / CONFIG_NAME
+    return Path(get_package_share_directory('peg_align_bringup')) / 'config' / CONFIG_NAME
 
 
 def _merge(config: dict, overlay: dict) -> None:
@@ -90,8 +90,6 @@ def load_config(path: Path, overrides=(), preset_names=()) -> dict:
     server = config.setdefault(control_names.ALIGN_SERVER_NODE, {}).setdefault('ros__parameters', {})
     if 'hole_top_z_m' not in server and {'table_height_m', 'block_height_m'} <= sim.keys():
         server['hole_top_z_m'] = float(sim['table_height_m']) + float(sim['block_height_m'])
-    if 'probe_length_m' not in server and 'probe_length_m' in sim:
-        server['probe_length_m'] = float(sim['probe_length_m'])
     for box in ('workspace_min', 'workspace_max'):  # the robot's workspace, which probes respect
         if box + '_m' not in server and box in sim:
             server[box + '_m'] = [float(x) for x in sim[box]]

@@ -3,7 +3,7 @@
 import pytest
 import yaml
 
-from peg_align_control.launcher import default_config, load_config
+from peg_align_bringup.launcher import GRAPH, default_config, load_config
 from puma_sim import presets
 
 
@@ -39,3 +39,22 @@ def test_unknown_preset_and_bad_files_are_refused_with_a_reason(tmp_path):
     good = tmp_path / 'good.yaml'
     good.write_text(yaml.safe_dump({'puma_sim_node': {'ros__parameters': {'seed': 3}}}))
     assert sim(load_config(good))['seed'] == 3
+
+
+def test_launcher_config_derives_the_servers_cell_facts(tmp_path):
+    config = tmp_path / 'c.yaml'
+    config.write_text('puma_sim_node:\n  ros__parameters:\n    table_height_m: 0.08\n'
+                      '    block_height_m: 0.04\n    probe_length_m: 0.11\n')
+    loaded = load_config(config, ['puma_sim_node.seed=3', 'align_server.timeout_s=20.0'])
+    assert loaded['puma_sim_node']['ros__parameters']['seed'] == 3
+    server = loaded['align_server']['ros__parameters']
+    assert server['hole_top_z_m'] == 0.12 and server['timeout_s'] == 20.0
+    assert 'probe_length_m' not in server  # the tool is the driver's: it reports the tool pose
+    assert [spec.name for spec in GRAPH] == ['puma_sim_node', 'tracker', 'ellipse_fitter', 'align_server']
+
+
+def test_launcher_refuses_an_override_for_no_node(tmp_path):
+    config = tmp_path / 'c.yaml'
+    config.write_text('{}\n')
+    with pytest.raises(ValueError, match="no node 'camera'"):
+        load_config(config, ['camera.fov=1'])

@@ -7,7 +7,7 @@ import time
 import pytest
 from rclpy.task import Future
 
-from peg_align_vision.node_support import call_with_resend
+from peg_align_common.node_support import call_with_resend
 
 
 class FakeClient:

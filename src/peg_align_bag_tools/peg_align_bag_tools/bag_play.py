@@ -34,13 +34,13 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from peg_align_control import bag_io
-from peg_align_control.bag_record import message_class, qos_profile
-from puma_sim import names as sim_names
+from peg_align_bag_tools import bag_io
+from peg_align_bag_tools.bag_record import message_class, qos_profile
+from peg_align_common import contract
 
 READY = 'bag_play ready'
 PLAYBACK_MIN_DEPTH = 200
-CLOCK_TOPIC = sim_names.CLOCK_TOPIC
+CLOCK_TOPIC = contract.CLOCK_TOPIC
 
 
 def parse_args(argv):

@@ -31,14 +31,13 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from peg_align_control import bag_io
+from peg_align_bag_tools import bag_io
+from peg_align_common import contract, vision_names
 from peg_align_control import names as control_names
-from peg_align_vision import names as vision_names
-from puma_sim import names as sim_names
 
 READY = 'bag_record ready'
 DEFAULT_TOPICS = (
-    sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
+    contract.IMAGE_TOPIC, contract.JOINT_STATES_TOPIC, contract.CLOCK_TOPIC, contract.TOOL_POSE_TOPIC,
     vision_names.FEATURE_TOPIC, vision_names.ELLIPSE_TOPIC,
     control_names.ALIGN_ACTION + '/_action/feedback', control_names.ALIGN_ACTION + '/_action/status',
     control_names.RESULT_TOPIC,

@@ -13,7 +13,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from peg_align_control import bag_io
+from peg_align_bag_tools import bag_io
 
 ELLIPSE = 'peg_align_interfaces/msg/ImageEllipse'
 FEEDBACK = 'peg_align_interfaces/action/Align_FeedbackMessage'

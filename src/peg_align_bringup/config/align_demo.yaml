@@ -1,7 +1,7 @@
 # The whole graph's parameters, one section per node (a ROS 2 parameters file: every node
 # reads its own section). Used by `launcher` and by launch/align_demo.launch.py. Anything not
-# set here takes the node's declared default. align_server's hole_top_z_m and probe_length_m
-# follow from puma_sim's table/block heights and probe length unless set here.
+# set here takes the node's declared default. align_server's hole_top_z_m and workspace
+# follow from puma_sim's table/block heights and workspace unless set here.
 puma_sim_node:
   ros__parameters:
     seed: -1                  # -1: the default camera mount; >= 0: a random mount from that seed

@@ -1,10 +1,10 @@
-"""The alignment graph for a full ROS 2 install: `ros2 launch peg_align_control align_demo.launch.py`.
+"""The alignment graph for a full ROS 2 install: `ros2 launch peg_align_bringup align_demo.launch.py`.
 
 A thin mirror of the `launcher` executable (which is what runs here, where `launch` is not
 installed): the same four nodes, each reading its section of config/align_demo.yaml, and
 `preset:=realistic` lays the simulator's preset (puma_sim's config/realistic.yaml) over it, as
 `launcher --preset realistic` does. Unlike `launcher`, this passes the YAML as is, so keep
-align_server's hole_top_z_m, probe_length_m and workspace_min_m / workspace_max_m consistent
+align_server's hole_top_z_m and workspace_min_m / workspace_max_m consistent
 with puma_sim's scene if you change it.
 """
 
@@ -36,7 +36,7 @@ def _nodes(context):
 
 
 def generate_launch_description():
-    default = os.path.join(get_package_share_directory('peg_align_control'), 'config', 'align_demo.yaml')
+    default = os.path.join(get_package_share_directory('peg_align_bringup'), 'config', 'align_demo.yaml')
     return LaunchDescription([
         DeclareLaunchArgument('config', default_value=default, description='parameters YAML'),
         DeclareLaunchArgument('preset', default_value='',

@@ -1,0 +1,15 @@
+"""Names of the vision nodes' ROS interface (tracker_node, ellipse_fitter_node): the one place
+they and their clients (the align server, the client, the bag tools) take them from, here so
+that the controller does not depend on the vision package."""
+
+FEATURE_TOPIC = '/tracker/feature'
+SELECT_SERVICE = '/tracker/select'
+DETECT_SERVICE = '/tracker/detect'
+ELLIPSE_TOPIC = '/ellipse_fitter/ellipse'
+SWEEP_SERVICE = '/ellipse_fitter/sweep'
+
+# Inputs (camera image, joint states, the joint's name) are the robot and camera contract's:
+# peg_align_common.contract.
+
+TRACKER_READY = 'tracker ready'
+ELLIPSE_FITTER_READY = 'ellipse_fitter ready'

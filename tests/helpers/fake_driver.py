@@ -1,0 +1,156 @@
+"""A robot and camera driver that is not the simulator: proves the robot contract
+(docs/robot-driver.md, peg_align_common.contract) with nothing but kinematics.
+
+A tool-down peg tip moves in straight lines with joint 6 turning (MoveTo, preempting, cancel
+stops it where it is); the driver publishes the tool pose (PoseStamped in base_link) and
+joint_6 (JointState) at 60 Hz and a wrist camera's mono8 frames at 30 Hz, rendered from a
+pinhole mount (peg_align_vision.synthetic.CameraMount) over a table with holes. Wall-clock
+time: no /clock, so the graph runs with use_sim_time false, as on a real robot.
+
+    python fake_driver.py --start X Y Z THETA6 --holes X0 Y0 X1 Y1 ... --workspace X Y Z X Y Z [--seed N]
+"""
+
+import argparse
+import math
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Image, JointState
+
+from peg_align_common import contract
+from peg_align_interfaces.action import MoveTo
+from peg_align_vision import synthetic
+
+READY = 'fake_driver ready'
+LINEAR_SPEED, TURN_RATE = 0.05, 0.5  # m/s, rad/s: the defaults a goal's zeros stand for
+HOLE_DIAMETER_M = 0.002
+
+
+class FakeDriver(Node):
+    def __init__(self, start, holes, workspace, seed):
+        super().__init__('fake_driver')
+        self.workspace = workspace  # peg-tip box (low corner, high corner)
+        self.mount = synthetic.CameraMount()
+        self.holes = [np.array([x, y, 0.0]) for x, y in holes]
+        self.rng = np.random.default_rng(seed)
+        self.lock = threading.RLock()
+        self.pose = np.array(start, dtype=float)  # x, y, z, theta6
+        self.active = 0  # id of the goal that owns the arm; a newer goal preempts it
+        self.tool_pub = self.create_publisher(PoseStamped, contract.TOOL_POSE_TOPIC, 10)
+        self.joint_pub = self.create_publisher(JointState, contract.JOINT_STATES_TOPIC, 100)
+        self.image_pub = self.create_publisher(Image, contract.IMAGE_TOPIC, qos_profile_sensor_data)
+        group = ReentrantCallbackGroup()
+        self.create_timer(1 / 60, self.publish_state, callback_group=group)
+        self.create_timer(1 / 30, self.publish_image, callback_group=group)
+        ActionServer(self, MoveTo, contract.MOVE_TO_ACTION, execute_callback=self.execute,
+                     goal_callback=lambda _g: GoalResponse.ACCEPT,
+                     cancel_callback=lambda _g: CancelResponse.ACCEPT, callback_group=group)
+        self.get_logger().info(READY)
+
+    def publish_state(self):
+        with self.lock:
+            x, y, z, theta = self.pose
+        stamp = self.get_clock().now().to_msg()
+        tool = PoseStamped()
+        tool.header.stamp, tool.header.frame_id = stamp, contract.BASE_FRAME
+        tool.pose.position.x, tool.pose.position.y, tool.pose.position.z = x, y, z
+        q = tool.pose.orientation  # tool down (half a turn about x), turned theta about z
+        q.x, q.y, q.z, q.w = math.cos(theta / 2), math.sin(theta / 2), 0.0, 0.0
+        self.tool_pub.publish(tool)
+        joints = JointState(name=[contract.THETA_JOINT], position=[theta])
+        joints.header.stamp = stamp
+        self.joint_pub.publish(joints)
+
+    def publish_image(self):
+        with self.lock:
+            pose = self.pose.copy()
+        stamp = self.get_clock().now().to_msg()
+        discs = []
+        for hole in self.holes:
+            uv = self.mount.project(*pose, hole)
+            if uv is not None:
+                depth = math.dist(hole, (pose[0], pose[1], pose[2] + synthetic.TIP_TO_FLANGE_M))
+                discs.append((uv[0], uv[1], self.mount.focal_px * HOLE_DIAMETER_M / 2 / depth))
+        pixels = synthetic.render_holes(discs, noise_sigma=1.0, rng=self.rng)
+        msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding='mono8', step=pixels.shape[1],
+                    data=pixels.tobytes())
+        msg.header.stamp, msg.header.frame_id = stamp, 'wrist_camera_optical_frame'
+        self.image_pub.publish(msg)
+
+    def execute(self, handle):
+        goal, result = handle.request, MoveTo.Result()
+        with self.lock:
+            self.active += 1
+            me, start = self.active, self.pose.copy()
+        target = np.array([goal.x, goal.y, goal.z, goal.theta6])
+        speed, rate = goal.max_linear_speed or LINEAR_SPEED, goal.max_turn_rate or TURN_RATE
+        if not (np.isfinite(target).all() and speed > 0 and rate > 0):
+            return self.finish(handle, result, MoveTo.Result.ERROR_INVALID,
+                               'non-finite target or negative speed')
+        low, high = self.workspace
+        if not all(lo <= v <= hi for lo, v, hi in zip(low, target[:3], high)):
+            return self.finish(handle, result, MoveTo.Result.ERROR_OUTSIDE_WORKSPACE,
+                               f'({goal.x:.4f}, {goal.y:.4f}, {goal.z:.4f}) m is outside the workspace')
+        duration = max(np.linalg.norm(target[:3] - start[:3]) / speed, abs(target[3] - start[3]) / rate, 1e-3)
+        began = time.monotonic()
+        while True:
+            progress = min((time.monotonic() - began) / duration, 1.0)
+            with self.lock:
+                if self.active != me:
+                    return self.finish(handle, result, MoveTo.Result.ERROR_CANCELED,
+                                       'preempted by a newer goal')
+                if handle.is_cancel_requested:
+                    return self.finish(handle, result, MoveTo.Result.ERROR_CANCELED, 'canceled',
+                                       canceled=True)
+                self.pose = start + progress * (target - start)
+            handle.publish_feedback(MoveTo.Feedback(progress=progress, x=self.pose[0], y=self.pose[1],
+                                                    z=self.pose[2], theta6=self.pose[3]))
+            if progress >= 1.0:
+                return self.finish(handle, result, MoveTo.Result.ERROR_NONE, '')
+            time.sleep(0.005)
+
+    def finish(self, handle, result, code, message, canceled=False):
+        with self.lock:
+            result.x, result.y, result.z, result.theta6 = (float(v) for v in self.pose)
+        result.success, result.error_code, result.message = code == MoveTo.Result.ERROR_NONE, code, message
+        if canceled:
+            handle.canceled()
+        elif result.success:
+            handle.succeed()
+        else:
+            handle.abort()
+        return result
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--start', type=float, nargs=4, required=True, metavar=('X', 'Y', 'Z', 'THETA6'))
+    ap.add_argument('--holes', type=float, nargs='+', required=True)
+    ap.add_argument('--workspace', type=float, nargs=6, required=True, help='m, low X Y Z, high X Y Z')
+    ap.add_argument('--seed', type=int, default=0)
+    args, ros_args = ap.parse_known_args()
+    rclpy.init(args=[sys.argv[0], *ros_args])
+    node = FakeDriver(args.start, list(zip(args.holes[0::2], args.holes[1::2])),
+                      (args.workspace[:3], args.workspace[3:]), args.seed)
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
