@@ -345,7 +345,12 @@ class WindowTracker:
             found = self._measure_near(image, place, place, place, mask, limit)
             hidden = self._partly_hidden(found, reacquiring=True) if isinstance(found, Measurement) else ''
             if isinstance(found, Measurement) and found.quality >= self.config.min_quality and not hidden:
-                self._velocity = np.zeros(2)  # the motion before the gap is no guide to the next frame
+                # While the scene still moves (a translation goes on), the image motion before
+                # the gap still holds: a hole that slips behind the peg again is followed, not
+                # waited for where it was (a neighbour trailing it would come there). At rest,
+                # or after a turn, the motion before the gap is no guide to the next frame.
+                if moving is not True:
+                    self._velocity = np.zeros(2)
                 return self._track(found, theta)
             # A feature beyond the jump bound may be the hole, poorly predicted, or a neighbour:
             # not taken either way, and the occlusion timeout ends it if nothing better comes.

@@ -252,3 +252,23 @@ def test_a_neighbour_trailing_a_hidden_hole_through_a_translation_is_not_taken()
         result = track.update(frame(*holes, noise=1.0, rng=rng), k / 30.0, 0.3, moving=True)
         if result.state is TrackState.TRACKING:
             assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)
+
+
+def test_a_hole_that_slips_behind_again_during_a_translation_is_followed():
+    # The arm translates (2 px per frame); the hole shows for one frame between two hidden
+    # stretches (it slides along behind the peg's edge): the motion goes on, and so does the
+    # prediction, which picks the hole up where it comes out.
+    rng = np.random.default_rng(12)
+    track = WindowTracker()
+    start = np.array([60.0, 120.0])
+    assert track.start(frame(start), *start, 0.0, 0.3).state is TrackState.TRACKING
+    states = []
+    for k in range(1, 40):
+        hole = start + (2.0 * k, 0.0)
+        hidden = 10 <= k < 13 or 14 <= k < 24
+        image = frame(*([] if hidden else [hole]), noise=1.0, rng=rng)
+        result = track.update(image, k / 30.0, 0.3, moving=True)
+        states.append(result.state)
+        if result.state is TrackState.TRACKING:
+            assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)
+    assert states[12] is TrackState.TRACKING and states[-1] is TrackState.TRACKING, states
