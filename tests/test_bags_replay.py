@@ -1,8 +1,8 @@
 """CI replay of the recorded alignment (tests/data/alignment_default, see tests/data/README.md).
 
 1. Offline, no ROS running: the pure modules (peg_align_vision.tracker, .self_mask, .sweep,
-   .image_ellipse) run over the bag's images and joint states, as tracker_node runs them, and must give the recorded features and the
-   recorded final image-ellipses.
+   .image_ellipse) run over the bag's images and joint states, as tracker_node runs them, and
+   must give the recorded features and the recorded final image-ellipses.
 2. Live: bag_play replays camera, joint states and clock into freshly started tracker_node and
    ellipse_fitter_node processes; the test makes the select and sweep calls the align server
    made, at the same points of the stream; the fitter's final ellipses must match the bag's.
