@@ -34,9 +34,9 @@ def ellipse(ts, sweep_id=3, a=1.25):
                                             frame_id='cam'),
         sweep_id=sweep_id, final=True, valid=True, message='', a=a, b=-2.0, c=120.5, d=0.5, e=3.0,
         f=99.25, center_u=120.5, center_v=99.25, size_px2=10.0, area_px2=5.0, rms_px=0.02,
-        center_sigma_px=0.01, size_sigma_px2=0.1, n_samples=3, n_dropped=1, theta_start=0.1,
-        theta_span=1.5, sample_theta=np.array([0.1, 0.8, 1.6]), sample_u=np.array([1.0, 2.0, 3.0]),
-        sample_v=np.array([4.0, 5.0, 6.5]))
+        center_sigma_px=0.01, size_sigma_px2=0.1, size_noise_px2=0.004, n_samples=3, n_dropped=1,
+        theta_start=0.1, theta_span=1.5, sample_theta=np.array([0.1, 0.8, 1.6]),
+        sample_u=np.array([1.0, 2.0, 3.0]), sample_v=np.array([4.0, 5.0, 6.5]))
 
 
 def feedback(ts):
