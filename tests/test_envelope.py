@@ -86,8 +86,8 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     from puma_sim import names as sim_names
 
     params = SCENES['behind-peg']
-    # Real time (not the suite's 2x): the tracker's frames should all carry their joint angle;
-    # once, in a fresh-clone CI run, the track was not picked up again at 2x.
+    # Real time, not the suite's 2x: once, in a fresh-clone CI run at 2x, the track was not picked
+    # up again (cause not found; 5 of 5 runs here passed, one under load).
     overrides = [f'puma_sim_node.{k}={v}' for k, v in {'real_time_factor': 1.0, **params}.items()]
     config = load_config(default_config(), overrides)
     for spec in GRAPH[:2]:  # the simulator and the tracker
