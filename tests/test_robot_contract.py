@@ -47,13 +47,12 @@ def test_the_import_graph_keeps_the_robot_out(package):
     assert not {path: modules for path, modules in offenders.items() if modules}
 
 
-def test_the_simulator_serves_the_contract_under_its_default_names():
+def test_the_contracts_final_joint_is_the_simulators_joint_6():
     from peg_align_common import contract
     from puma_sim import names as sim_names
 
-    for name in ('MOVE_TO_ACTION', 'TOOL_POSE_TOPIC', 'JOINT_STATES_TOPIC', 'THETA_JOINT', 'IMAGE_TOPIC',
-                 'CLOCK_TOPIC', 'BASE_FRAME'):
-        assert getattr(sim_names, name) == getattr(contract, name), name
+    # (The simulator's topic and action names are the contract's by import; the graph tests
+    # show it serves them.)
     assert contract.THETA_JOINT == sim_names.JOINT_NAMES[-1]
 
 

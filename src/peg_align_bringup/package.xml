@@ -11,6 +11,7 @@
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>puma_sim</exec_depend>
+  <exec_depend>peg_align_common</exec_depend>
   <exec_depend>peg_align_vision</exec_depend>
   <exec_depend>peg_align_control</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -12,7 +12,7 @@ THETA_JOINT = 'joint_6'  # the final axis the wrist camera turns with (a node pa
 BASE_FRAME = 'base_link'  # the frame of the tool pose and of every goal position
 
 # Camera driver.
-IMAGE_TOPIC = '/wrist_camera/image_raw'  # sensor_msgs/Image, any encoding grey_image takes
+IMAGE_TOPIC = '/wrist_camera/image_raw'  # sensor_msgs/Image, any encoding grey_image.py takes
 
 # Simulated time: with use_sim_time the nodes take their clock from here.
 CLOCK_TOPIC = '/clock'

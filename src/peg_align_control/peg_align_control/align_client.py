@@ -13,13 +13,13 @@ Exit codes: 0 aligned, 1 failed, 2 rejected or nothing to talk to, 130 canceled.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
@@ -30,6 +30,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 
 from peg_align_common import contract, vision_names
+from peg_align_common.grey_image import BadImage, to_grey
 from peg_align_common.node_support import call_with_resend
 from peg_align_control import names, report
 from peg_align_interfaces.action import Align
@@ -87,9 +88,9 @@ class AlignClient:
 
     def _on_image(self, msg):
         if self.first_image is None:
-            rows = np.frombuffer(msg.data, np.uint8, count=msg.step * msg.height)
-            rows = rows.reshape(msg.height, msg.step)
-            self.first_image = rows[:, :msg.width].copy()
+            with contextlib.suppress(BadImage):  # the tracker says why; the figure goes without
+                self.first_image = to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data,
+                                           bool(msg.is_bigendian)).copy()
 
     def _on_feature(self, msg):
         if msg.state == FeaturePoint.STATE_TRACKING:

@@ -65,7 +65,8 @@ PARAMS = (
          'robot\'s workspace, a fact of the cell'),
     Spec('workspace_max_m', list(DEMO_WORKSPACE_MAX_M), 'm, peg-tip box upper corner X, Y, Z'),
     Spec('timeout_s', 10.0, 's (wall clock), bound on every service call, goal acceptance and sensor '
-         'wait; moves get their commanded duration twice plus this', 0.5, 600.0),
+         'wait; a move gets twice its commanded duration plus this on the robot\'s clock (sim time '
+         'under use_sim_time), and this much wall time while that clock stands still', 0.5, 600.0),
 )
 
 

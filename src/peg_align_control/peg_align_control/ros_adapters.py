@@ -108,6 +108,7 @@ class RosRobot:
         self._lock = threading.Lock()
         self._tool: PoseStamped | None = None
         self._theta: float | None = None
+        self._frame_warned = False
         self._goal_handle = None
         self._canceled = False
         node.create_subscription(PoseStamped, contract.TOOL_POSE_TOPIC, self._on_tool,
@@ -120,9 +121,12 @@ class RosRobot:
             self._tool = msg
 
     def _on_joints(self, msg: JointState):
-        if self._joint_name in msg.name:
-            with self._lock:
-                self._theta = float(msg.position[list(msg.name).index(self._joint_name)])
+        names = list(msg.name)
+        if self._joint_name in names and names.index(self._joint_name) < len(msg.position):
+            theta = float(msg.position[names.index(self._joint_name)])
+            if math.isfinite(theta):  # a NaN angle is no pose: the last good one stands
+                with self._lock:
+                    self._theta = theta
 
     def pose(self) -> Pose:
         deadline = time.monotonic() + self._timeout_s
@@ -141,6 +145,11 @@ class RosRobot:
                 raise WaitTimeout(f'timeout: no {" and no ".join(missing)} within {self._timeout_s:g} s: '
                                   f'is the robot driver running?')
             time.sleep(0.02)
+        if tool.header.frame_id != contract.BASE_FRAME and not self._frame_warned:
+            self._frame_warned = True  # goals go out in the driver's frame all the same
+            self._node.get_logger().warning(
+                f'the tool pose is in frame {tool.header.frame_id!r}, not {contract.BASE_FRAME!r}: goals are '
+                f'sent in that frame (the robot contract: docs/robot-driver.md)')
         p = tool.pose.position
         return Pose(float(p.x), float(p.y), float(p.z), theta)
 

@@ -38,11 +38,12 @@ def test_a_slow_clock_gives_a_slow_move_its_time():
 
 
 def test_the_limit_is_robot_time():
-    future = done_after(3.0)
+    # 0.5 s of wall at ten times real time is 5 s of robot time: past a 1 s limit, which a
+    # wall-clock limit would not be.
     start = time.monotonic()
-    with pytest.raises(WaitTimeout, match='within 0.2 s of robot time'):
-        wait_on_clock(future, ScaledClock(1.0), 0.2, 5.0, 'move', poll_s=0.01)
-    assert time.monotonic() - start < 2.0
+    with pytest.raises(WaitTimeout, match='within 1 s of robot time'):
+        wait_on_clock(done_after(0.5), ScaledClock(10.0), 1.0, 5.0, 'move', poll_s=0.01)
+    assert time.monotonic() - start < 0.4
 
 
 def test_a_stopped_clock_ends_the_wait():

@@ -347,8 +347,9 @@ class WindowTracker:
             if isinstance(found, Measurement) and found.quality >= self.config.min_quality and not hidden:
                 # While the scene still moves (a translation goes on), the image motion before
                 # the gap still holds: a hole that slips behind the peg again is followed, not
-                # waited for where it was (a neighbour trailing it would come there). At rest,
-                # or after a turn, the motion before the gap is no guide to the next frame.
+                # waited for where it was (a neighbour trailing it would come there). At rest the
+                # motion before the gap is no guide to the next frame. (In a turn the prediction
+                # comes from theta, and the kept velocity only centres the next window.)
                 if moving is not True:
                     self._velocity = np.zeros(2)
                 return self._track(found, theta)

@@ -20,13 +20,13 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 
-from peg_align_common import contract
+from peg_align_common import contract, grey_image
 from peg_align_common import vision_names as names
+from peg_align_common.grey_image import BadImage
 from peg_align_common.node_support import Spec, ThrottledWarnings, declare, run_node
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature
-from peg_align_vision import grey_image, self_mask, tracker
-from peg_align_vision.grey_image import BadImage
+from peg_align_vision import self_mask, tracker
 from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan
 
 JOINT_STATES_DEPTH = 200  # as the fitter: reliable and deep

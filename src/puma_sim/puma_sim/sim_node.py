@@ -193,6 +193,7 @@ class PumaSimNode(Node):
             image = self.world.render()
             if self.params.image_encoding == 'rgb8':
                 image = np.repeat(image[:, :, None], 3, axis=2)
+            image = np.ascontiguousarray(image)  # rows packed: step and data agree
             h, w = image.shape[:2]
             msg = Image(header=self._header(t, names.CAMERA_OPTICAL_FRAME), height=h, width=w,
                         encoding=self.params.image_encoding, is_bigendian=0, step=image.strides[0])

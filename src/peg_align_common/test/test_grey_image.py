@@ -4,11 +4,10 @@ refused with their name. No ROS."""
 import numpy as np
 import pytest
 
-from peg_align_vision import grey_image, synthetic
-from peg_align_vision.grey_image import BadImage, to_grey
+from peg_align_common import grey_image
+from peg_align_common.grey_image import BadImage, to_grey
 
-GREY = synthetic.render_holes([(100.3, 80.7, 1.5), (30.0, 200.0, 2.0)], noise_sigma=2.0,
-                              rng=np.random.default_rng(3))
+GREY = np.random.default_rng(3).integers(0, 256, (242, 256), dtype=np.uint8)  # every grey level, unordered
 H, W = GREY.shape
 
 
