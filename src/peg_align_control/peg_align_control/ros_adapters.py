@@ -122,8 +122,9 @@ class RosRobot:
 
     def _on_joints(self, msg: JointState):
         names = list(msg.name)
-        if self._joint_name in names and names.index(self._joint_name) < len(msg.position):
-            theta = float(msg.position[names.index(self._joint_name)])
+        index = names.index(self._joint_name) if self._joint_name in names else len(msg.position)
+        if index < len(msg.position):
+            theta = float(msg.position[index])
             if math.isfinite(theta):  # a NaN angle is no pose: the last good one stands
                 with self._lock:
                     self._theta = theta

@@ -159,7 +159,9 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
     closed = cv2.morphologyEx(image[e0:e1, f0:f1], cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
     darkness = cv2.subtract(closed[r0 - e0:r1 - e0, c0 - f0:c1 - f0], patch).astype(np.float32)  # black-hat
     masked = None if mask is None else mask[r0:r1, c0:c1]
-    if masked is not None and masked.any():
+    if masked is not None and not masked.any():
+        masked = None  # no peg in this window
+    if masked is not None:
         darkness[masked > 0] = 0.0
     # The closing sits on the noise's upper envelope: the border's median darkness is that offset,
     # and removing it keeps the rim's noise signed (it averages out instead of biasing).
@@ -167,7 +169,7 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
     darkness -= float(np.median(border))
     peak = float(darkness.max())
     if peak < config.min_contrast:
-        raise (Occluded if masked is not None and masked.any() else MeasureFailed)(
+        raise (Occluded if masked is not None else MeasureFailed)(
             f'no dark feature in the window (darkest {peak:.1f} grey levels below the surround, '
             f'need {config.min_contrast:g})')
     core = (darkness >= 0.5 * peak).view(np.uint8)
@@ -198,7 +200,7 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
     # The surround is the window's bright level (the peg's silhouette, a dark step edge beside
     # the hole, must not lower it: the hole sliding under it would keep its relative darkness).
     scene = closed[r0 - e0:r1 - e0, c0 - f0:c1 - f0]
-    if masked is not None and masked.any():
+    if masked is not None:
         scene = scene[masked == 0]
     surround = max(float(np.percentile(scene, SURROUND_PERCENTILE)), 1.0) if scene.size else 1.0
     mu_x, mu_y = moments['m10'] / total, moments['m01'] / total
