@@ -11,7 +11,10 @@ surface) from frame to frame. Inside the window:
   one pixel (which holds the partially covered edge pixels). For an antialiased render or a
   real sensor, darkness is proportional to the covered fraction, so this is the disc's centroid.
 
-The window is then re-centred on the estimate plus the last frame-to-frame motion. Given frame
+The window is then re-centred on the estimate plus the last frame-to-frame motion. While the
+feature is hidden (OCCLUDED: behind the peg's self-mask, or partly so) and joint 6 does not turn,
+it is carried along by the scene's image motion measured around it (scene_motion.py); in a
+turn, by the image-ellipse of the samples so far. Given frame
 times, a gap of dropped frames (an overloaded subscriber) is bridged: the feature is looked for
 at both ends of the path the motion allows (the arm stopped at once, or kept going), and LOST
 if those show two different features. The track is
@@ -34,7 +37,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from peg_align_vision import image_ellipse
+from peg_align_vision import image_ellipse, scene_motion
 from peg_align_vision.sweep import wrap_angle
 
 
@@ -252,6 +255,9 @@ class WindowTracker:
         self._occluded_s = 0.0  # frame time spent OCCLUDED so far
         self._image_size: tuple[int, int] | None = None  # (rows, cols)
         self._darkness: deque[float] = deque(maxlen=DARKNESS_FRAMES)  # of the last tracked frames
+        self._before: tuple[np.ndarray | None, float | None] = (None, None)  # last frame and its theta
+        self._motion_unknown = False  # this occlusion had a translation frame with no measured scene motion
+        self._scene_step = np.zeros(2)  # px per frame interval: the scene's last image motion
 
     def reconfigure(self, config: TrackerConfig) -> None:
         config.validate()
@@ -273,6 +279,7 @@ class WindowTracker:
         self._anchor, self._rate, self._history = None, None, []
         self._darkness.clear()
         self._image_size = image.shape
+        self._before = (image, theta)
         try:
             m = measure(image, u, v, self.config, mask)
         except MeasureFailed as err:
@@ -290,8 +297,9 @@ class WindowTracker:
         `moving` (optional): whether the scene is still moving in the images (the arm is
         still in motion); it tells an occlusion during a translation when to stop predicting."""
         self._image_size = image.shape
+        before, self._before = self._before, (image, theta)
         if self.state is TrackState.OCCLUDED:
-            return self._reacquire(image, t, theta, mask, moving)
+            return self._reacquire(image, t, theta, mask, moving, before)
         if self.state is not TrackState.TRACKING:
             return self._last
         prev = np.array([self._last.u, self._last.v])
@@ -306,7 +314,7 @@ class WindowTracker:
         if not good:
             if any(isinstance(f, Neighbour) for f in found):
                 return self._lose(next(f for f in found if isinstance(f, Neighbour)))
-            return self._occlude(found[0], self._predict(theta, intervals), t, theta)
+            return self._occlude(found[0], self._follow(image, theta, mask, before, intervals), t, theta)
         if len(good) == 2 and math.hypot(good[0].u - good[1].u, good[0].v - good[1].v) > 1.0:
             return self._lose('two features along the predicted path after dropped frames: '
                               'lost, not guessing which')
@@ -314,31 +322,33 @@ class WindowTracker:
         if m.quality < self.config.min_quality:
             return self._occlude(f'quality {m.quality:.2f} below {self.config.min_quality:g} '
                                  f'(contrast {m.contrast:.0f}, roundness {m.roundness:.2f})',
-                                 self._predict(theta, intervals), t, theta)
+                                 self._follow(image, theta, mask, before, intervals), t, theta)
         hidden = self._partly_hidden(m)
         if hidden:
-            return self._occlude(hidden, self._predict(theta, intervals), t, theta)
+            return self._occlude(hidden, self._follow(image, theta, mask, before, intervals), t, theta)
         self._velocity = (np.array([m.u, m.v]) - prev) / intervals
         return self._track(m, theta)
 
-    def _reacquire(self, image, t, theta, mask, moving=None) -> TrackResult:
+    def _reacquire(self, image, t, theta, mask, moving=None, before=(None, None)) -> TrackResult:
         """While OCCLUDED: predict, look in a window there, resume within the jump bound.
 
-        Where the hole was last measured is looked at too: a probe move goes out and comes
-        back, and a prediction that followed it out would miss the hole on its return."""
+        When the scene's motion was not measured at some frame of the occlusion, where the
+        hole was last measured is looked at too: a probe move goes out and comes back, and a
+        prediction that extrapolated it out would miss the hole on its return."""
         intervals = self._intervals(t)
         self._occluded_s += intervals * (self._period or NOMINAL_FRAME_S)
-        p = self._predict(theta, intervals, moving)
+        p = self._follow(image, theta, mask, before, intervals, moving)
         # The longer the prediction runs unchecked, the further off it may be: the bound grows
         # with the occlusion, up to where the window still holds the hole whole.
         limit = min(self.config.max_jump_px + REACQUIRE_GROWTH_PX_S * self._occluded_s,
                     max(self.config.max_jump_px, self.config.window_px / 2 - 1.5))
         places = [p]
-        # Joint 6 where it was and the scene at rest (a probe went out and came back): the hole
-        # may be where it was last measured. Not while the scene still moves: in a translation
-        # every hole's image moves alike, and a neighbour that trails the hidden one along the
-        # motion passes through its last place (a long step made it so on a realistic scene).
-        if (self._anchor is not None and moving is not True
+        # Joint 6 where it was and the scene at rest (a probe went out and came back), and the
+        # scene's motion not followed all the way: the hole may be where it was last measured.
+        # Not while the scene still moves, nor when its motion was measured throughout (then the
+        # prediction went out and back with it): in a translation every hole's image moves
+        # alike, and a neighbour that trails the hidden one passes through its last place.
+        if (self._anchor is not None and moving is not True and self._motion_unknown
                 and (theta is None or self._anchor[2] is None
                      or abs(wrap_angle(theta - self._anchor[2])) <= THETA_STILL_RAD)):
             places.append(np.array(self._anchor[:2]))
@@ -360,6 +370,23 @@ class WindowTracker:
             why = why or (found if isinstance(found, str) else hidden or
                           f'quality {found.quality:.2f} below {self.config.min_quality:g}')
         return self._occlude(why, p, t, theta)
+
+    def _follow(self, image, theta, mask, before, intervals: int, moving: bool | None = None) -> np.ndarray:
+        """Where the unseen feature is now: carried by the scene's measured image motion around
+        it since the last frame while joint 6 does not turn (a translation, or at rest: the hole
+        moves with the surface it is in, which is seen around the peg), else `_predict`."""
+        frame, theta0 = before
+        turning = None not in (theta, theta0) and abs(wrap_angle(theta - theta0)) > THETA_STILL_RAD
+        if frame is None or frame.shape != image.shape or turning:
+            return self._predict(theta, intervals, moving)
+        shift = scene_motion.shift_near(frame, image, self._last.u, self._last.v, mask)
+        # The arm's motion changes smoothly: a shift that differs from the last one by more than
+        # the jump bound is some other motion (a feature appearing, not the surface moving).
+        if shift is None or math.hypot(*(shift / intervals - self._scene_step)) > self.config.max_jump_px:
+            self._motion_unknown = True
+            return self._predict(theta, intervals, moving)
+        self._scene_step = shift / intervals
+        return np.array([self._last.u, self._last.v]) + shift
 
     def _predict(self, theta: float | None, intervals: int, moving: bool | None = None) -> np.ndarray:
         """Where the feature should be now, from the last measurement.
@@ -442,6 +469,7 @@ class WindowTracker:
         self._darkness.append(m.darkness)
         self._remember(m, theta)
         self.state, self._ellipse, self._occluded_s = TrackState.TRACKING, None, 0.0
+        self._motion_unknown, self._scene_step = False, self._velocity
         self._last = TrackResult(TrackState.TRACKING, m.u, m.v, m.quality, m.radius_px)
         return self._last
 
