@@ -96,6 +96,7 @@ class Measurement:
     roundness: float  # 0..1, minor/major second-moment ratio of the darkness (axis ratio squared)
     darkness: float = 0.0  # px^2: the feature's total darkness (its visible "ink") / its surround's grey
     touches_mask: bool = False  # the feature's region reaches the peg's self-mask
+    clear_of_mask: bool = False  # a self-mask was given and none of it is in the window
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,8 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
     closed = cv2.morphologyEx(image[e0:e1, f0:f1], cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
     darkness = cv2.subtract(closed[r0 - e0:r1 - e0, c0 - f0:c1 - f0], patch).astype(np.float32)  # black-hat
     masked = None if mask is None else mask[r0:r1, c0:c1]
-    if masked is not None and not masked.any():
+    clear_of_mask = masked is not None and not masked.any()
+    if clear_of_mask:
         masked = None  # no peg in this window
     if masked is not None:
         darkness[masked > 0] = 0.0
@@ -222,7 +224,8 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
                * min(1.0, config.max_radius_px / max(radius, 1e-9)))
     return Measurement(u=float(c0 + mu_x), v=float(r0 + mu_y), quality=float(quality),
                        radius_px=float(radius), contrast=contrast, roundness=float(roundness),
-                       darkness=float(total / surround), touches_mask=touches_mask)
+                       darkness=float(total / surround), touches_mask=touches_mask,
+                       clear_of_mask=clear_of_mask)
 
 
 MAX_EXTRAPOLATION_INTERVALS = 4
@@ -235,6 +238,7 @@ MAX_VELOCITY_EXTRAPOLATION_S = 1.0  # an occlusion predicted by image velocity h
 REACQUIRE_GROWTH_PX_S = 4.0  # px per second of occlusion added to the jump bound on re-acquisition
 TOUCHING_DARKNESS_RATIO = 0.95  # the share a hole beside the self-mask must show to be measured
 MAX_DARKNESS_GAIN = 1.6  # re-acquired darker than this x the reference: another feature
+CLEAR_DARKNESS_RATIO = 0.5  # clear of the self-mask, fainter than this x the reference: not the hole
 
 
 class WindowTracker:
@@ -453,6 +457,15 @@ class WindowTracker:
         if len(self._darkness) < 3:
             return 'the feature touches the peg\'s self-mask (behind the peg)' if m.touches_mask else ''
         reference = float(np.median(self._darkness))
+        if m.clear_of_mask:
+            # The peg is nowhere near: nothing hides the hole, whose darkness changes across the
+            # image (its apparent size with the distance and the lens, a chamfer's shading, by up
+            # to a third over a long step on the realistic preset); only a much fainter spot
+            # (a mark in the texture) is not the hole.
+            if m.darkness < CLEAR_DARKNESS_RATIO * reference:
+                return (f'a fainter feature ({100 * m.darkness / reference:.0f}% of the hole\'s darkness, '
+                        f'below {100 * CLEAR_DARKNESS_RATIO:.0f}%) clear of the peg: not taken for the hole')
+            return self._darker(m, reference) if reacquiring else ''
         # Beside the mask, its zero-darkness pixels may hide part of the rim: only a hole that
         # shows nearly all its darkness is measured there.
         ratio = TOUCHING_DARKNESS_RATIO if m.touches_mask else self.config.min_darkness_ratio
@@ -460,7 +473,11 @@ class WindowTracker:
             where = ' beside the peg\'s self-mask' if m.touches_mask else ''
             return (f'partly hidden{where}: {100 * m.darkness / reference:.0f}% of the darkness the hole '
                     f'showed (below {100 * ratio:.0f}%)')
-        if reacquiring and m.darkness > MAX_DARKNESS_GAIN * reference:
+        return self._darker(m, reference) if reacquiring else ''
+
+    @staticmethod
+    def _darker(m: Measurement, reference: float) -> str:
+        if m.darkness > MAX_DARKNESS_GAIN * reference:
             return (f'a darker feature ({100 * m.darkness / reference:.0f}% of the hole\'s darkness) at the '
                     f'predicted place: not taken for the hole')
         return ''

@@ -242,3 +242,22 @@ def test_the_fitter_drops_occluded_samples_under_their_own_reason():
     visible = [k for k in range(40) if not 15 <= k < 25]  # the predicted (here: wrong) ones did not get in
     truth = image_ellipse.fit(thetas[visible], u[visible], v[visible])
     assert sweep.fit().center == pytest.approx(truth.center)
+
+
+def test_a_hole_fading_clear_of_the_peg_is_still_tracked_but_a_faint_mark_is_not_taken():
+    # Across a long step a hole's image shrinks (distance, lens): with the peg's mask known and
+    # nowhere near, that is not a partly hidden hole. Without a mask it would be.
+    mask = np.zeros((synthetic.IMAGE_HEIGHT, synthetic.IMAGE_WIDTH), np.uint8)
+    mask[:, :20] = 1  # the peg, far from the hole
+
+    def tracked(given):
+        track = WindowTracker()
+        track.start(synthetic.render_holes([(100.0, 100.0, 1.6)]), 100.0, 100.0, t=0.0, mask=given)
+        for k in range(1, 6):
+            track.update(synthetic.render_holes([(100.0 + 0.2 * k, 100.0, 1.6)]), t=k / 30, mask=given)
+        return track
+    smaller = synthetic.render_holes([(101.2, 100.0, 1.3)])  # 66% of the area
+    assert tracked(None).update(smaller, t=6 / 30).state is TrackState.OCCLUDED
+    assert tracked(mask).update(smaller, t=6 / 30, mask=mask).state is TrackState.TRACKING
+    faint = synthetic.render_holes([(101.2, 100.0, 1.6)], hole_level=115.0)  # a mark, 27% as dark
+    assert tracked(mask).update(faint, t=6 / 30, mask=mask).state is TrackState.OCCLUDED
