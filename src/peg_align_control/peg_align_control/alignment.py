@@ -60,6 +60,12 @@ from peg_align_control.sweep_plan import Look, SweepLimits, in_view, next_chunk
 
 THETA6_LIMIT_RAD = math.radians(266.0)  # Puma 560 joint 6 (DESIGN section 4)
 BACK_OFF_FRACTIONS = (0.1, 0.2, 0.35, 0.5)  # of a step that ended with the hole hidden
+# A sweep shorter than this share of the goal's sweep angle does not locate the axis image (a
+# fit over a few degrees of a large ellipse can put its centre anywhere): no verdict on the
+# mount from it, and when the border cut it short, the next step only brings the hole further
+# inside the image, this share of the image's smaller side from every border.
+LOCATING_ARC_SHARE = 1 / 3
+RECENTRE_MARGIN_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -242,6 +248,7 @@ class _Procedure:
         s = self.settings
         theta_a = self.pose.theta6
         direction = first_sweep_direction(theta_a, s.sweep_angle_rad, s.theta6_limits_rad)
+        axis_checked = False
         for self.position in range(1, s.max_positions + 1):
             base = self.pose
             row = PositionRow(self.position, base.x, base.y)
@@ -256,14 +263,24 @@ class _Procedure:
             fit = row.sweep.fit
             projective = axis_image(row.sweep)
             target = projective if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
-            if self.position == 1:
+            recentre = None
+            short = row.swept_rad < LOCATING_ARC_SHARE * s.sweep_angle_rad
+            if not axis_checked and s.planned_sweeps and short:
+                recentre = self._recentre_target(p)
+            if not axis_checked and recentre is None:
                 self._check_axis_in_view(projective)
+                axis_checked = True
             verdict = self.condition.check(fit.size_px2, fit.size_noise_px2, fit.size_sigma_px2,
                                            row.swept_rad / s.sweep_angle_rad)
             if verdict.aligned and not verdict.apply_last_step:
                 return Outcome.ALIGNED, f'aligned at position {self.position}: {verdict.reason}'
             if isinstance(jacobian, JacobianSingularError):
                 raise jacobian
+            if recentre is not None:
+                target = recentre
+                self._note(Phase.STEPPING, f'the sweep turned only {math.degrees(row.swept_rad):.0f} deg, '
+                                           f'the hole near the image border: stepping it to ({target.u:.0f}, '
+                                           f'{target.v:.0f}) px, further inside, to sweep again there')
             row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
             step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
             self._phase(Phase.STEPPING)
@@ -366,6 +383,17 @@ class _Procedure:
         if view.state == 'lost':
             raise FeatureLost(f'feature lost: {view.message or "the tracker reports LOST"}')
         return Look(self.pose.theta6, view.u, view.v, view.mask_clearance_px, view.state == 'occluded')
+
+    def _recentre_target(self, p: np.ndarray) -> AxisImage | None:
+        """Where to step a hole that sits near the image border (the point nearest it that is
+        RECENTRE_MARGIN_SHARE of the image inside every border), or None when it is not near."""
+        width, height = self.vision.image_size()
+        margin = RECENTRE_MARGIN_SHARE * min(width, height)
+        u = min(max(float(p[0]), margin), width - 1 - margin)
+        v = min(max(float(p[1]), margin), height - 1 - margin)
+        if math.hypot(u - p[0], v - p[1]) < 1.0:
+            return None
+        return AxisImage(u, v, 'recentre')
 
     def _check_axis_in_view(self, axis: AxisImage):
         """The point under the peg must be where the tracker can follow the hole to."""

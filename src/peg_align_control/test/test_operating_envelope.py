@@ -178,6 +178,20 @@ def test_axis_image_outside_the_image_ends_after_the_first_sweep():
     assert 'camera mount' in result.message and len(result.positions) == 1
 
 
+def test_a_hole_in_a_corner_is_stepped_inside_before_the_mount_is_judged():
+    # Both ways the first sweep reaches the border within 10 deg: a fit over so short an arc puts
+    # the axis image outside the image, though the mount does see it.
+    cell, seen = cell_at(39, 0.785, 30.0, distance_m=0.15), []
+    s = cell.state
+    axis = cell.mount.project(s.x, s.y, s.z, s.theta6, np.array([s.x, s.y, 0.0]))
+    assert axis is not None and min(axis[0], 255 - axis[0], axis[1], 241 - axis[1]) > 20
+    result = align(cell, PLANNED, on_feedback=seen.append)
+    assert result.positions[0].swept_rad < math.radians(15)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    assert any('turned only' in fb.message for fb in seen if fb.position == 1)
+
+
 LIMITS = SweepLimits(256, 242)
 
 
