@@ -15,7 +15,10 @@ Departures from the paper, on by default:
   where the feature is known to be in view; the sweep is planned chunk by chunk to keep the
   hole inside the image and clear of the peg's image (sweep_plan.py), turning the other way
   from the start when one side is blocked. The first sweep's axis image must lie inside the
-  image, or the goal ends AXIS_NOT_VISIBLE: the camera cannot see where the peg will go.
+  image, or the goal ends AXIS_NOT_VISIBLE: the camera cannot see where the peg will go. A
+  sweep the image border cuts to less than a third of the sweep angle judges nothing: the
+  step then only brings the hole further inside the image, and the next position sweeps
+  again (the first long enough sweep is the one judged).
 - Always: a probe whose target lies outside the robot's workspace (known from the settings, or
   from the robot's refusal) is made in the opposite direction, and a step that would leave the
   workspace is clipped to it; the feedback says so.
@@ -46,6 +49,7 @@ from peg_align_control.protocols import (
     Canceled,
     FeatureLost,
     FeatureOccluded,
+    FitFailed,
     InvalidGoal,
     Outcome,
     OutsideWorkspace,
@@ -248,14 +252,23 @@ class _Procedure:
         s = self.settings
         theta_a = self.pose.theta6
         direction = first_sweep_direction(theta_a, s.sweep_angle_rad, s.theta6_limits_rad)
-        axis_checked = False
+        axis_checked, last = False, 'no position was fitted'
         for self.position in range(1, s.max_positions + 1):
             base = self.pose
             row = PositionRow(self.position, base.x, base.y)
             self.positions.append(row)
             if s.planned_sweeps:
                 jacobian, p = self._probe_at(row, base)
-                direction = self._planned_sweep(row, base, direction)
+                try:
+                    direction = self._planned_sweep(row, base, direction)
+                except FitFailed as refused:
+                    # The border cut the sweep to a few degrees, too few for any fit.
+                    recentre = None if axis_checked else self._recentre_target(p)
+                    if recentre is None or isinstance(jacobian, JacobianSingularError):
+                        raise
+                    self._recentre(row, base, jacobian, p, recentre, f'{refused}')
+                    last = f'position {self.position} stepped the hole inside the image'
+                    continue
             else:
                 theta_b = theta_a + direction * s.sweep_angle_rad
                 jacobian, p = self._sweep_and_probe(row, base, theta_a, theta_b)
@@ -272,29 +285,42 @@ class _Procedure:
                 axis_checked = True
             verdict = self.condition.check(fit.size_px2, fit.size_noise_px2, fit.size_sigma_px2,
                                            row.swept_rad / s.sweep_angle_rad)
+            last = verdict.reason
             if verdict.aligned and not verdict.apply_last_step:
                 return Outcome.ALIGNED, f'aligned at position {self.position}: {verdict.reason}'
             if isinstance(jacobian, JacobianSingularError):
                 raise jacobian
             if recentre is not None:
-                target = recentre
-                self._note(Phase.STEPPING, f'the sweep turned only {math.degrees(row.swept_rad):.0f} deg, '
-                                           f'the hole near the image border: stepping it to ({target.u:.0f}, '
-                                           f'{target.v:.0f}) px, further inside, to sweep again there')
-            row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
-            step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
-            self._phase(Phase.STEPPING)
-            self._move(base.x + step[0], base.y + step[1], base.z, theta_b)
-            if s.planned_sweeps and not verdict.aligned:
-                self._back_off_until_seen(base, step)
-            if not verdict.aligned and not clipped:
-                self._correct_step(row, np.array([target.u, target.v]))
-            row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
+                self._recentre(row, base, jacobian, p, recentre, 'the hole near the image border')
+                continue
+            step = self._step(row, base, jacobian, p, target, last_step=verdict.aligned)
             if verdict.aligned:
                 return Outcome.ALIGNED, (f'aligned at position {self.position}: {verdict.reason}; '
                                          f'last step ({step[0] * 1e3:.3f}, {step[1] * 1e3:.3f}) mm applied')
             theta_a, direction = theta_b, -direction
-        return Outcome.NOT_CONVERGED, f'not aligned within {s.max_positions} positions: last {verdict.reason}'
+        return Outcome.NOT_CONVERGED, f'not aligned within {s.max_positions} positions: last {last}'
+
+    def _step(self, row: PositionRow, base: Pose, jacobian: ImageJacobian, p: np.ndarray, target: AxisImage,
+              last_step: bool = False) -> np.ndarray:
+        """Step the feature from p to the target (shortened to stay in the workspace); unless it
+        is the last step, back off if the hole ends hidden, then close the loop on the target."""
+        row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
+        step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
+        self._phase(Phase.STEPPING)
+        self._move(base.x + step[0], base.y + step[1], base.z, self.pose.theta6)
+        if self.settings.planned_sweeps and not last_step:
+            self._back_off_until_seen(base, step)
+        if not last_step and not clipped:
+            self._correct_step(row, np.array([target.u, target.v]))
+        row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
+        return step
+
+    def _recentre(self, row: PositionRow, base: Pose, jacobian: ImageJacobian, p: np.ndarray,
+                  target: AxisImage, why: str) -> None:
+        self._note(Phase.STEPPING, f'the sweep turned only {math.degrees(row.swept_rad):.0f} deg ({why}): '
+                                   f'stepping the hole to ({target.u:.0f}, {target.v:.0f}) px, further '
+                                   f'inside the image, to sweep again there')
+        self._step(row, base, jacobian, p, target)
 
     def _sweep_and_probe(self, row: PositionRow, base: Pose, theta_a: float, theta_b: float):
         """The paper's position: one sweep from theta_a to theta_b, frozen mid-way for the probes.
@@ -374,8 +400,8 @@ class _Procedure:
                 sign = '+' if side > 0 else '-'
                 self._note(Phase.SWEEPING, f'sweep side {sign}theta6 stopped after '
                                            f'{math.degrees(arc):.0f} deg: {reason}')
-        self._finish_sweep(row)
         row.swept_rad = turned
+        self._finish_sweep(row)
         return last_direction
 
     def _look(self) -> Look:

@@ -178,10 +178,15 @@ def test_axis_image_outside_the_image_ends_after_the_first_sweep():
     assert 'camera mount' in result.message and len(result.positions) == 1
 
 
-def test_a_hole_in_a_corner_is_stepped_inside_before_the_mount_is_judged():
+@pytest.mark.parametrize('seed, direction, theta0_deg, distance_m, first_sweep', [
+    (39, 0.785, 30.0, 0.15, 'fitted'),  # old: AXIS_NOT_VISIBLE from a fit over 10 deg
+    (4, 3.142, -15.0, 0.12, 'refused'),  # old: FIT_FAILED, 4 deg of theta
+])
+def test_a_hole_in_a_corner_is_stepped_inside_before_the_mount_is_judged(seed, direction, theta0_deg,
+                                                                         distance_m, first_sweep):
     # Both ways the first sweep reaches the border within 10 deg: a fit over so short an arc puts
-    # the axis image outside the image, though the mount does see it.
-    cell, seen = cell_at(39, 0.785, 30.0, distance_m=0.15), []
+    # the axis image outside the image, though the mount does see it, or is refused.
+    cell, seen = cell_at(seed, direction, theta0_deg, distance_m=distance_m), []
     s = cell.state
     axis = cell.mount.project(s.x, s.y, s.z, s.theta6, np.array([s.x, s.y, 0.0]))
     assert axis is not None and min(axis[0], 255 - axis[0], axis[1], 241 - axis[1]) > 20
@@ -190,6 +195,7 @@ def test_a_hole_in_a_corner_is_stepped_inside_before_the_mount_is_judged():
     assert result.outcome == Outcome.ALIGNED, result.message
     assert cell.lateral_error_m() < 0.2e-3
     assert any('turned only' in fb.message for fb in seen if fb.position == 1)
+    assert (result.positions[0].sweep is None) == (first_sweep == 'refused')
 
 
 LIMITS = SweepLimits(256, 242)
