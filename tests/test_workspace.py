@@ -57,6 +57,25 @@ def test_setup_refuses_an_unsupported_python(tmp_path):
     assert 'Python 3.9 is not supported' in result.stderr
 
 
+def test_setup_refuses_a_python_other_than_the_ros_installs(tmp_path):
+    """With a ROS 2 Jazzy install sourced, the venv must be of the Python its rclpy was built for."""
+    other = '3.12' if sys.version_info[:2] != (3, 12) else '3.11'
+    (tmp_path / 'lib' / f'python{other}' / 'site-packages' / 'rclpy').mkdir(parents=True)
+    env = {k: v for k, v in os.environ.items() if not k.startswith('_PA_')}
+    env.update(ROS_DISTRO='jazzy', AMENT_PREFIX_PATH=str(tmp_path), PYTHON=sys.executable)
+    result = run_setup(env)
+    assert result.returncode != 0
+    assert f'built for Python {other}' in result.stderr and f'PYTHON=/usr/bin/python{other}' in result.stderr
+
+
+def test_executables_run_under_the_venvs_interpreter():
+    """colcon builds the Python packages with the interpreter it runs under: the venv's."""
+    for package, name in (('puma_sim', 'puma_sim_node'), ('peg_align_control', 'align_server')):
+        shebang = (WS / 'install' / package / 'lib' / package / name).read_text().splitlines()[0]
+        interpreter = Path(shebang[2:].split()[0])
+        assert interpreter.parent.resolve() == (WS / '.venv' / 'bin').resolve(), shebang
+
+
 def test_executables_are_where_ros2_run_looks():
     """Each ament_python package's console scripts sit in <prefix>/lib/<package>/."""
     from ament_index_python.packages import get_package_prefix

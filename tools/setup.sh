@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Sets up everything the project needs, from a fresh clone, and builds the colcon workspace.
-#   - ROS 2 Jazzy from apt already sourced (ROS_DISTRO=jazzy): a venv that sees the system
-#     site-packages gets only the project's Python dependencies; colcon builds against /opt/ros.
+#   - ROS 2 Jazzy from apt already sourced (ROS_DISTRO=jazzy): a venv of the Python that ROS
+#     was built for (3.12 on Jazzy) that sees the system site-packages gets only the project's
+#     Python dependencies, less numpy, OpenCV and PyYAML (the system's, which cv_bridge and the
+#     ROS tools are built against, must not be shadowed: rosdep installs them); colcon builds
+#     against /opt/ros.
 #   - otherwise: a venv gets the pinned ROS 2 Jazzy wheel set from PyPI plus the Python deps,
 #     and the wheels' CMake files are repaired (see shared notes: hard-coded build paths).
 # Idempotent: each step leaves a stamp keyed on its inputs, so a second run takes seconds.
@@ -43,6 +46,16 @@ APT_ROS=0
 if [ "${ROS_DISTRO:-}" = jazzy ] && [ -n "${AMENT_PREFIX_PATH:-}" ]; then
   APT_ROS=1
   say "ROS 2 Jazzy is sourced (AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH): building against it"
+  # rclpy's C extension is built for one Python: the venv (and so every node) must run that one.
+  ros_rclpy=$(IFS=:; for prefix in $AMENT_PREFIX_PATH; do ls -d "$prefix"/lib/python3.*/site-packages/rclpy 2>/dev/null; done | head -n 1)
+  [ -n "$ros_rclpy" ] || die "no rclpy under AMENT_PREFIX_PATH ($AMENT_PREFIX_PATH): install ros-jazzy-rclpy, or open a clean shell to use the PyPI wheels"
+  ros_py=$(printf '%s' "$ros_rclpy" | sed -E 's#.*/lib/python(3\.[0-9]+)/site-packages/rclpy#\1#')
+  [ "$pyver" = "$ros_py" ] \
+    || die "this ROS 2 Jazzy install was built for Python $ros_py ($ros_rclpy), but $PYTHON is Python $pyver: run with PYTHON=/usr/bin/python$ros_py"
+  "$PYTHON" -c 'import numpy, cv2, yaml' 2>/dev/null \
+    || die "the system's numpy, OpenCV or PyYAML is missing: rosdep install --from-paths src --ignore-src -y (or apt install python3-numpy python3-opencv python3-yaml)"
+  "$PYTHON" -c 'import importlib.util as u; exit(u.find_spec("colcon.__main__") is None)' 2>/dev/null \
+    || die "colcon is missing: apt install python3-colcon-common-extensions"
 elif [ -n "${ROS_DISTRO:-}" ] && [ "${ROS_DISTRO}" != jazzy ]; then
   die "ROS_DISTRO=$ROS_DISTRO is sourced; this project targets Jazzy: open a clean shell or source Jazzy"
 fi
@@ -58,15 +71,17 @@ else
   rm -rf "$VENV"
   if [ "$APT_ROS" = 1 ]; then
     "$PYTHON" -m venv --system-site-packages "$VENV"
-    # Only the project's Python dependencies: apt already provides the ROS section.
-    sed -n '/^# --- project Python dependencies/,$p' "$REQ" > "$WS/.req-python.txt"
-    req_file="$WS/.req-python.txt"
+    # Only the project's Python dependencies: apt already provides the ROS section, and the
+    # system's numpy, OpenCV and PyYAML stay the ones imported (--no-deps: the list is complete).
+    sed -n '/^# --- project Python dependencies/,$p' "$REQ" \
+      | grep -viE '^(numpy|opencv-python-headless|PyYAML)==' > "$WS/.req-python.txt"
+    req_file="$WS/.req-python.txt" pip_deps=--no-deps
   else
     "$PYTHON" -m venv "$VENV"
-    req_file="$REQ"
+    req_file="$REQ" pip_deps=
   fi
   say "installing the pinned packages from $(basename "$REQ") (first time: a minute or two)"
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$req_file" \
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check $pip_deps -r "$req_file" \
     || die "pip could not install the pinned requirements (see the pip output above)"
   if [ "$APT_ROS" = 0 ]; then
     # The wheels' exported CMake targets name the wheel builder's interpreter paths; point them
@@ -102,8 +117,10 @@ if [ -f "$WS/.setup-stamp-build" ] && [ "$(cat "$WS/.setup-stamp-build")" = "$sr
 else
   say "colcon build in $WS"
   # --symlink-install: Python edits take effect without a rebuild. flock: concurrent set-ups
-  # (parallel test runs) must not build the same workspace at once.
-  (cd "$WS" && flock "$WS/.build.lock" colcon build --symlink-install --base-paths "$ROOT/src" \
+  # (parallel test runs) must not build the same workspace at once. colcon runs under the
+  # venv's interpreter, which it builds the Python packages with: their executables' shebangs
+  # name the venv (the system colcon would write /usr/bin/python3, which lacks pybullet).
+  (cd "$WS" && flock "$WS/.build.lock" "$VENV/bin/python" -m colcon build --symlink-install --base-paths "$ROOT/src" \
       --event-handlers console_cohesion- summary+ --cmake-args -DBUILD_TESTING=OFF -Wno-dev) \
     || die "colcon build failed: see the output above and $WS/log/latest_build"
   echo "$src_key" > "$WS/.setup-stamp-build"

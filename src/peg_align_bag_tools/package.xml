@@ -22,6 +22,8 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-yaml</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>  <!-- the tests read the bags with an independent mcap reader -->
 
   <export>
     <build_type>ament_python</build_type>

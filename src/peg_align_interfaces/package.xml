@@ -13,6 +13,8 @@
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
+  <!-- the generated action types (Align, MoveTo) use action_msgs' GoalInfo and GoalStatus -->
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

@@ -16,7 +16,10 @@
   <exec_depend>peg_align_interfaces</exec_depend>
   <exec_depend>peg_align_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-pybullet</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-pybullet-pip</exec_depend>  <!-- a pip key: no distribution packages pybullet -->
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-opencv</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
