@@ -24,7 +24,7 @@ PYTHON_KEYS = {
     'rosbags': 'python3-rosbags-pip', 'mcap': 'mcap-ros2-support', 'mcap_ros2': 'mcap-ros2-support',
 }
 # ROS packages imported under their own names (messages, services, launch, the client library)
-ROS_PREFIXES = ('rclpy', 'launch', 'launch_ros', 'ament_index_python', 'rosidl_runtime_py', 'rosgraph_msgs')
+ROS_NAMES = {'rclpy', 'launch', 'launch_ros', 'ament_index_python', 'rosidl_runtime_py'}
 NOT_KEYS = {'python3-pybullet', 'python3-rosbags'}  # what rosdep does not know
 
 
@@ -50,7 +50,7 @@ def imported_keys(files) -> set[str]:
                 top = name.split('.')[0]
                 if top in PYTHON_KEYS:
                     out.add(PYTHON_KEYS[top])
-                elif top in workspace or top.endswith(('_msgs', '_srvs', '_interfaces')) or top in ROS_PREFIXES:
+                elif top in workspace | ROS_NAMES or top.endswith(('_msgs', '_srvs', '_interfaces')):
                     out.add(top)
     return out
 

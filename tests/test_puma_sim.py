@@ -44,6 +44,19 @@ def _move(ros_node, client, x, y, z, theta6, speed=0.0, rate=0.0, cancel_after_f
     return response, feedback
 
 
+def test_the_camera_publishes_reliable_as_rep_2003_asks(sim, ros_node):
+    """A reliable subscriber (RViz2's image display at its defaults) gets frames."""
+    from rclpy.qos import QoSReliabilityPolicy
+    from sensor_msgs.msg import Image
+
+    assert spin_until(ros_node, lambda: ros_node.get_publishers_info_by_topic(names.IMAGE_TOPIC), 10)
+    offered = ros_node.get_publishers_info_by_topic(names.IMAGE_TOPIC)[0].qos_profile
+    assert offered.reliability == QoSReliabilityPolicy.RELIABLE
+    frames = []
+    ros_node.create_subscription(Image, names.IMAGE_TOPIC, frames.append, 10)  # reliable, depth 10
+    assert spin_until(ros_node, lambda: len(frames) >= 3, 20)
+
+
 def test_topics_clock_and_truth(sim, ros_node):
     from rclpy.qos import qos_profile_sensor_data
     from rosgraph_msgs.msg import Clock

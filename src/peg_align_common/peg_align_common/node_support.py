@@ -68,6 +68,39 @@ class ThrottledWarnings:
         self._logger.warning(reason + note)
 
 
+# Simulated time starts near 0 and wall time is near 1.8e9 s: a gap this large is two clocks.
+TIME_BASE_GAP_S = 1e6
+
+
+class TimeBaseCheck:
+    """Says once per topic, in one log line, when a topic's stamps and this node's clock are on
+    different time bases (a simulator's /clock against the wall). The usual cause is a node
+    started by hand (`ros2 run`) without `use_sim_time:=true` while the simulator runs: stamps
+    then never match the node's clock, and goals would time out with no other hint."""
+
+    def __init__(self, node):
+        self._node, self._told = node, set()
+
+    def check(self, stamp, topic: str) -> None:
+        if topic in self._told:
+            return
+        stamped = stamp.sec + stamp.nanosec * 1e-9
+        now = self._node.get_clock().now().nanoseconds * 1e-9
+        if stamped == 0.0 or abs(now - stamped) < TIME_BASE_GAP_S:
+            return
+        self._told.add(topic)
+        sim = bool(self._node.get_parameter('use_sim_time').value)
+        if not sim and stamped < now:
+            fix = 'its publisher runs on simulated time (/clock): start this node with -p use_sim_time:=true'
+        elif sim and stamped > now:
+            fix = 'its publisher runs on wall time: start this node with -p use_sim_time:=false'
+        else:
+            fix = "check the publisher's clock"
+        self._node.get_logger().error(
+            f'{topic} is stamped {stamped:.1f} s but this node\'s clock reads {now:.1f} s '
+            f'(use_sim_time is {str(sim).lower()}): two different clocks, so stamps will not match; {fix}')
+
+
 # Service clients that have had an answer: their response path is known to be matched.
 _answered: weakref.WeakSet = weakref.WeakSet()
 RESEND_S = 1.5

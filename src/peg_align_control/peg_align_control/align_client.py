@@ -7,6 +7,8 @@
 Ctrl-C cancels the goal (the arm stops) and waits for the server to confirm. `--sim-truth`
 (evaluation only, simulator only) asks /puma_sim/get_truth afterwards for the true lateral
 error and the insertion verdict; the controller itself never does.
+Its clock (the goal's duration in the summary) is the robot's when one publishes /clock (a
+simulator), else the wall's; `--ros-args -p use_sim_time:=true|false` decides it instead.
 Exit codes: 0 aligned, 1 failed, 2 rejected or nothing to talk to, 130 canceled.
 """
 
@@ -66,6 +68,7 @@ def parse_args(argv):
     ap.add_argument('--sim-truth', action='store_true', help='evaluation: report simulator ground truth')
     ap.add_argument('--json', type=Path, help='also write the result as JSON here')
     ap.set_defaults(truth_hole=-1)
+    ap.set_defaults(simulated_clock=True)  # set by main() from the node's clock
     return ap.parse_args(argv)
 
 
@@ -219,7 +222,8 @@ def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int
     print(f'\noutcome: {outcome.get(result.outcome, result.outcome)}: {result.message}')
     print(f'final position: X {result.final_x * 1e3:.3f} mm, Y {result.final_y * 1e3:.3f} mm; '
           f'{len(result.positions)} positions, {result.probe_moves} probe moves, '
-          f'{sim_s:.1f} s simulated, {wall_s:.1f} s wall')
+          f'{sim_s:.1f} s {"simulated" if args.simulated_clock else "on the wall clock"}, '
+          f'{wall_s:.1f} s wall')
     summary = dict(outcome=outcome.get(result.outcome, result.outcome), success=result.success,
                    message=result.message, positions=len(result.positions), probe_moves=result.probe_moves,
                    sizes_px2=[r.size_px2 for r in result.positions], final_x=result.final_x,
@@ -253,14 +257,32 @@ def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int
     return 0 if result.success else 1
 
 
+CLOCK_DISCOVERY_S = 3.0  # how long to look for a /clock publisher
+
+
+def follow_robot_clock(node, args_in) -> bool:
+    """Use simulated time when a /clock publisher is found, unless use_sim_time was given;
+    whether the node's clock is simulated."""
+    if any('use_sim_time' in arg for arg in args_in) or node.get_parameter('use_sim_time').value:
+        return bool(node.get_parameter('use_sim_time').value)
+    deadline = time.monotonic() + CLOCK_DISCOVERY_S
+    while time.monotonic() < deadline:
+        if node.count_publishers(contract.CLOCK_TOPIC):
+            node.set_parameters([Parameter('use_sim_time', value=True)])
+            return True
+        time.sleep(0.1)
+    return False
+
+
 def main(argv=None):
     args_in = sys.argv[1:] if argv is None else argv
     ros_args = rclpy.utilities.remove_ros_args(['align_client', *args_in])[1:]
     args = parse_args(ros_args)
     rclpy.init(args=['align_client', *args_in], signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node('align_client', parameter_overrides=[Parameter('use_sim_time', value=True)])
+    node = rclpy.create_node('align_client')
     code = 1
     try:
+        args.simulated_clock = follow_robot_clock(node, args_in)
         code = run(AlignClient(node), args)
     except (TimeoutError, RuntimeError) as err:
         print(f'align_client: {err}', file=sys.stderr)

@@ -25,7 +25,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from peg_align_common import contract, vision_names
-from peg_align_common.node_support import RESEND_S, call_with_resend
+from peg_align_common.node_support import RESEND_S, TimeBaseCheck, call_with_resend
 from peg_align_control.action_client import SerializedActionClient
 from peg_align_control.protocols import (
     Canceled,
@@ -111,12 +111,14 @@ class RosRobot:
         self._frame_warned = False
         self._goal_handle = None
         self._canceled = False
+        self._time_base = TimeBaseCheck(node)
         node.create_subscription(PoseStamped, contract.TOOL_POSE_TOPIC, self._on_tool,
                                  qos_profile_sensor_data, callback_group=group)
         node.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints,
                                  qos_profile_sensor_data, callback_group=group)
 
     def _on_tool(self, msg: PoseStamped):
+        self._time_base.check(msg.header.stamp, contract.TOOL_POSE_TOPIC)
         with self._lock:
             self._tool = msg
 

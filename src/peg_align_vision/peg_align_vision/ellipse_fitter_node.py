@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 
 from peg_align_common import contract
 from peg_align_common import vision_names as names
-from peg_align_common.node_support import Spec, ThrottledWarnings, declare, run_node
+from peg_align_common.node_support import Spec, ThrottledWarnings, TimeBaseCheck, declare, run_node
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import SweepControl
 from peg_align_vision import image_ellipse
@@ -89,6 +89,7 @@ class EllipseFitterNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._lock = threading.Lock()
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
+        self._time_base = TimeBaseCheck(self)
         self._last_feature_s = -math.inf
         self._frame_id = ''
         self._publisher = self.create_publisher(ImageEllipse, names.ELLIPSE_TOPIC, 10)
@@ -116,6 +117,7 @@ class EllipseFitterNode(Node):
         return SetParametersResult(successful=True)
 
     def _on_joints(self, msg: JointState) -> None:
+        self._time_base.check(msg.header.stamp, contract.JOINT_STATES_TOPIC)
         try:
             theta = msg.position[list(msg.name).index(self._joint)]
         except (ValueError, IndexError):

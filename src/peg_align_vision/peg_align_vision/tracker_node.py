@@ -23,7 +23,7 @@ from sensor_msgs.msg import Image, JointState
 from peg_align_common import contract, grey_image
 from peg_align_common import vision_names as names
 from peg_align_common.grey_image import BadImage
-from peg_align_common.node_support import Spec, ThrottledWarnings, declare, run_node
+from peg_align_common.node_support import Spec, ThrottledWarnings, TimeBaseCheck, declare, run_node
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature
 from peg_align_vision import self_mask, tracker
@@ -102,6 +102,7 @@ class TrackerNode(Node):
         self._header = None
         self._size: tuple[int, int] | None = None  # (width, height) of the first frame
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
+        self._time_base = TimeBaseCheck(self)
         self._publisher = self.create_publisher(FeaturePoint, names.FEATURE_TOPIC, 50)
         self.create_subscription(Image, contract.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
         self.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints, JOINT_STATES_DEPTH)
@@ -143,6 +144,7 @@ class TrackerNode(Node):
             return None
 
     def _on_image(self, msg: Image) -> None:
+        self._time_base.check(msg.header.stamp, contract.IMAGE_TOPIC)
         try:
             frame = image_to_grey(msg)
             if self._size is None:

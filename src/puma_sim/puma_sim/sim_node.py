@@ -24,7 +24,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_profile_system_default
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header
@@ -90,7 +90,9 @@ class PumaSimNode(Node):
         # joint state late rather than a gap in theta6.
         self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES_TOPIC, 100)
         self._tool_pub = self.create_publisher(PoseStamped, names.TOOL_POSE_TOPIC, 10)
-        self._image_pub = self.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_sensor_data)
+        # REP 2003: a camera driver publishes with the system-default (reliable) profile, and
+        # consumers subscribe with sensor-data QoS (or reliable: RViz2 at its defaults).
+        self._image_pub = self.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_system_default)
         group = ReentrantCallbackGroup()
         self._action = ActionServer(self, MoveTo, names.MOVE_TO_ACTION, execute_callback=self._execute,
                                     goal_callback=lambda _goal: GoalResponse.ACCEPT,
