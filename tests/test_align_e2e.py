@@ -16,6 +16,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from harness import align_action, send_goal, sim_truth, spin_until, wait_future
 from peg_align_control import names
 from peg_align_interfaces.action import Align
+from peg_align_interfaces.msg import AlignResult
 
 
 @pytest.mark.parametrize('seed, target_hole, encoding', [(-1, 0, 'mono8'), (0, 1, 'mono8'), (2, 2, 'rgb8'),
@@ -33,10 +34,14 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole, encoding):
     result = wait_future(ros_node, handle.get_result_async(), 240.0).result
     published = []  # subscribed after the fact: the result topic is latched
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    ros_node.create_subscription(Align.Result, names.RESULT_TOPIC, published.append, latched)
+    ros_node.create_subscription(AlignResult, names.RESULT_TOPIC, published.append, latched)
     assert spin_until(ros_node, lambda: published, timeout=5.0)
-    # The same result, on the topic bags record (compared as text: unmeasured fields are NaN).
-    assert str(published[-1]) == str(result)
+    # The same result, on the topic bags record, in a message type of its own (rosidl's Python
+    # package does not export Align_Result, so `ros2 topic echo` could not resolve that one);
+    # compared as text: unmeasured fields are NaN.
+    fields = AlignResult.get_fields_and_field_types()
+    assert fields.keys() == Align.Result.get_fields_and_field_types().keys()
+    assert all(str(getattr(published[-1], f)) == str(getattr(result, f)) for f in fields)
     assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
     assert 1 <= len(result.positions) <= 6
     assert result.positions[0].size_px2 > 1e4 and result.final_size_px2 <= 1.0

@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ImageEllipse.msg"
   "msg/PositionRecord.msg"
   "msg/HoleTruth.msg"
+  "msg/AlignResult.msg"
   "srv/SelectFeature.srv"
   "srv/DetectFeatures.srv"
   "srv/SweepControl.srv"

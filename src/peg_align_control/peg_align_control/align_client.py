@@ -257,7 +257,7 @@ def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int
     return 0 if result.success else 1
 
 
-CLOCK_DISCOVERY_S = 3.0  # how long to look for a /clock publisher
+CLOCK_DISCOVERY_S = 5.0  # how long to look for a /clock publisher (discovery may take seconds)
 
 
 def follow_robot_clock(node, args_in) -> bool:

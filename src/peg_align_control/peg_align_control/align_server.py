@@ -9,7 +9,8 @@ and from every action client (a goal that can never run should not be accepted),
 reason logged at WARN, and so on /rosout, where `align_client` picks it up and prints it. A
 problem found only after acceptance (e.g. the feature gone by the time it is selected) ends the
 goal aborted with its outcome code and message. Every finished goal's result is also
-published, latched, on /align/result, so `ros2 topic echo` and bag_record see it.
+published, latched, on /align/result (as `peg_align_interfaces/msg/AlignResult`, the same
+fields), so `ros2 topic echo` and bag_record see it.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from peg_align_control.goal_validation import goal_problems, pixel_problems, set
 from peg_align_control.protocols import AlignmentFailure, Outcome
 from peg_align_control.ros_adapters import RosRobot, RosVision
 from peg_align_interfaces.action import Align
-from peg_align_interfaces.msg import PositionRecord
+from peg_align_interfaces.msg import AlignResult, PositionRecord
 
 # The demo cell's layout (the simulator's defaults; test_align_server_defaults checks they agree).
 # A real cell sets its own (the launcher fills them from the simulator's configuration).
@@ -103,6 +104,11 @@ def result_message(result: AlignmentResult) -> Align.Result:
         probe_moves=result.probe_moves)
 
 
+def published_result(result: Align.Result) -> AlignResult:
+    """The action's result as the /align/result message: the same fields."""
+    return AlignResult(**{name: getattr(result, name) for name in AlignResult.get_fields_and_field_types()})
+
+
 class AlignServer(Node):
     def __init__(self):
         super().__init__('align_server')
@@ -118,7 +124,7 @@ class AlignServer(Node):
                                 select_radius_px=self.p['select_radius_px'])
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._result_pub = self.create_publisher(Align.Result, names.RESULT_TOPIC, latched)
+        self._result_pub = self.create_publisher(AlignResult, names.RESULT_TOPIC, latched)
         self._busy_lock = threading.Lock()
         self._busy = False
         self._server = ActionServer(self, Align, names.ALIGN_ACTION, execute_callback=self._execute,
@@ -177,7 +183,8 @@ class AlignServer(Node):
                                    f'{row.step_y * 1e3:.3f}) mm')
         self.get_logger().info(f'{result.outcome.name}: {result.message}')
         message = result_message(result)
-        self._result_pub.publish(message)  # before the terminal status, which clients react to
+        # before the terminal status, which clients react to
+        self._result_pub.publish(published_result(message))
         if result.outcome == Outcome.ALIGNED:
             goal_handle.succeed()
         elif result.outcome == Outcome.CANCELED and goal_handle.is_cancel_requested:
