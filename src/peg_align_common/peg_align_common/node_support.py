@@ -68,6 +68,18 @@ class ThrottledWarnings:
         self._logger.warning(reason + note)
 
 
+def relative(name: str) -> str:
+    """A name as the nodes create it: relative, so that a namespace (`__ns:=`, PushRosNamespace,
+    two cells on one network) applies. The constants spell the names in the root namespace,
+    which is what a bag records and what the docs show."""
+    return name.lstrip('/')
+
+
+def private(name: str) -> str:
+    """A node's own interface ('/tracker/select' on node 'tracker') as it creates it: '~/select'."""
+    return '~/' + name.rsplit('/', 1)[1]
+
+
 # Simulated time starts near 0 and wall time is near 1.8e9 s: a gap this large is two clocks.
 TIME_BASE_GAP_S = 1e6
 

@@ -33,7 +33,7 @@ from sensor_msgs.msg import Image
 
 from peg_align_common import contract, vision_names
 from peg_align_common.grey_image import BadImage, to_grey
-from peg_align_common.node_support import call_with_resend
+from peg_align_common.node_support import call_with_resend, relative
 from peg_align_control import names, report
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
@@ -75,15 +75,16 @@ def parse_args(argv):
 class AlignClient:
     def __init__(self, node):
         self.node = node
-        self.action = ActionClient(node, Align, names.ALIGN_ACTION)
-        self.detect_client = node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
+        self.action = ActionClient(node, Align, relative(names.ALIGN_ACTION))
+        self.detect_client = node.create_client(DetectFeatures, relative(vision_names.DETECT_SERVICE))
         self.first_image = None
         self.track: list[tuple[float, float]] = []
         self.ellipses: dict[int, ImageEllipse] = {}
         self.rejections: list[str] = []
-        node.create_subscription(Image, contract.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
-        node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, self._on_feature, 100)
-        node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC, self._on_ellipse, 10)
+        node.create_subscription(Image, relative(contract.IMAGE_TOPIC),
+                                 self._on_image, qos_profile_sensor_data)
+        node.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 100)
+        node.create_subscription(ImageEllipse, relative(vision_names.ELLIPSE_TOPIC), self._on_ellipse, 10)
         rosout_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
         node.create_subscription(Log, '/rosout', self._on_log, rosout_qos)
@@ -142,14 +143,14 @@ class AlignClient:
                   f'Y {fb.y * 1e3:8.2f} mm{size}', flush=True)
 
     def sim_truth(self, hole: int = -1):
-        client = self.node.create_client(GetSimTruth, contract.SIM_TRUTH_SERVICE)
+        client = self.node.create_client(GetSimTruth, relative(contract.SIM_TRUTH_SERVICE))
         if not client.wait_for_service(timeout_sec=5.0):
             return None
         return self.call(client, GetSimTruth.Request(target_hole=hole), 10.0)
 
     def sim_target_hole(self) -> int:
         """The simulator's `target_hole` parameter (the hole its start pose is placed from)."""
-        client = self.node.create_client(GetParameters, f'/{SIM_NODE}/get_parameters')
+        client = self.node.create_client(GetParameters, f'{SIM_NODE}/get_parameters')
         if not client.wait_for_service(timeout_sec=10.0):
             raise TimeoutError(f'{SIM_NODE} parameters are not available: is the simulator running?')
         response = self.call(client, GetParameters.Request(names=['target_hole']), 10.0)

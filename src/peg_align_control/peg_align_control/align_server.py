@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from peg_align_common import contract
-from peg_align_common.node_support import Spec, declare, run_node
+from peg_align_common.node_support import Spec, declare, relative, run_node
 from peg_align_control import names
 from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feedback, run_alignment
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
@@ -124,10 +124,10 @@ class AlignServer(Node):
                                 select_radius_px=self.p['select_radius_px'])
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._result_pub = self.create_publisher(AlignResult, names.RESULT_TOPIC, latched)
+        self._result_pub = self.create_publisher(AlignResult, relative(names.RESULT_TOPIC), latched)
         self._busy_lock = threading.Lock()
         self._busy = False
-        self._server = ActionServer(self, Align, names.ALIGN_ACTION, execute_callback=self._execute,
+        self._server = ActionServer(self, Align, relative(names.ALIGN_ACTION), execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel,
                                     callback_group=group)
         self.get_logger().info(f'{names.ALIGN_SERVER_READY} (action {names.ALIGN_ACTION})')

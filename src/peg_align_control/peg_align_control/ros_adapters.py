@@ -25,7 +25,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from peg_align_common import contract, vision_names
-from peg_align_common.node_support import RESEND_S, TimeBaseCheck, call_with_resend
+from peg_align_common.node_support import RESEND_S, TimeBaseCheck, call_with_resend, relative
 from peg_align_control.action_client import SerializedActionClient
 from peg_align_control.protocols import (
     Canceled,
@@ -104,7 +104,8 @@ class RosRobot:
         self._joint_name = joint_name
         self._linear_speed, self._turn_rate = linear_speed, turn_rate
         self._timeout_s = timeout_s
-        self._client = SerializedActionClient(node, MoveTo, contract.MOVE_TO_ACTION, callback_group=group)
+        self._client = SerializedActionClient(node, MoveTo, relative(contract.MOVE_TO_ACTION),
+                                              callback_group=group)
         self._lock = threading.Lock()
         self._tool: PoseStamped | None = None
         self._theta: float | None = None
@@ -112,9 +113,9 @@ class RosRobot:
         self._goal_handle = None
         self._canceled = False
         self._time_base = TimeBaseCheck(node)
-        node.create_subscription(PoseStamped, contract.TOOL_POSE_TOPIC, self._on_tool,
+        node.create_subscription(PoseStamped, relative(contract.TOOL_POSE_TOPIC), self._on_tool,
                                  qos_profile_sensor_data, callback_group=group)
-        node.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints,
+        node.create_subscription(JointState, relative(contract.JOINT_STATES_TOPIC), self._on_joints,
                                  qos_profile_sensor_data, callback_group=group)
 
     def _on_tool(self, msg: PoseStamped):
@@ -216,14 +217,17 @@ class RosVision:
         self._frames, self._settle = probe_frames, settle_frames
         self._timeout_s = timeout_s
         self._select_radius_px = select_radius_px
-        self._select = node.create_client(SelectFeature, vision_names.SELECT_SERVICE, callback_group=group)
-        self._detect = node.create_client(DetectFeatures, vision_names.DETECT_SERVICE, callback_group=group)
-        self._sweep = node.create_client(SweepControl, vision_names.SWEEP_SERVICE, callback_group=group)
+        self._select = node.create_client(SelectFeature, relative(vision_names.SELECT_SERVICE),
+                                          callback_group=group)
+        self._detect = node.create_client(DetectFeatures, relative(vision_names.DETECT_SERVICE),
+                                          callback_group=group)
+        self._sweep = node.create_client(SweepControl, relative(vision_names.SWEEP_SERVICE),
+                                         callback_group=group)
         self._features: deque[FeaturePoint] = deque(maxlen=200)
         self._arrived = threading.Condition()
         self._sweep_id = 0
         self._image_size: tuple[int, int] | None = None
-        node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, self._on_feature, 50,
+        node.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 50,
                                  callback_group=group)
 
     def _on_feature(self, msg: FeaturePoint):

@@ -21,7 +21,15 @@ from sensor_msgs.msg import JointState
 
 from peg_align_common import contract
 from peg_align_common import vision_names as names
-from peg_align_common.node_support import Spec, ThrottledWarnings, TimeBaseCheck, declare, run_node
+from peg_align_common.node_support import (
+    Spec,
+    ThrottledWarnings,
+    TimeBaseCheck,
+    declare,
+    private,
+    relative,
+    run_node,
+)
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import SweepControl
 from peg_align_vision import image_ellipse
@@ -92,15 +100,15 @@ class EllipseFitterNode(Node):
         self._time_base = TimeBaseCheck(self)
         self._last_feature_s = -math.inf
         self._frame_id = ''
-        self._publisher = self.create_publisher(ImageEllipse, names.ELLIPSE_TOPIC, 10)
+        self._publisher = self.create_publisher(ImageEllipse, private(names.ELLIPSE_TOPIC), 10)
         streams = MutuallyExclusiveCallbackGroup()
         # Reliable and deep (as robot drivers publish it): a dropped joint state under load is a
         # gap in theta6, and features inside a gap are dropped.
-        self.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints,
+        self.create_subscription(JointState, relative(contract.JOINT_STATES_TOPIC), self._on_joints,
                                  JOINT_STATES_DEPTH, callback_group=streams)
-        self.create_subscription(FeaturePoint, names.FEATURE_TOPIC, self._on_feature, 100,
+        self.create_subscription(FeaturePoint, relative(names.FEATURE_TOPIC), self._on_feature, 100,
                                  callback_group=streams)
-        self.create_service(SweepControl, names.SWEEP_SERVICE, self._on_sweep,
+        self.create_service(SweepControl, private(names.SWEEP_SERVICE), self._on_sweep,
                             callback_group=MutuallyExclusiveCallbackGroup())
         if p['running_fit_period_s'] > 0:
             self.create_timer(p['running_fit_period_s'], self._publish_running_fit,

@@ -23,7 +23,15 @@ from sensor_msgs.msg import Image, JointState
 from peg_align_common import contract, grey_image
 from peg_align_common import vision_names as names
 from peg_align_common.grey_image import BadImage
-from peg_align_common.node_support import Spec, ThrottledWarnings, TimeBaseCheck, declare, run_node
+from peg_align_common.node_support import (
+    Spec,
+    ThrottledWarnings,
+    TimeBaseCheck,
+    declare,
+    private,
+    relative,
+    run_node,
+)
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature
 from peg_align_vision import self_mask, tracker
@@ -103,11 +111,13 @@ class TrackerNode(Node):
         self._size: tuple[int, int] | None = None  # (width, height) of the first frame
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
         self._time_base = TimeBaseCheck(self)
-        self._publisher = self.create_publisher(FeaturePoint, names.FEATURE_TOPIC, 50)
-        self.create_subscription(Image, contract.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
-        self.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints, JOINT_STATES_DEPTH)
-        self.create_service(SelectFeature, names.SELECT_SERVICE, self._on_select)
-        self.create_service(DetectFeatures, names.DETECT_SERVICE, self._on_detect)
+        self._publisher = self.create_publisher(FeaturePoint, private(names.FEATURE_TOPIC), 50)
+        self.create_subscription(Image, relative(contract.IMAGE_TOPIC),
+                                 self._on_image, qos_profile_sensor_data)
+        self.create_subscription(JointState, relative(contract.JOINT_STATES_TOPIC), self._on_joints,
+                                 JOINT_STATES_DEPTH)
+        self.create_service(SelectFeature, private(names.SELECT_SERVICE), self._on_select)
+        self.create_service(DetectFeatures, private(names.DETECT_SERVICE), self._on_detect)
         image_topic = self.resolve_topic_name(contract.IMAGE_TOPIC)
         self.get_logger().info(f'{names.TRACKER_READY} (image {image_topic}, '
                                f'window {self._tracker.config.window_px} px)')

@@ -29,6 +29,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header
 
+from peg_align_common.node_support import relative
 from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import HoleTruth
 from peg_align_interfaces.srv import GetSimTruth
@@ -88,17 +89,20 @@ class PumaSimNode(Node):
         self._clock_pub = self.create_publisher(Clock, names.CLOCK_TOPIC, 10)
         # Deep: a reliable subscriber that falls behind under load (the ellipse fitter) gets every
         # joint state late rather than a gap in theta6.
-        self._joint_pub = self.create_publisher(JointState, names.JOINT_STATES_TOPIC, 100)
-        self._tool_pub = self.create_publisher(PoseStamped, names.TOOL_POSE_TOPIC, 10)
+        self._joint_pub = self.create_publisher(JointState, relative(names.JOINT_STATES_TOPIC), 100)
+        self._tool_pub = self.create_publisher(PoseStamped, relative(names.TOOL_POSE_TOPIC), 10)
         # REP 2003: a camera driver publishes with the system-default (reliable) profile, and
         # consumers subscribe with sensor-data QoS (or reliable: RViz2 at its defaults).
-        self._image_pub = self.create_publisher(Image, names.IMAGE_TOPIC, qos_profile_system_default)
+        self._image_pub = self.create_publisher(Image, relative(names.IMAGE_TOPIC),
+                                                qos_profile_system_default)
         group = ReentrantCallbackGroup()
-        self._action = ActionServer(self, MoveTo, names.MOVE_TO_ACTION, execute_callback=self._execute,
+        self._action = ActionServer(self, MoveTo, relative(names.MOVE_TO_ACTION),
+                                    execute_callback=self._execute,
                                     goal_callback=lambda _goal: GoalResponse.ACCEPT,
                                     cancel_callback=lambda _handle: CancelResponse.ACCEPT,
                                     callback_group=group)
-        self.create_service(GetSimTruth, names.GET_TRUTH_SERVICE, self._get_truth, callback_group=group)
+        self.create_service(GetSimTruth, relative(names.GET_TRUTH_SERVICE),
+                            self._get_truth, callback_group=group)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._thread = threading.Thread(target=self._run, name='puma_sim_step', daemon=True)
         self._thread.start()
