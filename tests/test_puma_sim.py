@@ -57,6 +57,32 @@ def test_the_camera_publishes_reliable_as_rep_2003_asks(sim, ros_node):
     assert spin_until(ros_node, lambda: len(frames) >= 3, 20)
 
 
+def test_robot_description_and_tf(sim, ros_node):
+    """RViz2 can show the arm: the URDF on robot_description (latched), and its TF tree on /tf
+    where tf2_msgs is importable; where not, the simulator says so plainly."""
+    import importlib.util
+    import xml.etree.ElementTree as ElementTree
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    got = []
+    ros_node.create_subscription(String, names.ROBOT_DESCRIPTION_TOPIC, got.append,
+                                 QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    assert spin_until(ros_node, lambda: got, 10)
+    links = {link.get('name') for link in ElementTree.fromstring(got[0].data).iter('link')}
+    assert set(names.LINK_FRAMES) | {names.FLANGE_FRAME} <= links
+    if importlib.util.find_spec('tf2_msgs') is None:
+        sim.wait_for_output('tf2_msgs is not importable here', timeout=5)
+        return
+    from tf2_msgs.msg import TFMessage
+
+    tf = []
+    ros_node.create_subscription(TFMessage, names.TF_TOPIC, tf.append, 100)
+    assert spin_until(ros_node, lambda: tf, 10)
+    assert [t.child_frame_id for t in tf[-1].transforms] == list(names.LINK_FRAMES[1:])
+
+
 def test_topics_clock_and_truth(sim, ros_node):
     from rclpy.qos import qos_profile_sensor_data
     from rosgraph_msgs.msg import Clock

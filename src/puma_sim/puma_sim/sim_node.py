@@ -18,22 +18,22 @@ from dataclasses import fields
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform, TransformStamped, Vector3
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_system_default
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_system_default
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Header, String
 
 from peg_align_common.node_support import relative
 from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import HoleTruth
 from peg_align_interfaces.srv import GetSimTruth
-from puma_sim import names
+from puma_sim import names, tf_tree, urdf
 from puma_sim.camera import RenderSettings
 from puma_sim.driver import (
     InvalidMoveError,
@@ -71,6 +71,26 @@ def pose_msg(T) -> Pose:
                 orientation=Quaternion(x=x, y=y, z=z, w=w))
 
 
+try:  # in every apt install; not in the PyPI wheel set this workspace can also run on
+    from tf2_msgs.msg import TFMessage
+except ImportError:
+    TFMessage = None
+
+LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TF_UNAVAILABLE = 'tf2_msgs is not importable here (the ROS 2 PyPI wheel set lacks it)'
+
+
+def transform_msgs(transforms, header) -> list[TransformStamped]:
+    out = []
+    for parent, child, T in transforms:
+        x, y, z, w = quaternion_xyzw(T[:3, :3])
+        out.append(TransformStamped(
+            header=Header(stamp=header.stamp, frame_id=parent), child_frame_id=child,
+            transform=Transform(translation=Vector3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
+                                rotation=Quaternion(x=x, y=y, z=z, w=w))))
+    return out
+
+
 class PumaSimNode(Node):
     def __init__(self):
         super().__init__('puma_sim_node')
@@ -95,6 +115,14 @@ class PumaSimNode(Node):
         # consumers subscribe with sensor-data QoS (or reliable: RViz2 at its defaults).
         self._image_pub = self.create_publisher(Image, relative(names.IMAGE_TOPIC),
                                                 qos_profile_system_default)
+        # The arm for RViz2: its URDF (always) and its TF tree (where tf2_msgs is importable).
+        self.create_publisher(String, relative(names.ROBOT_DESCRIPTION_TOPIC), LATCHED).publish(
+            String(data=urdf.generate_urdf()))
+        self._tf_pub = None if TFMessage is None else self.create_publisher(TFMessage, names.TF_TOPIC, 100)
+        if TFMessage is not None:
+            static = self.create_publisher(TFMessage, names.TF_STATIC_TOPIC, LATCHED)
+            static.publish(TFMessage(transforms=transform_msgs(tf_tree.static_transforms(p.probe_length_m),
+                                                               self._header(stamp(0.0), ''))))
         group = ReentrantCallbackGroup()
         self._action = ActionServer(self, MoveTo, relative(names.MOVE_TO_ACTION),
                                     execute_callback=self._execute,
@@ -114,6 +142,14 @@ class PumaSimNode(Node):
             f'at {p.camera_rate_hz:g} Hz, mount {"seed " + str(p.seed) if p.seed >= 0 else "default"} '
             f'(offset {m.offset_m * 1e3:.0f} mm, tilt {math.degrees(m.tilt_rad):.1f} deg), '
             f'real-time factor {p.real_time_factor:g}')
+        if TFMessage is None:
+            self.get_logger().info(f'{TF_UNAVAILABLE}: the arm\'s TF tree is not published (RViz2 cannot '
+                                   f'place it); {names.ROBOT_DESCRIPTION_TOPIC} is. On a ROS 2 install '
+                                   f'from apt it is.')
+        else:
+            self.get_logger().info(f'TF: the arm on {names.TF_TOPIC} and {names.TF_STATIC_TOPIC}, base_link '
+                                   f'to {names.TOOL_FRAME} (the camera has no frame: its mount is unknown '
+                                   f'by design)')
 
     # --- parameters ---
     def _declare_parameters(self) -> SimParams:
@@ -195,6 +231,9 @@ class PumaSimNode(Node):
                                                position=q.tolist()))
             self._tool_pub.publish(PoseStamped(header=self._header(t, names.BASE_FRAME),
                                                pose=pose_msg(tip_pose(q, self.params.probe_length_m))))
+            if self._tf_pub is not None:
+                self._tf_pub.publish(TFMessage(transforms=transform_msgs(tf_tree.joint_transforms(q),
+                                                                         self._header(t, ''))))
         if self._step % self._cam_every == 0:
             image = self.world.render()
             if self.params.image_encoding == 'rgb8':
