@@ -6,7 +6,9 @@ it logs "Ignoring unexpected goal response. There may be more than one action se
 request's future never completes (ros2/rclpy#1123, fixed upstream by ros2/rclpy#1519, not in
 these wheels). The align server sends dozens of moves per goal from its execute thread, so
 it met this under load as a move_to that "did not answer". One lock around sending-and-recording
-and around taking responses closes the gap; on an rclpy with the fix it costs nothing.
+and around taking responses closes the gap; on an rclpy with the fix it costs nothing. Only
+public rclpy API: a goal's cancel and result requests go through `cancel` and `result` here,
+which take the lock around the goal handle's own calls.
 """
 
 from __future__ import annotations
@@ -25,13 +27,15 @@ class SerializedActionClient(ActionClient):
         with self._request_lock:
             return super().send_goal_async(*args, **kwargs)
 
-    def _cancel_goal_async(self, *args, **kwargs):
+    def cancel(self, handle):
+        """handle.cancel_goal_async(), serialised with the responses."""
         with self._request_lock:
-            return super()._cancel_goal_async(*args, **kwargs)
+            return handle.cancel_goal_async()
 
-    def _get_result_async(self, *args, **kwargs):
+    def result(self, handle):
+        """handle.get_result_async(), serialised with the responses."""
         with self._request_lock:
-            return super()._get_result_async(*args, **kwargs)
+            return handle.get_result_async()
 
     def take_data(self):
         with self._request_lock:

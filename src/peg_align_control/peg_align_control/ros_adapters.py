@@ -185,7 +185,7 @@ class RosRobot:
                     + abs(theta6 - here.theta6) / self._turn_rate)
         limit = 2.0 * duration + self._timeout_s
         try:
-            response = wait_on_clock(handle.get_result_async(), self._node.get_clock(), limit,
+            response = wait_on_clock(self._client.result(handle), self._node.get_clock(), limit,
                                      self._timeout_s, 'move_to result')
         finally:
             with self._lock:
@@ -205,7 +205,7 @@ class RosRobot:
         with self._lock:
             handle = self._goal_handle
         if handle is not None:
-            handle.cancel_goal_async()
+            self._client.cancel(handle)
 
 
 class RosVision:
