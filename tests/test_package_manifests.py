@@ -7,6 +7,7 @@ ros/rosdistro's rosdep/python.yaml: pybullet and rosbags exist only as pip keys)
 """
 
 import ast
+import re
 import sys
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
@@ -74,9 +75,13 @@ def test_every_import_is_declared(package):
 
 
 @pytest.mark.parametrize('package', PACKAGES, ids=lambda p: p.name)
-def test_every_key_is_one_rosdep_knows(package):
-    runtime, test_only, build = manifest(package)
-    assert not (runtime | test_only | build) & NOT_KEYS
+def test_every_python_key_is_one_rosdep_knows(package):
+    # Python libraries only under the keys above (each looked up in rosdep/python.yaml); every
+    # other key is a ROS package's own name (lower case and underscores).
+    keys = set().union(*manifest(package))
+    assert not keys & NOT_KEYS
+    python = {k for k in keys if not re.fullmatch(r'[a-z][a-z0-9_]*', k)}
+    assert python <= set(PYTHON_KEYS.values()), sorted(python - set(PYTHON_KEYS.values()))
 
 
 def test_the_interfaces_declare_what_their_actions_need():

@@ -47,7 +47,7 @@ if [ "${ROS_DISTRO:-}" = jazzy ] && [ -n "${AMENT_PREFIX_PATH:-}" ]; then
   APT_ROS=1
   say "ROS 2 Jazzy is sourced (AMENT_PREFIX_PATH=$AMENT_PREFIX_PATH): building against it"
   # rclpy's C extension is built for one Python: the venv (and so every node) must run that one.
-  ros_rclpy=$(IFS=:; for prefix in $AMENT_PREFIX_PATH; do ls -d "$prefix"/lib/python3.*/site-packages/rclpy 2>/dev/null; done | head -n 1)
+  ros_rclpy=$(IFS=:; for prefix in $AMENT_PREFIX_PATH; do ls -d "$prefix"/lib/python3.*/site-packages/rclpy 2>/dev/null || true; done | head -n 1)
   [ -n "$ros_rclpy" ] || die "no rclpy under AMENT_PREFIX_PATH ($AMENT_PREFIX_PATH): install ros-jazzy-rclpy, or open a clean shell to use the PyPI wheels"
   ros_py=$(printf '%s' "$ros_rclpy" | sed -E 's#.*/lib/python(3\.[0-9]+)/site-packages/rclpy#\1#')
   [ "$pyver" = "$ros_py" ] \

@@ -17,6 +17,7 @@
   <exec_depend>peg_align_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>  <!-- the arm's TF tree; the node runs without it (the PyPI wheels lack it) -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-pybullet-pip</exec_depend>  <!-- a pip key: no distribution packages pybullet -->
   <exec_depend>python3-yaml</exec_depend>

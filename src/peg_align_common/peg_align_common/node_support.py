@@ -108,6 +108,7 @@ class TimeBaseCheck:
             fix = 'its publisher runs on wall time: start this node with -p use_sim_time:=false'
         else:
             fix = "check the publisher's clock"
+        topic = self._node.resolve_topic_name(relative(topic))
         self._node.get_logger().error(
             f'{topic} is stamped {stamped:.1f} s but this node\'s clock reads {now:.1f} s '
             f'(use_sim_time is {str(sim).lower()}): two different clocks, so stamps will not match; {fix}')

@@ -262,9 +262,10 @@ CLOCK_DISCOVERY_S = 5.0  # how long to look for a /clock publisher (discovery ma
 
 
 def follow_robot_clock(node, args_in) -> bool:
-    """Use simulated time when a /clock publisher is found, unless use_sim_time was given;
-    whether the node's clock is simulated."""
-    if any('use_sim_time' in arg for arg in args_in) or node.get_parameter('use_sim_time').value:
+    """Use simulated time when a /clock publisher is found, unless use_sim_time was given (or a
+    parameters file, which may set it); whether the node's clock is simulated."""
+    told = any('use_sim_time' in arg or arg == '--params-file' for arg in args_in)
+    if told or node.get_parameter('use_sim_time').value:
         return bool(node.get_parameter('use_sim_time').value)
     deadline = time.monotonic() + CLOCK_DISCOVERY_S
     while time.monotonic() < deadline:

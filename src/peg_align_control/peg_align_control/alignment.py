@@ -70,6 +70,7 @@ BACK_OFF_FRACTIONS = (0.1, 0.2, 0.35, 0.5)  # of a step that ended with the hole
 # inside the image, this share of the image's smaller side from every border.
 LOCATING_ARC_SHARE = 1 / 3
 RECENTRE_MARGIN_SHARE = 0.25
+MAX_RECENTRES = 2  # then the sweep is judged as it is (the workspace may keep the hole at the border)
 
 
 @dataclass(frozen=True)
@@ -252,7 +253,7 @@ class _Procedure:
         s = self.settings
         theta_a = self.pose.theta6
         direction = first_sweep_direction(theta_a, s.sweep_angle_rad, s.theta6_limits_rad)
-        axis_checked, last = False, 'no position was fitted'
+        axis_checked, recentres, last = False, 0, 'no position was fitted'
         for self.position in range(1, s.max_positions + 1):
             base = self.pose
             row = PositionRow(self.position, base.x, base.y)
@@ -263,10 +264,11 @@ class _Procedure:
                     direction = self._planned_sweep(row, base, direction)
                 except FitFailed as refused:
                     # The border cut the sweep to a few degrees, too few for any fit.
-                    recentre = None if axis_checked else self._recentre_target(p)
+                    recentre = None if axis_checked else self._recentre_target(row, p, recentres)
                     if recentre is None or isinstance(jacobian, JacobianSingularError):
                         raise
                     self._recentre(row, base, jacobian, p, recentre, f'{refused}')
+                    recentres += 1
                     last = f'position {self.position} stepped the hole inside the image'
                     continue
             else:
@@ -276,11 +278,14 @@ class _Procedure:
             fit = row.sweep.fit
             projective = axis_image(row.sweep)
             target = projective if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
-            recentre = None
-            short = row.swept_rad < LOCATING_ARC_SHARE * s.sweep_angle_rad
-            if not axis_checked and s.planned_sweeps and short:
-                recentre = self._recentre_target(p)
-            if not axis_checked and recentre is None:
+            if not axis_checked:
+                recentre = self._recentre_target(row, p, recentres)
+                if recentre is not None and not isinstance(jacobian, JacobianSingularError):
+                    # Judged neither for the mount nor for alignment: the arc is too short.
+                    self._recentre(row, base, jacobian, p, recentre, 'the hole near the image border')
+                    recentres += 1
+                    last = f'position {self.position} stepped the hole inside the image'
+                    continue
                 self._check_axis_in_view(projective)
                 axis_checked = True
             verdict = self.condition.check(fit.size_px2, fit.size_noise_px2, fit.size_sigma_px2,
@@ -290,9 +295,6 @@ class _Procedure:
                 return Outcome.ALIGNED, f'aligned at position {self.position}: {verdict.reason}'
             if isinstance(jacobian, JacobianSingularError):
                 raise jacobian
-            if recentre is not None:
-                self._recentre(row, base, jacobian, p, recentre, 'the hole near the image border')
-                continue
             step = self._step(row, base, jacobian, p, target, last_step=verdict.aligned)
             if verdict.aligned:
                 return Outcome.ALIGNED, (f'aligned at position {self.position}: {verdict.reason}; '
@@ -410,9 +412,14 @@ class _Procedure:
             raise FeatureLost(f'feature lost: {view.message or "the tracker reports LOST"}')
         return Look(self.pose.theta6, view.u, view.v, view.mask_clearance_px, view.state == 'occluded')
 
-    def _recentre_target(self, p: np.ndarray) -> AxisImage | None:
-        """Where to step a hole that sits near the image border (the point nearest it that is
-        RECENTRE_MARGIN_SHARE of the image inside every border), or None when it is not near."""
+    def _recentre_target(self, row: PositionRow, p: np.ndarray, recentres: int) -> AxisImage | None:
+        """Where to step a hole whose sweep the border cut short (the point nearest it that is
+        RECENTRE_MARGIN_SHARE of the image inside every border), or None: the sweep was long
+        enough, the hole is not near the border, or MAX_RECENTRES were made already."""
+        s = self.settings
+        if (not s.planned_sweeps or recentres >= MAX_RECENTRES
+                or row.swept_rad >= LOCATING_ARC_SHARE * s.sweep_angle_rad):
+            return None
         width, height = self.vision.image_size()
         margin = RECENTRE_MARGIN_SHARE * min(width, height)
         u = min(max(float(p[0]), margin), width - 1 - margin)

@@ -140,12 +140,11 @@ class RosRobot:
             if tool is not None and theta is not None:
                 break
             if time.monotonic() > deadline:
-                missing = []
+                missing, resolve = [], self._node.resolve_topic_name
                 if tool is None:
-                    missing.append(f'tool pose on {self._node.resolve_topic_name(contract.TOOL_POSE_TOPIC)}')
+                    missing.append(f'tool pose on {resolve(relative(contract.TOOL_POSE_TOPIC))}')
                 if theta is None:
-                    missing.append(f'{self._joint_name} on '
-                                   f'{self._node.resolve_topic_name(contract.JOINT_STATES_TOPIC)}')
+                    missing.append(f'{self._joint_name} on {resolve(relative(contract.JOINT_STATES_TOPIC))}')
                 raise WaitTimeout(f'timeout: no {" and no ".join(missing)} within {self._timeout_s:g} s: '
                                   f'is the robot driver running?')
             time.sleep(0.02)

@@ -118,7 +118,7 @@ class TrackerNode(Node):
                                  JOINT_STATES_DEPTH)
         self.create_service(SelectFeature, private(names.SELECT_SERVICE), self._on_select)
         self.create_service(DetectFeatures, private(names.DETECT_SERVICE), self._on_detect)
-        image_topic = self.resolve_topic_name(contract.IMAGE_TOPIC)
+        image_topic = self.resolve_topic_name(relative(contract.IMAGE_TOPIC))
         self.get_logger().info(f'{names.TRACKER_READY} (image {image_topic}, '
                                f'window {self._tracker.config.window_px} px)')
 
