@@ -382,8 +382,7 @@ class WindowTracker:
         frame, theta0 = before
         turning = None not in (theta, theta0) and abs(wrap_angle(theta - theta0)) > THETA_STILL_RAD
         if frame is None or frame.shape != image.shape or turning:
-            self._motion_unknown = True  # predicted, not followed: the last-measured place stays a candidate
-            return self._predict(theta, intervals, moving)
+            return self._predict(theta, intervals, moving)  # in a turn: the image-ellipse
         shift = scene_motion.shift_near(frame, image, self._last.u, self._last.v, mask)
         # The arm's motion changes smoothly: a shift that differs from the last one by more than
         # the jump bound is some other motion (a feature appearing, not the surface moving).
