@@ -12,7 +12,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 PACKAGE = 'peg_align_interfaces'
 SOURCE_DIR = Path(__file__).resolve().parents[1] / 'src' / PACKAGE
 EXPECTED = {
-    'msg/FeaturePoint', 'msg/ImageEllipse', 'msg/PositionRecord', 'msg/HoleTruth',
+    'msg/FeaturePoint', 'msg/ImageEllipse', 'msg/PositionRecord', 'msg/HoleTruth', 'msg/AlignResult',
     'srv/SelectFeature', 'srv/DetectFeatures', 'srv/SweepControl', 'srv/GetSimTruth',
     'action/Align', 'action/MoveTo',
 }

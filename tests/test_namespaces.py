@@ -6,6 +6,8 @@ PushRosNamespace in a launch file). Here each node is started under /cell1, as `
 the root names, except /clock, which is global by ROS convention.
 """
 
+from rclpy.node import NodeNameNonExistentError
+
 from harness import spin_until
 
 NS = '/cell1'
@@ -36,10 +38,24 @@ def test_a_namespace_applies_to_every_name(launch, ros_node):
     assert not {'/joint_states', '/wrist_camera/image_raw', '/tracker/feature', '/tracker/select',
                 '/ellipse_fitter/sweep', '/align/_action/send_goal'} & root
     # and the consumers look for them there too
-    tracker_inputs = {n for n, _ in ros_node.get_subscriber_names_and_types_by_node('tracker', NS)}
-    assert {f'{NS}/wrist_camera/image_raw', f'{NS}/joint_states'} <= tracker_inputs
-    server_inputs = {n for n, _ in ros_node.get_subscriber_names_and_types_by_node('align_server', NS)}
-    assert {f'{NS}/puma/tool_pose', f'{NS}/tracker/feature'} <= server_inputs
-    server_clients = {n for n, _ in ros_node.get_client_names_and_types_by_node('align_server', NS)}
+    assert {f'{NS}/wrist_camera/image_raw', f'{NS}/joint_states'} <= by_node(
+        ros_node, ros_node.get_subscriber_names_and_types_by_node, 'tracker')
+    assert {f'{NS}/puma/tool_pose', f'{NS}/tracker/feature'} <= by_node(
+        ros_node, ros_node.get_subscriber_names_and_types_by_node, 'align_server')
     assert {f'{NS}/tracker/select', f'{NS}/ellipse_fitter/sweep', f'{NS}/puma/move_to/_action/send_goal'} \
-        <= server_clients
+        <= by_node(ros_node, ros_node.get_client_names_and_types_by_node, 'align_server')
+
+
+def by_node(ros_node, query, name) -> set[str]:
+    """The names a query by node returns, once the node itself is discovered (which can lag
+    its topics)."""
+    found = set()
+
+    def answered():
+        try:
+            found.update(n for n, _ in query(name, NS))
+        except NodeNameNonExistentError:
+            return False
+        return True
+    assert spin_until(ros_node, answered, timeout=20), f'node {NS}/{name} not discovered'
+    return found

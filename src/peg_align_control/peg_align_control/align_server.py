@@ -130,7 +130,8 @@ class AlignServer(Node):
         self._server = ActionServer(self, Align, relative(names.ALIGN_ACTION), execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel,
                                     callback_group=group)
-        self.get_logger().info(f'{names.ALIGN_SERVER_READY} (action {names.ALIGN_ACTION})')
+        action = self.resolve_topic_name(relative(names.ALIGN_ACTION))
+        self.get_logger().info(f'{names.ALIGN_SERVER_READY} (action {action})')
 
     # --- goal time -----------------------------------------------------------------------------
     def _on_goal(self, goal) -> GoalResponse:
