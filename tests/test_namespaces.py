@@ -34,9 +34,14 @@ def test_a_namespace_applies_to_every_name(launch, ros_node):
     assert spin_until(ros_node, seen, timeout=20), (
         sorted(want_topics - {n for n, _ in ros_node.get_topic_names_and_types()}),
         sorted(want_services - {n for n, _ in ros_node.get_service_names_and_types()}))
-    root = {name for name, _ in ros_node.get_topic_names_and_types() + ros_node.get_service_names_and_types()}
-    assert not {'/joint_states', '/wrist_camera/image_raw', '/tracker/feature', '/tracker/select',
-                '/ellipse_fitter/sweep', '/align/_action/send_goal'} & root
+    # Every name each of these nodes created is under the namespace, but for the global ones
+    # (asked by node: endpoints of an earlier test's graph may linger in this domain's cache).
+    global_names = {'/clock', '/tf', '/tf_static', '/rosout', '/parameter_events'}
+    for name in ('puma_sim_node', 'tracker', 'ellipse_fitter', 'align_server'):
+        for query in (ros_node.get_publisher_names_and_types_by_node,
+                      ros_node.get_service_names_and_types_by_node):
+            outside = {n for n in by_node(ros_node, query, name) if not n.startswith(NS + '/')} - global_names
+            assert not outside, (name, sorted(outside))
     # and the consumers look for them there too
     assert {f'{NS}/wrist_camera/image_raw', f'{NS}/joint_states'} <= by_node(
         ros_node, ros_node.get_subscriber_names_and_types_by_node, 'tracker')
