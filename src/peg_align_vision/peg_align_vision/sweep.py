@@ -32,11 +32,13 @@ def wrap_angle(angle: float) -> float:
 
 
 class JointAngleBuffer:
-    """Time-ordered joint angles over a bounded horizon, linearly interpolated."""
+    """Time-ordered joint angles over a bounded horizon, linearly interpolated (the shorter way
+    round; with wrap=False, any scalar: a tool coordinate in metres)."""
 
-    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.5):
+    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.5, wrap: bool = True):
         self.horizon_s = horizon_s
         self.max_gap_s = max_gap_s
+        self.wrap = wrap
         self._t: list[float] = []
         self._theta: list[float] = []
 
@@ -79,7 +81,8 @@ class JointAngleBuffer:
                               f'(more than {self.max_gap_s:g} s): not interpolating')
         th0 = self._theta[i - 1]
         # The shorter way round: correct whether or not the driver wraps the angle.
-        return th0 + wrap_angle(self._theta[i] - th0) * (t - t0) / (t1 - t0)
+        change = self._theta[i] - th0
+        return th0 + (wrap_angle(change) if self.wrap else change) * (t - t0) / (t1 - t0)
 
 
 @dataclass

@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
-from peg_align_vision import image_ellipse, scene_motion
+from peg_align_vision import image_ellipse, scene_motion, translation
 from peg_align_vision.sweep import wrap_angle
 
 
@@ -239,6 +239,7 @@ REACQUIRE_GROWTH_PX_S = 4.0  # px per second of occlusion added to the jump boun
 TOUCHING_DARKNESS_RATIO = 0.95  # the share a hole beside the self-mask must show to be measured
 MAX_DARKNESS_GAIN = 1.6  # re-acquired darker than this x the reference: another feature
 CLEAR_DARKNESS_RATIO = 0.5  # clear of the self-mask, fainter than this x the reference: not the hole
+IN_MOVE_PX = 0.15  # px per frame interval: a tracked feature this fast is in a move (noise stays below)
 
 
 class WindowTracker:
@@ -262,6 +263,9 @@ class WindowTracker:
         self._before: tuple[np.ndarray | None, float | None] = (None, None)  # last frame and its theta
         self._motion_unknown = False  # this occlusion had a translation frame with no measured scene motion
         self._scene_step = np.zeros(2)  # px per frame interval: the scene's last image motion
+        self._in_move = False  # the feature was last measured moving, and that move has not ended
+        self._jacobian = translation.TranslationJacobian()  # image motion per tool translation, this goal
+        self._measured: tuple | None = None  # (u, v, theta, tool) of the last measurement
 
     def reconfigure(self, config: TrackerConfig) -> None:
         config.validate()
@@ -272,16 +276,20 @@ class WindowTracker:
         return self._last
 
     def start(self, image: np.ndarray, u: float, v: float, t: float | None = None,
-              theta: float | None = None, mask: np.ndarray | None = None) -> TrackResult:
+              theta: float | None = None, mask: np.ndarray | None = None, tool=None) -> TrackResult:
         """Start tracking the feature nearest (u, v); TRACKING, or LOST with the reason.
 
         `t` (s), here and in `update`, is the frame's time, optional: with times, a gap of
         dropped frames is bridged; without (or when they do not increase), frame by frame.
-        `theta` (rad, optional) is joint 6's angle at the frame, `mask` the peg's self-mask.
+        `theta` (rad, optional) is joint 6's angle at the frame, `mask` the peg's self-mask,
+        `tool` (optional) the tool's position (m) along its own x and y axes at the frame (R^T p
+        of the robot's tool pose): with it a hole hidden in a translation moves as the tool does.
         """
         self._velocity, self._t, self._period = np.zeros(2), t, None
         self._anchor, self._rate, self._history = None, None, []
         self._darkness.clear()
+        self._jacobian.reset()
+        self._measured = None
         self._image_size = image.shape
         self._before = (image, theta)
         try:
@@ -292,10 +300,10 @@ class WindowTracker:
             return self._lose(f'no feature within {self.config.window_px // 2} px of ({u:.1f}, {v:.1f})')
         if m.quality < self.config.min_quality:
             return self._lose(f'quality {m.quality:.2f} below {self.config.min_quality:g}')
-        return self._track(m, theta)
+        return self._track(m, theta, tool)
 
     def update(self, image: np.ndarray, t: float | None = None, theta: float | None = None,
-               mask: np.ndarray | None = None, moving: bool | None = None) -> TrackResult:
+               mask: np.ndarray | None = None, moving: bool | None = None, tool=None) -> TrackResult:
         """Process one frame: TRACKING (measured), OCCLUDED (predicted) or LOST, with the reason.
 
         `moving` (optional): whether the scene is still moving in the images (the arm is
@@ -303,7 +311,7 @@ class WindowTracker:
         self._image_size = image.shape
         before, self._before = self._before, (image, theta)
         if self.state is TrackState.OCCLUDED:
-            return self._reacquire(image, t, theta, mask, moving, before)
+            return self._reacquire(image, t, theta, mask, moving, before, tool)
         if self.state is not TrackState.TRACKING:
             return self._last
         prev = np.array([self._last.u, self._last.v])
@@ -314,26 +322,30 @@ class WindowTracker:
         near, far = prev + step, prev + intervals * step
         ends = (far, near) if intervals > 1 else (near,)
         found = [self._measure_near(image, p, near, far, mask) for p in ends]
+
+        def hide(reason: str) -> TrackResult:  # OCCLUDED, at the prediction for this frame
+            predicted = self._follow(image, theta, mask, before, intervals, moving, tool)
+            return self._occlude(reason, predicted, t, theta)
+
         good = [m for m in found if isinstance(m, Measurement)]
         if not good:
             if any(isinstance(f, Neighbour) for f in found):
                 return self._lose(next(f for f in found if isinstance(f, Neighbour)))
-            return self._occlude(found[0], self._follow(image, theta, mask, before, intervals), t, theta)
+            return hide(found[0])
         if len(good) == 2 and math.hypot(good[0].u - good[1].u, good[0].v - good[1].v) > 1.0:
             return self._lose('two features along the predicted path after dropped frames: '
                               'lost, not guessing which')
         m = good[0]
         if m.quality < self.config.min_quality:
-            return self._occlude(f'quality {m.quality:.2f} below {self.config.min_quality:g} '
-                                 f'(contrast {m.contrast:.0f}, roundness {m.roundness:.2f})',
-                                 self._follow(image, theta, mask, before, intervals), t, theta)
+            return hide(f'quality {m.quality:.2f} below {self.config.min_quality:g} '
+                        f'(contrast {m.contrast:.0f}, roundness {m.roundness:.2f})')
         hidden = self._partly_hidden(m)
         if hidden:
-            return self._occlude(hidden, self._follow(image, theta, mask, before, intervals), t, theta)
+            return hide(hidden)
         self._velocity = (np.array([m.u, m.v]) - prev) / intervals
-        return self._track(m, theta)
+        return self._track(m, theta, tool)
 
-    def _reacquire(self, image, t, theta, mask, moving=None, before=(None, None)) -> TrackResult:
+    def _reacquire(self, image, t, theta, mask, moving=None, before=(None, None), tool=None) -> TrackResult:
         """While OCCLUDED: predict, look in a window there, resume within the jump bound.
 
         When the scene's motion was not measured at some frame of the occlusion, where the
@@ -341,7 +353,7 @@ class WindowTracker:
         prediction that extrapolated it out would miss the hole on its return."""
         intervals = self._intervals(t)
         self._occluded_s += intervals * (self._period or NOMINAL_FRAME_S)
-        p = self._follow(image, theta, mask, before, intervals, moving)
+        p = self._follow(image, theta, mask, before, intervals, moving, tool)
         # The longer the prediction runs unchecked, the further off it may be: the bound grows
         # with the occlusion, up to where the window still holds the hole whole.
         limit = min(self.config.max_jump_px + REACQUIRE_GROWTH_PX_S * self._occluded_s,
@@ -368,21 +380,34 @@ class WindowTracker:
                 # comes from theta, and the kept velocity only centres the next window.)
                 if moving is not True:
                     self._velocity = np.zeros(2)
-                return self._track(found, theta)
+                return self._track(found, theta, tool)
             # A feature beyond the jump bound may be the hole, poorly predicted, or a neighbour:
             # not taken either way, and the occlusion timeout ends it if nothing better comes.
             why = why or (found if isinstance(found, str) else hidden or
                           f'quality {found.quality:.2f} below {self.config.min_quality:g}')
         return self._occlude(why, p, t, theta)
 
-    def _follow(self, image, theta, mask, before, intervals: int, moving: bool | None = None) -> np.ndarray:
-        """Where the unseen feature is now: carried by the scene's measured image motion around
-        it since the last frame while joint 6 does not turn (a translation, or at rest: the hole
-        moves with the surface it is in, which is seen around the peg), else `_predict`."""
+    def _follow(self, image, theta, mask, before, intervals: int, moving: bool | None = None,
+                tool=None) -> np.ndarray:
+        """Where the unseen feature is now. Joint 6 where it was at the last measurement and the
+        tool's pose known: moved with the tool (translation.py), once J is known along the tool's
+        displacement. Otherwise: in a turn, and while the move in which it was last measured
+        goes on, `_predict` (the image-ellipse; the hole's own image velocity: a move runs at a
+        steady speed); else, joint 6 still (a later move, or at rest), carried by the scene's
+        measured image motion around it since the last frame: the hole moves with the surface
+        it is in, which is seen around the peg."""
         frame, theta0 = before
         turning = None not in (theta, theta0) and abs(wrap_angle(theta - theta0)) > THETA_STILL_RAD
-        if frame is None or frame.shape != image.shape or turning:
-            return self._predict(theta, intervals, moving)  # in a turn: the image-ellipse
+        if moving is False:
+            self._in_move = False  # the move ended: its velocity says nothing about the next one
+        with_tool = self._with_tool(theta, tool)
+        if with_tool is not None:
+            return with_tool
+        if frame is None or frame.shape != image.shape or turning or self._in_move:
+            # The scene's motion is measured around the hole, where a part of the peg the self-mask
+            # missed (the plain scene's tip over a surface of its own grey) stays put and pulls it
+            # towards zero; the hole's own velocity in this move does not have that bias.
+            return self._predict(theta, intervals, moving)
         shift = scene_motion.shift_near(frame, image, self._last.u, self._last.v, mask)
         # The arm's motion changes smoothly: a shift that differs from the last one by more than
         # the jump bound is some other motion (a feature appearing, not the surface moving).
@@ -391,6 +416,19 @@ class WindowTracker:
             return self._predict(theta, intervals, moving)
         self._scene_step = shift / intervals
         return np.array([self._last.u, self._last.v]) + shift
+
+    def _with_tool(self, theta, tool) -> np.ndarray | None:
+        """The last measured position moved by J times the tool's displacement since, or None
+        (no tool pose, joint 6 turned since, or J not known along that displacement)."""
+        if tool is None or self._measured is None:
+            return None
+        u, v, theta0, tool0 = self._measured
+        if any(x is None for x in (tool0, theta, theta0)):
+            return None
+        if abs(wrap_angle(theta - theta0)) > THETA_STILL_RAD:
+            return None  # joint 6 turned since: the image-ellipse's business
+        moved = self._jacobian.predict(np.subtract(tool, tool0))
+        return None if moved is None else np.array([u, v]) + moved
 
     def _predict(self, theta: float | None, intervals: int, moving: bool | None = None) -> np.ndarray:
         """Where the feature should be now, from the last measurement.
@@ -482,11 +520,18 @@ class WindowTracker:
                     f'predicted place: not taken for the hole')
         return ''
 
-    def _track(self, m: Measurement, theta: float | None) -> TrackResult:
+    def _track(self, m: Measurement, theta: float | None, tool=None) -> TrackResult:
         self._darkness.append(m.darkness)
+        if self.state is TrackState.TRACKING and self._measured is not None:
+            u0, v0, theta0, tool0 = self._measured
+            if (all(x is not None for x in (tool, tool0, theta, theta0))
+                    and abs(wrap_angle(theta - theta0)) <= THETA_STILL_RAD):  # a translation (or rest)
+                self._jacobian.add(np.subtract(tool, tool0), (m.u - u0, m.v - v0))
+        self._measured = (m.u, m.v, theta, tool)
         self._remember(m, theta)
         self.state, self._ellipse, self._occluded_s = TrackState.TRACKING, None, 0.0
         self._motion_unknown, self._scene_step = False, self._velocity
+        self._in_move = bool(np.hypot(*self._velocity) > IN_MOVE_PX)
         self._last = TrackResult(TrackState.TRACKING, m.u, m.v, m.quality, m.radius_px)
         return self._last
 

@@ -5,7 +5,8 @@ Subscribes the camera image (sensor-data QoS; any encoding grey_image.py takes),
 for every processed frame, stamped with the frame's stamp, TRACKING, OCCLUDED or LOST, with
 mask_clearance_px from the peg's self-mask (self_mask.py) learned from the same stream. Joint 6's
 angle from /joint_states, when it comes, lets the tracker predict an occluded hole on its
-image-ellipse.
+image-ellipse; the tool pose (/puma/tool_pose), when it comes, moves a hole hidden during a
+translation with the tool (translation.py).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 from dataclasses import fields
 
 import numpy as np
+from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -38,6 +40,7 @@ from peg_align_vision import self_mask, tracker
 from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan
 
 JOINT_STATES_DEPTH = 200  # as the fitter: reliable and deep
+TOOL_POSE_DEPTH = 50
 
 THROTTLE_S = 5.0
 
@@ -95,6 +98,22 @@ def stamp_s(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
+def tool_axes_position(pose) -> tuple[float, float]:
+    """R^T p of a geometry_msgs/Pose: its position along its own x and y axes (m). Differences
+    of it at one orientation are the tool's translation in its own frame, which turns with the
+    camera."""
+    q = np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z])
+    w = pose.orientation.w
+    norm = math.sqrt(float(q @ q) + w * w)
+    p = np.array([pose.position.x, pose.position.y, pose.position.z])
+    if not (np.isfinite(norm) and norm > 0.0 and np.all(np.isfinite(p))):
+        raise ValueError('non-finite or zero tool pose')
+    u, w = -q / norm, w / norm  # the inverse rotation: R^T
+    t = 2.0 * np.cross(u, p)
+    rotated = p + w * t + np.cross(u, t)
+    return float(rotated[0]), float(rotated[1])
+
+
 class TrackerNode(Node):
     def __init__(self):
         super().__init__('tracker')
@@ -105,6 +124,7 @@ class TrackerNode(Node):
         self._select_radius_px = values['select_radius_px']
         self._joint = values['joint_name']
         self._joints = JointAngleBuffer()
+        self._tool = (JointAngleBuffer(wrap=False), JointAngleBuffer(wrap=False))  # R^T p: x, y
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._frame: np.ndarray | None = None
         self._header = None
@@ -116,6 +136,8 @@ class TrackerNode(Node):
                                  self._on_image, qos_profile_sensor_data)
         self.create_subscription(JointState, relative(contract.JOINT_STATES_TOPIC), self._on_joints,
                                  JOINT_STATES_DEPTH)
+        self.create_subscription(PoseStamped, relative(contract.TOOL_POSE_TOPIC), self._on_tool_pose,
+                                 TOOL_POSE_DEPTH)
         self.create_service(SelectFeature, private(names.SELECT_SERVICE), self._on_select)
         self.create_service(DetectFeatures, private(names.DETECT_SERVICE), self._on_detect)
         image_topic = self.resolve_topic_name(relative(contract.IMAGE_TOPIC))
@@ -146,6 +168,21 @@ class TrackerNode(Node):
         except (ValueError, IndexError):
             pass  # not this joint, or not finite: the tracker predicts without theta then
 
+    def _on_tool_pose(self, msg: PoseStamped) -> None:
+        try:
+            x, y = tool_axes_position(msg.pose)
+            for buffer, value in zip(self._tool, (x, y)):
+                buffer.add(stamp_s(msg.header), value)
+        except ValueError:
+            pass  # not finite: the tracker predicts without the tool then
+
+    def _tool_at(self, header) -> tuple[float, float] | None:
+        """The tool's position along its own x and y axes at the frame's stamp, or None."""
+        try:
+            return tuple(buffer.at(stamp_s(header)) for buffer in self._tool)
+        except OutsideSpan:
+            return None
+
     def _theta_at(self, header) -> float | None:
         """theta6 at the frame's stamp; None without joint states (a bag without them)."""
         try:
@@ -172,7 +209,7 @@ class TrackerNode(Node):
             return
         before = self._tracker.state
         result = self._tracker.update(frame, stamp_s(msg.header), self._theta_at(msg.header), self._mask.mask,
-                                      self._mask.scene_moving)
+                                      self._mask.scene_moving, self._tool_at(msg.header))
         if result.state is not before and result.state is not tracker.TrackState.TRACKING:
             self.get_logger().warning(f'track {result.state.value}: {result.reason}')
         elif result.state is not before:
@@ -228,7 +265,7 @@ class TrackerNode(Node):
             return response
         self._mask.reset()  # one per goal: the camera may have been moved since the last one
         result = self._tracker.start(self._frame, best.u, best.v, stamp_s(self._header),
-                                     self._theta_at(self._header))
+                                     self._theta_at(self._header), tool=self._tool_at(self._header))
         response.feature = self._feature(result, self._header)
         if result.state is not tracker.TrackState.TRACKING:
             response.message = f'cannot track the candidate at ({best.u:.1f}, {best.v:.1f}): {result.reason}'

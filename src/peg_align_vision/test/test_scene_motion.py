@@ -1,11 +1,12 @@
-"""Unit tests (no ROS) of the scene's measured image motion, and of a hidden hole carried by it."""
+"""Unit tests (no ROS) of how a hidden hole is followed: the scene's measured image motion, and
+the image motion per tool translation (translation.py)."""
 
 import math
 
 import cv2
 import numpy as np
 
-from peg_align_vision import scene_motion, synthetic
+from peg_align_vision import scene_motion, synthetic, translation
 from peg_align_vision.tracker import TrackState, WindowTracker
 
 R = 1.3
@@ -83,3 +84,55 @@ def test_a_hidden_hole_is_carried_by_the_scene_not_swapped_for_the_neighbour_at_
             assert result.state is TrackState.OCCLUDED, (k, result.reason)
             assert math.hypot(result.u - truth[0], result.v - truth[1]) < 1.5, (k, result)  # followed
     assert TrackState.OCCLUDED in states and states[-1] is TrackState.TRACKING
+
+J = np.array([[780.0, 150.0], [-120.0, 820.0]])  # px per m of tool motion along its own x, y
+
+
+def test_j_is_fitted_from_pairs_and_known_only_along_the_directions_seen():
+    rng = np.random.default_rng(1)
+    model = translation.TranslationJacobian()
+    assert model.predict((1e-3, 0.0)) is None  # nothing seen yet
+    for _ in range(20):  # motion along x only, with 0.05 px of measurement noise
+        q = np.array([rng.uniform(0.5e-3, 1e-3), 0.0])
+        model.add(q, J @ q + rng.normal(0, 0.05, 2))
+    assert np.allclose(model.predict((-5e-3, 0.0)), J @ (-5e-3, 0.0), atol=0.1)
+    assert model.predict((0.0, 5e-3)) is None  # never moved along y: not guessed
+    for _ in range(20):
+        q = np.array([0.0, rng.uniform(-1e-3, -0.5e-3)])
+        model.add(q, J @ q + rng.normal(0, 0.05, 2))
+    for q in ((0.0, 5e-3), (3e-3, -4e-3)):
+        assert np.allclose(model.predict(q), J @ q, atol=0.15)
+    model.add((np.nan, 0.0), (1.0, 1.0))  # ignored, as is a pair with no motion
+    model.add((0.0, 0.0), (3.0, 3.0))
+    assert model.samples == 40 and np.array_equal(model.predict((0.0, 0.0)), (0.0, 0.0))
+
+
+def test_a_hole_hidden_behind_an_unmasked_peg_moves_with_the_tool():
+    # The self-mask missed the peg (a bar that stays put, on a surface with no texture: the
+    # scene's own motion cannot be measured there, and whatever is measured is pulled to zero by
+    # the bar). Two probes while the hole is seen give J. Then the arm goes out 50 px, the hole
+    # slides behind the bar, the arm rests and backs off 14 px: the hole comes out where the
+    # tool's motion says, 12 px short of its last-seen place.
+    rng = np.random.default_rng(2)
+    flat = texture(rng, amplitude=0.0)
+    target = (60.0, 120.0)
+    offsets = [(0.0, 0.0)]
+    for axis in ((1.0, 0.0), (0.0, 1.0)):  # probes: 4 px out and back along each axis
+        offsets += [np.multiply(axis, k) for k in (1, 2, 3, 4, 3, 2, 1, 0)]
+    offsets += [(float(k), 0.0) for k in range(1, 51)] + [(50.0, 0.0)] * 10
+    offsets += [(50.0 - k, 0.0) for k in range(1, 15)] + [(36.0, 0.0)] * 5
+    track = WindowTracker()
+    tool = [np.linalg.solve(J, o) for o in offsets]
+    frames = [scene(flat, o, [target], rng) for o in offsets]
+    assert track.start(frames[0], *target, t=0.0, theta=0.3, tool=tool[0]).state is TrackState.TRACKING
+    states = []
+    for k in range(1, len(offsets)):
+        moving = offsets[k] != offsets[k - 1]
+        result = track.update(frames[k], t=k / 30, theta=0.3, moving=moving, tool=tool[k])
+        states.append(result.state)
+        truth = np.add(target, offsets[k])
+        assert result.state is not TrackState.LOST, (k, result.reason)
+        tolerance = 0.3 if result.state is TrackState.TRACKING else 1.0
+        assert math.hypot(result.u - truth[0], result.v - truth[1]) < tolerance, (k, result)
+    assert TrackState.OCCLUDED in states and states[-1] is TrackState.TRACKING
+    assert BAR[0] - 2 < target[0] + 50 < BAR[1] + 2  # it was behind the bar at the far end

@@ -99,3 +99,24 @@ def test_urdf_flange_in_pybullet_equals_forward():
             assert angle < 1e-6
     finally:
         pb.disconnect(physicsClientId=client)
+
+
+def _rotation(q):
+    """The rotation matrix of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def test_quaternions_round_trip_including_the_tool_pointing_down():
+    # The tool pointing down is a half turn (w = 0): its quaternion's signs once flipped at random
+    # from one joint-6 angle to the next, and /puma/tool_pose jumped between two orientations.
+    rng = np.random.default_rng(4)
+    tool_down = [kin.tip_pose(kin.tool_down_joints(0.5, 0.0, 0.15, theta6, probe_length=0.11), 0.11)[:3, :3]
+                 for theta6 in np.linspace(-3.0, 3.0, 301)]
+    general = [kin.forward(_random_q(rng))[:3, :3] for _ in range(300)]
+    for R in tool_down + general:
+        q = kin.quaternion_xyzw(R)
+        assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-12)
+        assert _rotation(q) == pytest.approx(R, abs=1e-9)
