@@ -59,8 +59,8 @@ from peg_align_control import names as control_names
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
 from peg_align_vision import image_ellipse, self_mask, tracker
-from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan, SweepCollector
-from peg_align_vision.tracker_node import tool_axes_position
+from peg_align_vision.sweep import JointAngleBuffer, SweepCollector
+from peg_align_vision.translation import ToolPoseBuffer
 from puma_sim import names as sim_names
 
 BAG = Path(os.environ.get('PEG_ALIGN_REPLAY_BAG', Path(__file__).parent / 'data' / 'alignment_default'))
@@ -80,7 +80,7 @@ THETA = contract.THETA_JOINT
 class Recording:
     images: list  # (bag ns, stamp ns, Image)
     joints: list  # (bag ns, stamp ns, theta6)
-    tools: list  # (stamp ns, (x, y)): the tool's position along its own axes, as tracker_node takes it
+    tools: list  # (stamp ns, PoseStamped)
     features: list  # (bag ns, stamp ns, FeaturePoint), in stamp order
     finals: list  # final, valid ImageEllipse messages
 
@@ -92,7 +92,7 @@ def load(path=BAG) -> Recording:
                           key=lambda x: (x[1], x[0]))
         joints = [(t, s, float(m.position[list(m.name).index(THETA)]))
                   for t, s, m in stamped(sim_names.JOINT_STATES_TOPIC)]
-        tools = [(s, tool_axes_position(m.pose)) for _, s, m in stamped(contract.TOOL_POSE_TOPIC)]
+        tools = [(s, m) for _, s, m in stamped(contract.TOOL_POSE_TOPIC)]
         finals = [m for _, m in reader.decoded(vision_names.ELLIPSE_TOPIC) if m.final and m.valid]
         return Recording(stamped(sim_names.IMAGE_TOPIC), joints, tools, stamped(vision_names.FEATURE_TOPIC),
                          finals)
@@ -163,16 +163,13 @@ def test_offline_pure_modules_reproduce_the_recorded_features_and_ellipses():
     # a joint state at every frame's stamp), the tool pose interpolated there, a self-mask
     # learned anew from the select on.
     theta_at = {s: theta for _, s, theta in rec.joints}
-    tool_buffers = (JointAngleBuffer(horizon_s=1e6, wrap=False), JointAngleBuffer(horizon_s=1e6, wrap=False))
-    for stamp, xy in rec.tools:
-        for buffer, value in zip(tool_buffers, xy):
-            buffer.add(seconds(stamp), value)
+    tools = ToolPoseBuffer(horizon_s=1e6)
+    for stamp, msg in rec.tools:
+        o, p = msg.pose.orientation, msg.pose.position
+        tools.add(seconds(stamp), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w))
 
     def tool_at(stamp):
-        try:
-            return tuple(buffer.at(seconds(stamp)) for buffer in tool_buffers)
-        except OutsideSpan:
-            return None
+        return tools.at(seconds(stamp))
 
     track = tracker.WindowTracker(config)
     t0 = bag_io.stamp_ns(frame_msg.header.stamp)

@@ -13,8 +13,11 @@ surface) from frame to frame. Inside the window:
 
 The window is then re-centred on the estimate plus the last frame-to-frame motion. While the
 feature is hidden (OCCLUDED: behind the peg's self-mask, or partly so) and joint 6 does not turn,
-it is carried along by the scene's image motion measured around it (scene_motion.py); in a
-turn, by the image-ellipse of the samples so far. Given frame
+it moves with the tool: its last measured position plus J times the tool's translation since,
+J learned from this goal's tracked frames (translation.py), given the tool pose. Without it,
+or before J is known along that translation: at its own last image velocity while the move it
+was last seen in goes on, then with the scene's image motion measured around it
+(scene_motion.py). In a turn, by the image-ellipse of the samples so far. Given frame
 times, a gap of dropped frames (an overloaded subscriber) is bridged: the feature is looked for
 at both ends of the path the motion allows (the arm stopped at once, or kept going), and LOST
 if those show two different features. The track is
@@ -282,8 +285,8 @@ class WindowTracker:
         `t` (s), here and in `update`, is the frame's time, optional: with times, a gap of
         dropped frames is bridged; without (or when they do not increase), frame by frame.
         `theta` (rad, optional) is joint 6's angle at the frame, `mask` the peg's self-mask,
-        `tool` (optional) the tool's position (m) along its own x and y axes at the frame (R^T p
-        of the robot's tool pose): with it a hole hidden in a translation moves as the tool does.
+        `tool` (optional) the robot's tool pose at the frame, (x, y, z, qx, qy, qz, qw) in m and a
+        unit quaternion: with it a hole hidden in a translation moves as the tool does.
         """
         self._velocity, self._t, self._period = np.zeros(2), t, None
         self._anchor, self._rate, self._history = None, None, []
@@ -398,7 +401,7 @@ class WindowTracker:
         it is in, which is seen around the peg."""
         frame, theta0 = before
         turning = None not in (theta, theta0) and abs(wrap_angle(theta - theta0)) > THETA_STILL_RAD
-        if moving is False:
+        if moving is False or turning:
             self._in_move = False  # the move ended: its velocity says nothing about the next one
         with_tool = self._with_tool(theta, tool)
         if with_tool is not None:
@@ -427,7 +430,7 @@ class WindowTracker:
             return None
         if abs(wrap_angle(theta - theta0)) > THETA_STILL_RAD:
             return None  # joint 6 turned since: the image-ellipse's business
-        moved = self._jacobian.predict(np.subtract(tool, tool0))
+        moved = self._jacobian.predict((u, v), translation.displacement(tool0, tool))
         return None if moved is None else np.array([u, v]) + moved
 
     def _predict(self, theta: float | None, intervals: int, moving: bool | None = None) -> np.ndarray:
@@ -522,16 +525,18 @@ class WindowTracker:
 
     def _track(self, m: Measurement, theta: float | None, tool=None) -> TrackResult:
         self._darkness.append(m.darkness)
+        translating = False  # this frame and the last were measured with joint 6 at the same angle
         if self.state is TrackState.TRACKING and self._measured is not None:
             u0, v0, theta0, tool0 = self._measured
-            if (all(x is not None for x in (tool, tool0, theta, theta0))
-                    and abs(wrap_angle(theta - theta0)) <= THETA_STILL_RAD):  # a translation (or rest)
-                self._jacobian.add(np.subtract(tool, tool0), (m.u - u0, m.v - v0))
-        self._measured = (m.u, m.v, theta, tool)
+            translating = (theta is None or theta0 is None
+                           or abs(wrap_angle(theta - theta0)) <= THETA_STILL_RAD)
+            if translating and all(x is not None for x in (tool, tool0, theta, theta0)):
+                self._jacobian.add((m.u, m.v), translation.displacement(tool0, tool), (m.u - u0, m.v - v0))
+        self._measured = (m.u, m.v, theta, None if tool is None else tuple(float(x) for x in tool))
         self._remember(m, theta)
         self.state, self._ellipse, self._occluded_s = TrackState.TRACKING, None, 0.0
         self._motion_unknown, self._scene_step = False, self._velocity
-        self._in_move = bool(np.hypot(*self._velocity) > IN_MOVE_PX)
+        self._in_move = translating and bool(np.hypot(*self._velocity) > IN_MOVE_PX)
         self._last = TrackResult(TrackState.TRACKING, m.u, m.v, m.quality, m.radius_px)
         return self._last
 

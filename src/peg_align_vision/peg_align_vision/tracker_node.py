@@ -36,7 +36,7 @@ from peg_align_common.node_support import (
 )
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature
-from peg_align_vision import self_mask, tracker
+from peg_align_vision import self_mask, tracker, translation
 from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan
 
 JOINT_STATES_DEPTH = 200  # as the fitter: reliable and deep
@@ -98,22 +98,6 @@ def stamp_s(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
 
-def tool_axes_position(pose) -> tuple[float, float]:
-    """R^T p of a geometry_msgs/Pose: its position along its own x and y axes (m). Differences
-    of it at one orientation are the tool's translation in its own frame, which turns with the
-    camera."""
-    q = np.array([pose.orientation.x, pose.orientation.y, pose.orientation.z])
-    w = pose.orientation.w
-    norm = math.sqrt(float(q @ q) + w * w)
-    p = np.array([pose.position.x, pose.position.y, pose.position.z])
-    if not (np.isfinite(norm) and norm > 0.0 and np.all(np.isfinite(p))):
-        raise ValueError('non-finite or zero tool pose')
-    u, w = -q / norm, w / norm  # the inverse rotation: R^T
-    t = 2.0 * np.cross(u, p)
-    rotated = p + w * t + np.cross(u, t)
-    return float(rotated[0]), float(rotated[1])
-
-
 class TrackerNode(Node):
     def __init__(self):
         super().__init__('tracker')
@@ -124,7 +108,7 @@ class TrackerNode(Node):
         self._select_radius_px = values['select_radius_px']
         self._joint = values['joint_name']
         self._joints = JointAngleBuffer()
-        self._tool = (JointAngleBuffer(wrap=False), JointAngleBuffer(wrap=False))  # R^T p: x, y
+        self._tool = translation.ToolPoseBuffer()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._frame: np.ndarray | None = None
         self._header = None
@@ -132,12 +116,14 @@ class TrackerNode(Node):
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
         self._time_base = TimeBaseCheck(self)
         self._publisher = self.create_publisher(FeaturePoint, private(names.FEATURE_TOPIC), 50)
-        self.create_subscription(Image, relative(contract.IMAGE_TOPIC),
-                                 self._on_image, qos_profile_sensor_data)
+        # The robot's state first: the executor serves ready subscriptions in creation order, so a
+        # frame is handled after the joint state and tool pose of its stamp when both are waiting.
         self.create_subscription(JointState, relative(contract.JOINT_STATES_TOPIC), self._on_joints,
                                  JOINT_STATES_DEPTH)
         self.create_subscription(PoseStamped, relative(contract.TOOL_POSE_TOPIC), self._on_tool_pose,
                                  TOOL_POSE_DEPTH)
+        self.create_subscription(Image, relative(contract.IMAGE_TOPIC),
+                                 self._on_image, qos_profile_sensor_data)
         self.create_service(SelectFeature, private(names.SELECT_SERVICE), self._on_select)
         self.create_service(DetectFeatures, private(names.DETECT_SERVICE), self._on_detect)
         image_topic = self.resolve_topic_name(relative(contract.IMAGE_TOPIC))
@@ -170,18 +156,14 @@ class TrackerNode(Node):
 
     def _on_tool_pose(self, msg: PoseStamped) -> None:
         try:
-            x, y = tool_axes_position(msg.pose)
-            for buffer, value in zip(self._tool, (x, y)):
-                buffer.add(stamp_s(msg.header), value)
+            o, p = msg.pose.orientation, msg.pose.position
+            self._tool.add(stamp_s(msg.header), (p.x, p.y, p.z), (o.x, o.y, o.z, o.w))
         except ValueError:
             pass  # not finite: the tracker predicts without the tool then
 
-    def _tool_at(self, header) -> tuple[float, float] | None:
-        """The tool's position along its own x and y axes at the frame's stamp, or None."""
-        try:
-            return tuple(buffer.at(stamp_s(header)) for buffer in self._tool)
-        except OutsideSpan:
-            return None
+    def _tool_at(self, header) -> tuple[float, ...] | None:
+        """The tool pose (x, y, z, qx, qy, qz, qw) at the frame's stamp, or None."""
+        return self._tool.at(stamp_s(header))
 
     def _theta_at(self, header) -> float | None:
         """theta6 at the frame's stamp; None without joint states (a bag without them)."""

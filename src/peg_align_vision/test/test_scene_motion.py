@@ -5,6 +5,7 @@ import math
 
 import cv2
 import numpy as np
+import pytest
 
 from peg_align_vision import scene_motion, synthetic, translation
 from peg_align_vision.tracker import TrackState, WindowTracker
@@ -91,20 +92,27 @@ J = np.array([[780.0, 150.0], [-120.0, 820.0]])  # px per m of tool motion along
 def test_j_is_fitted_from_pairs_and_known_only_along_the_directions_seen():
     rng = np.random.default_rng(1)
     model = translation.TranslationJacobian()
-    assert model.predict((1e-3, 0.0)) is None  # nothing seen yet
+    here, far = (100.0, 100.0), (200.0, 30.0)
+    assert model.predict(here, (1e-3, 0.0)) is None  # nothing seen yet
     for _ in range(20):  # motion along x only, with 0.05 px of measurement noise
         q = np.array([rng.uniform(0.5e-3, 1e-3), 0.0])
-        model.add(q, J @ q + rng.normal(0, 0.05, 2))
-    assert np.allclose(model.predict((-5e-3, 0.0)), J @ (-5e-3, 0.0), atol=0.1)
-    assert model.predict((0.0, 5e-3)) is None  # never moved along y: not guessed
+        model.add(here, q, J @ q + rng.normal(0, 0.05, 2))
+    assert np.allclose(model.predict(here, (-5e-3, 0.0)), J @ (-5e-3, 0.0), atol=0.1)
+    assert model.predict(here, (0.0, 5e-3)) is None  # never moved along y: not guessed
     for _ in range(20):
         q = np.array([0.0, rng.uniform(-1e-3, -0.5e-3)])
-        model.add(q, J @ q + rng.normal(0, 0.05, 2))
+        model.add(here, q, J @ q + rng.normal(0, 0.05, 2))
     for q in ((0.0, 5e-3), (3e-3, -4e-3)):
-        assert np.allclose(model.predict(q), J @ q, atol=0.15)
-    model.add((np.nan, 0.0), (1.0, 1.0))  # ignored, as is a pair with no motion
-    model.add((0.0, 0.0), (3.0, 3.0))
-    assert model.samples == 40 and np.array_equal(model.predict((0.0, 0.0)), (0.0, 0.0))
+        assert np.allclose(model.predict(here, q), J @ q, atol=0.15)
+    # Elsewhere in the image J differs (a wide-angle lens): samples there do not count here.
+    for _ in range(40):
+        q = np.array([rng.uniform(-1e-3, 1e-3), rng.uniform(-1e-3, 1e-3)])
+        model.add(far, q, -2.0 * J @ q)
+    assert np.allclose(model.predict(here, (3e-3, -4e-3)), J @ (3e-3, -4e-3), atol=0.15)
+    assert np.allclose(model.predict(far, (3e-3, -4e-3)), -2.0 * J @ (3e-3, -4e-3), atol=0.15)
+    model.add(here, (np.nan, 0.0), (1.0, 1.0))  # ignored, as is a pair with no motion
+    model.add(here, (0.0, 0.0), (3.0, 3.0))
+    assert model.samples == 80 and np.array_equal(model.predict(here, (0.0, 0.0)), (0.0, 0.0))
 
 
 def test_a_hole_hidden_behind_an_unmasked_peg_moves_with_the_tool():
@@ -122,7 +130,10 @@ def test_a_hole_hidden_behind_an_unmasked_peg_moves_with_the_tool():
     offsets += [(float(k), 0.0) for k in range(1, 51)] + [(50.0, 0.0)] * 10
     offsets += [(50.0 - k, 0.0) for k in range(1, 15)] + [(36.0, 0.0)] * 5
     track = WindowTracker()
-    tool = [np.linalg.solve(J, o) for o in offsets]
+    # The tool points down, turned 0.7 rad about its axis; it moves by J^-1 offset along its own axes.
+    R, quaternion = tool_down(0.7)
+    start = np.array([0.5, -0.1, 0.2])
+    tool = [(*(start + R[:, :2] @ np.linalg.solve(J, o)), *quaternion) for o in offsets]
     frames = [scene(flat, o, [target], rng) for o in offsets]
     assert track.start(frames[0], *target, t=0.0, theta=0.3, tool=tool[0]).state is TrackState.TRACKING
     states = []
@@ -136,3 +147,35 @@ def test_a_hole_hidden_behind_an_unmasked_peg_moves_with_the_tool():
         assert math.hypot(result.u - truth[0], result.v - truth[1]) < tolerance, (k, result)
     assert TrackState.OCCLUDED in states and states[-1] is TrackState.TRACKING
     assert BAR[0] - 2 < target[0] + 50 < BAR[1] + 2  # it was behind the bar at the far end
+
+
+def tool_down(theta):
+    """The tool pointing down (half a turn about x) and turned theta about its axis: R, (x, y, z, w)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return (np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]]),
+            (math.cos(theta / 2), math.sin(theta / 2), 0.0, 0.0))
+
+
+def test_the_tools_translation_is_taken_along_its_own_axes_at_the_first_pose():
+    p0, p1 = np.array([0.52, -0.13, 0.2]), np.array([0.53, -0.11, 0.2])
+    for theta in (0.0, 0.7, -2.5):
+        R0, q0 = tool_down(theta)
+        _, q1 = tool_down(theta + 0.05)  # the tool also yawed on the way (the base joint turned)
+        for scale in (1.0, -3.0):  # any scale and sign of the quaternion: the same rotation
+            moved = translation.displacement((*p0, *np.multiply(q0, scale)), (*p1, *q1))
+            assert moved == pytest.approx((R0.T @ (p1 - p0))[:2], abs=1e-12)
+    with pytest.raises(ValueError):
+        translation.displacement((*p0, 0.0, 0.0, 0.0, 0.0), (*p1, *q1))
+
+
+def test_tool_poses_are_interpolated_with_the_quaternions_sign_kept():
+    poses = translation.ToolPoseBuffer()
+    _, q = tool_down(0.3)
+    poses.add(1.0, (0.5, 0.0, 0.2), q)
+    poses.add(1.1, (0.6, 0.1, 0.2), np.negative(q))  # the same orientation, the other sign
+    pose = poses.at(1.05)
+    assert pose[:3] == pytest.approx((0.55, 0.05, 0.2)) and np.linalg.norm(pose[3:]) == pytest.approx(1.0)
+    assert abs(np.dot(pose[3:], q)) == pytest.approx(1.0)
+    assert poses.at(0.9) is None and poses.at(1.2) is None
+    with pytest.raises(ValueError):
+        poses.add(1.2, (np.nan, 0.0, 0.0), q)
