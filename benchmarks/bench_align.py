@@ -89,6 +89,11 @@ def machine() -> str:
 
 def probe_clearance_px(world: SimWorld, hole) -> float:
     """Image distance from the hole to the probe's silhouette (negative: hidden behind it)."""
+    return float(probe_clearance_at(world, np.array([hole.u]), np.array([hole.v]))[0])
+
+
+def probe_clearance_at(world: SimWorld, u_px: np.ndarray, v_px: np.ndarray) -> np.ndarray:
+    """Image distance from each (u, v) to the probe's silhouette (negative: behind it)."""
     probe = world.probe
     heights = np.arange(0.0, world.probe_top_m, 0.001)  # as far up as the simulator models it
     # The tip frame's z is the tool direction (down): the probe rises along -z.
@@ -98,8 +103,12 @@ def probe_clearance_px(world: SimWorld, hole) -> float:
     u, v, front = world.project(points)  # through the lens, as hole.u, hole.v are
     depth = (points - T_cam[:3, 3]) @ T_cam[:3, 2]
     radius_px = world.intrinsics.focal_px * probe.radius_at(heights) / depth
-    gaps = np.hypot(u - hole.u, v - hole.v) - radius_px
-    return float(np.min(gaps[front])) if front.any() else math.inf
+    if not front.any():
+        return np.full(len(u_px), math.inf)
+    du = u[front] - np.asarray(u_px)[:, None]
+    dv = v[front] - np.asarray(v_px)[:, None]
+    gaps = np.hypot(du, dv) - radius_px[front]
+    return gaps.min(axis=1)
 
 
 def border_margin_px(u: float, v: float, params: SimParams) -> float:

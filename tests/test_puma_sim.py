@@ -202,6 +202,88 @@ def test_bad_parameters_refused(sim, ros_node):
     assert result.successful, result.reason
 
 
+def _pose_matrix(pose):
+    from scipy.spatial.transform import Rotation
+
+    q = pose.orientation
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+    T[:3, 3] = (pose.position.x, pose.position.y, pose.position.z)
+    return T
+
+
+def test_camera_bump_knocks_the_mount_from_the_next_frame(sim, ros_node):
+    """camera_bump_rpy_rad / camera_bump_xyz_m (issue 12): set live with the parameter service,
+    the mount in the truth is the knocked one, the next frames show it, and bad knocks are
+    refused with a reason."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+
+    from peg_align_vision.tracker import detect, nearest
+    from puma_sim.camera import bump_transform
+
+    frames = []
+    ros_node.create_subscription(Image, names.IMAGE_TOPIC, frames.append, qos_profile_sensor_data)
+
+    def hole_in_frame_after(t_s, truth):
+        assert spin_until(ros_node, lambda: frames and _stamp(frames[-1]) > t_s, 10)
+        msg = frames[-1]
+        image = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width)
+        hole = truth.holes[0]
+        found, distance = nearest(detect(image), hole.u, hole.v)
+        return found, distance
+
+    before = _truth(ros_node, 0)
+    rpy, xyz = [0.0, 0.035, 0.01], [0.001, -0.002, 0.0]
+    (result,) = _set_params(ros_node, {'camera_bump_rpy_rad': rpy})
+    assert result.successful, result.reason
+    (result,) = _set_params(ros_node, {'camera_bump_xyz_m': xyz})
+    assert result.successful, result.reason
+    after = _truth(ros_node, 0)
+    expected = _pose_matrix(before.camera_mount) @ bump_transform(rpy, xyz)
+    np.testing.assert_allclose(_pose_matrix(after.camera_mount), expected, atol=1e-9)
+    moved = math.hypot(after.holes[0].u - before.holes[0].u, after.holes[0].v - before.holes[0].v)
+    assert moved > 3.0  # a 2-degree knock moves the hole's image by several pixels
+    found, distance = hole_in_frame_after(_stamp_of(after), after)
+    assert found is not None and distance < 0.5, distance  # the frame shows the knocked camera's view
+
+    refused = {'camera_bump_rpy_rad': ([0.6, 0.0, 0.0], 'more than 0.5 rad'),
+               'camera_bump_xyz_m': ([0.0, 0.06, 0.0], 'more than 0.05 m')}
+    for name, (value, reason) in refused.items():
+        (result,) = _set_params(ros_node, {name: value})
+        assert not result.successful and reason in result.reason, result.reason
+    for value in ([math.nan, 0.0, 0.0], [0.0, 0.0]):
+        (result,) = _set_params(ros_node, {'camera_bump_rpy_rad': value})
+        assert not result.successful and result.reason, value
+    np.testing.assert_allclose(_pose_matrix(_truth(ros_node, 0).camera_mount), expected, atol=1e-9)
+
+    results = _set_params(ros_node, {'camera_bump_rpy_rad': [0.0] * 3, 'camera_bump_xyz_m': [0.0] * 3})
+    assert all(r.successful for r in results), [r.reason for r in results]
+    np.testing.assert_allclose(_pose_matrix(_truth(ros_node, 0).camera_mount),
+                               _pose_matrix(before.camera_mount), atol=1e-9)
+
+
+def test_truth_counts_moves(sim, ros_node):
+    from rclpy.action import ActionClient
+
+    from peg_align_interfaces.action import MoveTo
+
+    before = _truth(ros_node).moves
+    client = ActionClient(ros_node, MoveTo, names.MOVE_TO_ACTION)
+    for dx in (0.004, 0.0):
+        response, _ = _move(ros_node, client, 0.49 + dx, 0.08, 0.15, 0.0)
+        assert response.result.success, response.result.message
+    assert _truth(ros_node).moves == before + 2
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _stamp_of(truth) -> float:
+    return truth.stamp.sec + truth.stamp.nanosec * 1e-9
+
+
 def test_sigint_exits_cleanly_and_fast(sim):
     t0 = time.monotonic()
     code = sim.stop(sigint_timeout=2.0)

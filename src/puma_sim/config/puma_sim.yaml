@@ -20,6 +20,12 @@ puma_sim_node:
     target_hole: 0
     # look of the table and block: plain (untextured grey block, table not drawn), machined (fly-cut aluminium block on a painted steel table) or wood (painted wood block on a beech bench); the textured styles are lit by a fixed lamp with gloss and soft shadows
     scene_style: 'plain'
+    # evaluation only: show a chessboard (scene.CHESSBOARD, 10 x 7 squares of 10 mm; OpenCV pattern 9 x 6) for a calibrated baseline; the product never uses it
+    calibration_target: false
+    # m, base_link centre of the chessboard's printed face (default: flat on the default block's top; the board is 1.5 mm thick)
+    calibration_target_xyz_m: [0.555, 0.0, 0.1215]
+    # rad, the chessboard's roll, pitch, yaw in base_link (0: printed face up, columns along X)
+    calibration_target_rpy_rad: [0.0, 0.0, 0.0]
     # m, flange to peg tip along the joint-6 axis
     probe_length_m: 0.11
     # m, diameter of the straight tip
@@ -46,6 +52,10 @@ puma_sim_node:
     camera_drop_m: 0.02
     # rad, vertical field of view
     camera_fov_rad: 1.4660765716752369
+    # rad, evaluation only: a knock on the camera's bracket, roll, pitch, yaw about the optical frame, applied from the next frame (at most 0.5 rad)
+    camera_bump_rpy_rad: [0.0, 0.0, 0.0]
+    # m, evaluation only: the knock's shift of the camera in its optical frame, from the next frame (at most 0.05 m)
+    camera_bump_xyz_m: [0.0, 0.0, 0.0]
     # px
     image_width: 256
     # px

@@ -61,6 +61,48 @@ class CameraMount:
         return T
 
 
+MAX_BUMP_RAD = 0.5   # the largest knock camera_bump_* take: beyond it the camera is not on its bracket
+MAX_BUMP_M = 0.05
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll): roll, pitch, yaw about fixed axes (URDF's and tf2's rpy)."""
+    (cr, cp, cy), (sr, sp, sy) = np.cos(rpy), np.sin(rpy)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def bump_transform(rpy_rad, xyz_m) -> np.ndarray:
+    """4x4 optical frame before a knock -> after it: a rotation (rpy about the optical frame's
+    axes) and a shift (in that frame), as camera_bump_rpy_rad and camera_bump_xyz_m give them."""
+    T = np.eye(4)
+    T[:3, :3] = rpy_matrix(np.asarray(rpy_rad, dtype=float))
+    T[:3, 3] = np.asarray(xyz_m, dtype=float)
+    return T
+
+
+def bump_problems(rpy_rad, xyz_m) -> list[str]:
+    """Why a camera bump cannot be applied (empty when it can)."""
+    out = []
+    for name, value, limit, unit in (('camera_bump_rpy_rad', rpy_rad, MAX_BUMP_RAD, 'rad'),
+                                     ('camera_bump_xyz_m', xyz_m, MAX_BUMP_M, 'm')):
+        if len(value) != 3:
+            out.append(f'{name} must have 3 values')
+        elif not all(math.isfinite(float(v)) for v in value):
+            continue  # SimParams.problems says so for every list
+        elif name.endswith('rpy_rad'):
+            R = rpy_matrix(np.asarray(value, dtype=float))
+            angle = math.acos(max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0)))
+            if angle > limit:
+                out.append(f'{name} turns the camera by {angle:.3f} {unit}: more than {limit:g} {unit} '
+                           f'is not a knock on the bracket')
+        elif math.hypot(*map(float, value)) > limit:
+            out.append(f'{name} moves the camera by {math.hypot(*map(float, value)):.3f} {unit}: more than '
+                       f'{limit:g} {unit} is not a knock on the bracket')
+    return out
+
+
 def random_mount(seed: int, azimuth_rad: float, drop_m: float) -> CameraMount:
     """A mount drawn uniformly from the documented ranges (offset, tilt, roll) for a seed."""
     rng = np.random.default_rng(seed)

@@ -41,6 +41,14 @@ class SimParams:
                                    'drawn), machined (fly-cut aluminium block on a painted steel table) or '
                                    'wood (painted wood block on a beech bench); the textured styles are '
                                    'lit by a fixed lamp with gloss and soft shadows')
+    calibration_target: bool = _p(False, 'evaluation only: show a chessboard (scene.CHESSBOARD, 10 x 7 '
+                                         'squares of 10 mm; OpenCV pattern 9 x 6) for a calibrated '
+                                         'baseline; the product never uses it', read_only=False)
+    calibration_target_xyz_m: list = _p([0.555, 0.0, 0.1215], 'm, base_link centre of the chessboard\'s '
+                                        'printed face (default: flat on the default block\'s top; the '
+                                        'board is 1.5 mm thick)', read_only=False)
+    calibration_target_rpy_rad: list = _p([0.0, 0.0, 0.0], 'rad, the chessboard\'s roll, pitch, yaw in '
+                                          'base_link (0: printed face up, columns along X)', read_only=False)
     # --- probe ---
     probe_length_m: float = _p(0.11, 'm, flange to peg tip along the joint-6 axis', 0.05, 0.2)
     probe_tip_diameter_m: float = _p(0.001, 'm, diameter of the straight tip', 0.0002, 0.0045)
@@ -60,6 +68,11 @@ class SimParams:
                                    'joint-6 axis, about flange z from flange x', -math.pi, math.pi)
     camera_drop_m: float = _p(0.02, 'm, optical centre below the flange along the joint-6 axis', 0.0, 0.06)
     camera_fov_rad: float = _p(math.radians(84.0), 'rad, vertical field of view', 0.2, 2.4)
+    camera_bump_rpy_rad: list = _p([0.0, 0.0, 0.0], 'rad, evaluation only: a knock on the camera\'s bracket, '
+                                   'roll, pitch, yaw about the optical frame, applied from the next frame '
+                                   '(at most 0.5 rad)', read_only=False)
+    camera_bump_xyz_m: list = _p([0.0, 0.0, 0.0], 'm, evaluation only: the knock\'s shift of the camera in '
+                                 'its optical frame, from the next frame (at most 0.05 m)', read_only=False)
     image_width: int = _p(256, 'px', 16, 2048)
     image_height: int = _p(242, 'px', 16, 2048)
     camera_rate_hz: float = _p(30.0, 'Hz of simulated time; sim_rate_hz must be a multiple', 1.0, 120.0)
@@ -132,7 +145,8 @@ class SimParams:
         elif not 0 <= self.target_hole < len(self.hole_xy) // 2:
             out.append(f'target_hole {self.target_hole} is not one of the {len(self.hole_xy) // 2} holes')
         for name, n in (('block_center_xy', 2), ('block_size_xy', 2), ('start_offset_xy', 2),
-                        ('workspace_min', 3), ('workspace_max', 3)):
+                        ('workspace_min', 3), ('workspace_max', 3), ('calibration_target_xyz_m', 3),
+                        ('calibration_target_rpy_rad', 3)):
             if len(getattr(self, name)) != n:
                 out.append(f'{name} must have {n} values')
         if len(self.workspace_min) == 3 and len(self.workspace_max) == 3 and any(
@@ -148,6 +162,7 @@ class SimParams:
         if self.camera_rate_hz > 0 and self.exposure_s > 1.0 / self.camera_rate_hz:
             out.append(f'exposure_s ({self.exposure_s:g}) is longer than the frame period '
                        f'(1 / camera_rate_hz = {1.0 / self.camera_rate_hz:g} s)')
+        out += camera.bump_problems(self.camera_bump_rpy_rad, self.camera_bump_xyz_m)
         lens_fields = ('image_width', 'image_height', 'camera_fov_rad', 'distortion_k1', 'distortion_k2',
                        'distortion_p1', 'distortion_p2')
         if not any(p.startswith(lens_fields) for p in out):  # the lens check needs sane values
@@ -176,6 +191,8 @@ def defaults_yaml() -> str:
         value = getattr(defaults, f.name)
         if isinstance(value, list):
             text = '[' + ', '.join(repr(float(v)) for v in value) + ']'
+        elif isinstance(value, bool):
+            text = str(value).lower()
         else:
             text = repr(value)
         lines.append(f'    {f.name}: {text}')

@@ -25,6 +25,8 @@ MAX_COMPOUND = 16        # shapes per pybullet compound collision shape
 BLOCK_GREY = (0.55, 0.55, 0.55, 1.0)
 HOLE_DARK = (0.03, 0.03, 0.03, 1.0)
 PROBE_GREY = (0.88, 0.88, 0.88, 1.0)
+BOARD_WHITE = (0.95, 0.95, 0.95, 1.0)
+BOARD_BLACK = (0.05, 0.05, 0.05, 1.0)
 
 # The scene's look (parameter scene_style): 'plain' is the untextured scene with no table drawn;
 # the others are textured (texture.py) and lit by LAMP with shadows and gloss (lighting.py).
@@ -267,6 +269,20 @@ def _probe_shape(pb, client, sections, visual: bool) -> int:
     return pb.createCollisionShapeArray(collisionFramePositions=frames, **kw)
 
 
+def shorten_probe(pb, bodies: SceneBodies, probe: ProbeGeometry, probe_top_m: float) -> None:
+    """Rebuild the probe's bodies up to a new top (a moved camera's plane may now cut it lower)."""
+    sections = _probe_sections(probe, probe_top_m)
+    pb.removeBody(bodies.probe_visual, physicsClientId=bodies.render_client)
+    pb.removeBody(bodies.probe_collision, physicsClientId=bodies.collision_client)
+    bodies.probe_visual = pb.createMultiBody(0.0, -1, _probe_shape(pb, bodies.render_client, sections, True),
+                                             [0, 0, -1], physicsClientId=bodies.render_client)
+    pb.changeVisualShape(bodies.probe_visual, -1, rgbaColor=list(PROBE_GREY),
+                         physicsClientId=bodies.render_client)
+    collision = _probe_shape(pb, bodies.collision_client, sections, False)
+    bodies.probe_collision = pb.createMultiBody(0.0, collision, -1, [0, 0, -1],
+                                                physicsClientId=bodies.collision_client)
+
+
 def place_probe(pb, bodies: SceneBodies, T_base_tip: np.ndarray) -> None:
     """Pose the probe bodies: their frame is the tip, z up along the probe (towards the flange)."""
     R = T_base_tip[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # tip frame z points away from the flange
@@ -382,6 +398,77 @@ def _textured_scene(g: SceneGeometry, style: str, probe: ProbeGeometry, T_flange
     shading = lighting.Lighting(LAMP, [lighting.Box((x0, y0, zb), (x1, y1, zt))])
     flat = raycast.FlatScene(np.array([x0, y0, zb]), np.array([x1, y1, zt]), faces, table_face, shading)
     return SceneLook(flat, probe, np.asarray(T_flange_cam, dtype=float), top_tex, (x0, y0))
+
+
+# --- the calibration target (for a calibrated baseline only; the product never uses it) --------
+
+@dataclass(frozen=True)
+class Chessboard:
+    """A printed chessboard, as OpenCV's findChessboardCorners takes it, with a white margin.
+
+    Its frame: origin at the centre of the printed (top) face, x along the columns, z out of
+    the print. `inner_corners` is OpenCV's pattern size (columns, rows of inner corners).
+    """
+
+    columns: int = 10         # squares along x: even, rows odd, so that a half turn is not the same
+    rows: int = 7             # board (the corners' order can be told from the image)
+    square_m: float = 0.010
+    margin_squares: int = 1   # white squares around the pattern
+    thickness_m: float = 0.0015
+
+    @property
+    def inner_corners(self) -> tuple[int, int]:
+        return self.columns - 1, self.rows - 1
+
+    def corner_points(self) -> np.ndarray:
+        """N x 3 inner corners in the board frame, in OpenCV's order (row by row)."""
+        nx, ny = self.inner_corners
+        x = (np.arange(nx) - (nx - 1) / 2) * self.square_m
+        y = (np.arange(ny) - (ny - 1) / 2) * self.square_m
+        return np.array([(xi, yi, 0.0) for yi in y for xi in x])
+
+    def squares(self) -> list[tuple[float, float, bool]]:
+        """(x, y, black) of every square, margin included, board frame; the corner square of
+        the pattern at -x, -y is black."""
+        m = self.margin_squares
+        out = []
+        for r in range(-m, self.rows + m):
+            for c in range(-m, self.columns + m):
+                inside = 0 <= r < self.rows and 0 <= c < self.columns
+                x, y = (c - (self.columns - 1) / 2) * self.square_m, (r - (self.rows - 1) / 2) * self.square_m
+                out.append((x, y, inside and (r + c) % 2 == 0))
+        return out
+
+
+CHESSBOARD = Chessboard()
+HIDDEN_BELOW_M = -5.0  # where a hidden board waits: under the table, outside every view
+
+
+class CalibrationTarget:
+    """The chessboard's bodies, in the render client only (it has no collision shape).
+
+    Every square is its own box: TinyRenderer's depth is not exact across a large triangle, and
+    a board drawn as one plate loses to the block's top face beneath it in places.
+    """
+
+    def __init__(self, pb, client: int, board: Chessboard = CHESSBOARD):
+        self._pb, self._client, self.board = pb, client, board
+        half = [board.square_m / 2, board.square_m / 2, board.thickness_m / 2]
+        shapes = {black: pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client,
+                                              rgbaColor=list(BOARD_BLACK if black else BOARD_WHITE))
+                  for black in (False, True)}
+        hidden = [0.0, 0.0, HIDDEN_BELOW_M]
+        self._parts = [(pb.createMultiBody(0.0, -1, shapes[black], hidden, physicsClientId=client),
+                        np.array([x, y, -board.thickness_m / 2])) for x, y, black in board.squares()]
+
+    def place(self, T_base_board: np.ndarray | None) -> None:
+        """Show the board at a pose (4x4, its frame above), or hide it (None)."""
+        R = np.eye(3) if T_base_board is None else T_base_board[:3, :3]
+        quat = quaternion_xyzw(R)
+        for body, offset in self._parts:
+            pos = ([0.0, 0.0, HIDDEN_BELOW_M] if T_base_board is None
+                   else (T_base_board[:3, :3] @ offset + T_base_board[:3, 3]).tolist())
+            self._pb.resetBasePositionAndOrientation(body, pos, quat, physicsClientId=self._client)
 
 
 # --- insertion verdict from exact geometry ----------------------------------------------------

@@ -34,7 +34,6 @@ from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import HoleTruth
 from peg_align_interfaces.srv import GetSimTruth
 from puma_sim import names, tf_tree, urdf
-from puma_sim.camera import RenderSettings
 from puma_sim.driver import (
     InvalidMoveError,
     JointLimitError,
@@ -101,6 +100,7 @@ class PumaSimNode(Node):
         self._stop = threading.Event()
         self.motion = MotionState(self.world.q, self._tip_of)
         self._step = 0
+        self._moves = 0  # move_to goals started (evaluation: robot moves per goal)
         self._dt = 1.0 / p.sim_rate_hz
         self._js_every = round(p.sim_rate_hz / p.joint_state_rate_hz)
         self._cam_every = round(p.sim_rate_hz / p.camera_rate_hz)
@@ -162,7 +162,7 @@ class PumaSimNode(Node):
                 desc.floating_point_range = [FloatingPointRange(from_value=float(meta['lo']),
                                                                 to_value=float(meta['hi']))]
                 self._coerce_override(f.name)
-            elif isinstance(default, int):
+            elif isinstance(default, int) and not isinstance(default, bool):
                 desc.integer_range = [IntegerRange(from_value=int(meta['lo']), to_value=int(meta['hi']),
                                                    step=1)]
             value = self.declare_parameter(f.name, default, desc).value
@@ -196,7 +196,7 @@ class PumaSimNode(Node):
             return SetParametersResult(successful=False, reason='; '.join(problems))
         with self._lock:
             self.params = candidate
-            self.world.render_settings = RenderSettings.from_params(candidate)
+            self.world.update(candidate)
             if 'real_time_factor' in updates:
                 self.pacer.set_rate(candidate.real_time_factor, self._step * self._dt)
         return SetParametersResult(successful=True)
@@ -263,6 +263,7 @@ class PumaSimNode(Node):
                 move = plan_move(self.motion.tip(), target, speed, rate,
                                  (p.workspace_min, p.workspace_max), self.world.tool_down_joints)
                 my_id = self.motion.start(move, self._step * self._dt)
+                self._moves += 1
             except KinematicsError as err:
                 refusal = err
         if refusal is not None:
@@ -308,6 +309,7 @@ class PumaSimNode(Node):
     def _get_truth(self, request, response):
         with self._lock:
             now = self._step * self._dt
+            response.moves = self._moves
             try:
                 truth = self.world.truth(request.target_hole)
             except ValueError as err:

@@ -72,21 +72,52 @@ class SimWorld:
         else:
             self.mount = camera.CameraMount(p.camera_offset_m, p.camera_tilt_rad, p.camera_roll_rad,
                                             p.camera_azimuth_rad, p.camera_drop_m)
-        self.T_flange_cam = self.mount.transform()
+        self.T_flange_cam = self._bumped_mount(p)
         self.probe_top_m = scene.probe_top_in_front_of(self.probe, self.T_flange_cam, PROBE_CLEARANCE_M)
         try:
             self.bodies = scene.build_scene(pb, self.client, self.collision_client, self.geometry, self.probe,
                                             self.probe_top_m, p.scene_style, self.T_flange_cam)
+            self.calibration_target = scene.CalibrationTarget(pb, self.client)
         except Exception:
             self.close()
             raise
         self.intrinsics = camera.Intrinsics.from_fov(p.image_width, p.image_height, p.camera_fov_rad)
         self.render_settings = camera.RenderSettings.from_params(p)
+        self._place_calibration_target()
         self._rng = np.random.default_rng(None if p.seed < 0 else p.seed + 1)
         self._collided = False
         self._timed_joints = deque()  # (t_s, q) of the recent timed set_joints calls, oldest first
         self.q = np.zeros(6)
         self.set_joints(self.start_joints())
+
+    def update(self, params: SimParams) -> None:
+        """Take the runtime-settable parameters (image, camera bump, calibration target) from
+        the next frame on; the read-only ones must be unchanged."""
+        self.params = params
+        self.render_settings = camera.RenderSettings.from_params(params)
+        T = self._bumped_mount(params)
+        if not np.array_equal(T, self.T_flange_cam):
+            self.T_flange_cam = T
+            top = scene.probe_top_in_front_of(self.probe, T, PROBE_CLEARANCE_M)
+            if top < self.probe_top_m:  # the knock brought the camera's plane down the probe
+                self.probe_top_m = top
+                scene.shorten_probe(self._pb, self.bodies, self.probe, top)
+            if self.bodies.look is not None:
+                self.bodies.look.T_flange_cam = T  # the camera's shadow moves with it
+            scene.place_probe(self._pb, self.bodies, self.tip_pose())
+        self._place_calibration_target()
+
+    def _bumped_mount(self, p: SimParams) -> np.ndarray:
+        return self.mount.transform() @ camera.bump_transform(p.camera_bump_rpy_rad, p.camera_bump_xyz_m)
+
+    def _place_calibration_target(self) -> None:
+        p = self.params
+        T = None
+        if p.calibration_target:
+            T = np.eye(4)
+            T[:3, :3] = camera.rpy_matrix(np.asarray(p.calibration_target_rpy_rad, dtype=float))
+            T[:3, 3] = p.calibration_target_xyz_m
+        self.calibration_target.place(T)
 
     # --- robot ---
     def start_tip(self) -> tuple[float, float, float, float]:

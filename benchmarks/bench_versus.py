@@ -1,0 +1,634 @@
+"""The product against what users do instead, before and after the camera is knocked (not a test).
+
+Three ways to put the peg in the hole, on the same random scenes (drawn as bench_align.py draws
+them: camera mount, field of view, target hole, start 50-150 mm from it; only scenes a user
+could not start from are drawn again):
+
+    product     this product's defaults (align_client --sim-target --sim-truth): no calibration
+    calibrated  baseline A (calibrated_pipeline.py): chessboard views for cv2.calibrateCamera
+                and a hand-eye transform, then one image, the hole back-projected onto the
+                work surface, one move and the insertion
+    taught      baseline B (taught_servo.py): the hole's image position taught once with the
+                peg over the hole, then two probes and a Broyden image servo back to it, and
+                the insertion
+
+A is calibrated and B taught once per scene, on the camera as mounted. Then all three run
+from the scene's start on that camera and after each knock of a ladder (simulator parameters
+camera_bump_rpy_rad and camera_bump_xyz_m: a turn about a random axis combined with a shift
+along a random direction). Every move goes through /puma/move_to and every image comes from
+the camera topic; the simulator's ground truth chooses only where the engineer puts the board
+and the robot for A's calibration, where the peg is held for B's teaching, the pixel the
+operator clicks (for all three), and judges the result.
+
+    python benchmarks/bench_versus.py [--scenes 20] [--seed 1] [--presets plain,realistic]
+                                      [--rotations-deg 0.5,1,2,5] [--shifts-mm 1,3] [--rtf 2]
+
+Rows are appended to out/bench_versus/rows.jsonl as they are measured; a run with --resume
+skips the (preset, scene) pairs already there, so a long run can be taken up again. The table
+and the figure are made from that file (--report-only makes them without running anything).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import calibrated_pipeline as cal
+import numpy as np
+import taught_servo
+import versus_plan as plan
+from bench_align import CLIENT_TIMEOUT_S, describe, draw_scene, examine, machine
+
+from peg_align_bringup.launcher import (
+    Graph,
+    default_config,
+    executable_path,
+    interrupt_on_signals,
+    load_config,
+)
+from puma_sim import presets
+from puma_sim.params import SimParams
+from puma_sim.world import SimWorld
+
+ROOT = Path(__file__).resolve().parents[1]
+METHODS = ('product', 'calibrated', 'taught')
+SPEED_M_S = 0.02        # A's and B's moves, as the product's probe, step and insertion moves
+INSERTION_DEPTH_M = 0.006  # as the product's goal default
+CLICK_RADIUS_PX = 10.0  # the operator's click takes the nearest detected hole this close
+FOLLOW_RADIUS_PX = 12.0  # B: the hole after a move, this close to where J put it
+RETURN_SPEED = (0.15, 2.0)  # m/s, rad/s: back to the start between goals (not part of any goal)
+SETTLE_S = 0.05         # an image at least this long after a move ended shows the arm at rest
+NOT_DETECTED = f'no hole detected within {CLICK_RADIUS_PX:g} px of the click'
+
+
+# --- the benchmark's own ROS client of the running graph ------------------------------------------
+
+class Cell:
+    """Camera frames, tool poses, moves, simulator parameters and truth, over DDS."""
+
+    def __init__(self):
+        import rclpy
+        from geometry_msgs.msg import PoseStamped
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.action import ActionClient
+        from rclpy.parameter import Parameter
+        from rclpy.qos import qos_profile_sensor_data
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Image, JointState
+
+        from peg_align_common import contract
+        from peg_align_interfaces.action import MoveTo
+        from peg_align_interfaces.srv import GetSimTruth
+
+        self._rclpy, self._Parameter, self._MoveTo, self._GetSimTruth = rclpy, Parameter, MoveTo, GetSimTruth
+        self._SetParameters = SetParameters
+        rclpy.init()
+        self.node = rclpy.create_node('bench_versus', parameter_overrides=[
+            Parameter('use_sim_time', Parameter.Type.BOOL, True)])
+        self.image = None  # (stamp s, grey frame)
+        self.pose = None   # (stamp s, 4x4 base -> tool)
+        self.clock_s = 0.0
+        self.theta6 = math.nan
+        self._theta_joint = contract.THETA_JOINT
+        self.node.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints, 10)
+        self.node.create_subscription(Image, contract.IMAGE_TOPIC, self._on_image, qos_profile_sensor_data)
+        self.node.create_subscription(PoseStamped, contract.TOOL_POSE_TOPIC, self._on_pose, 10)
+        self.node.create_subscription(Clock, contract.CLOCK_TOPIC, self._on_clock, 10)
+        self.move_client = ActionClient(self.node, MoveTo, contract.MOVE_TO_ACTION)
+        self.truth_client = self.node.create_client(GetSimTruth, contract.SIM_TRUTH_SERVICE)
+        self.param_client = self.node.create_client(SetParameters, '/puma_sim_node/set_parameters')
+
+    def close(self):
+        self.node.destroy_node()
+        self._rclpy.shutdown()
+
+    def _on_image(self, msg):
+        from peg_align_common.grey_image import to_grey
+
+        self.image = (_seconds(msg.header.stamp), to_grey(msg.encoding, msg.height, msg.width, msg.step,
+                                                           msg.data, msg.is_bigendian).copy())
+
+    def _on_pose(self, msg):
+        from scipy.spatial.transform import Rotation
+
+        p, q = msg.pose.position, msg.pose.orientation
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+        T[:3, 3] = (p.x, p.y, p.z)
+        self.pose = (_seconds(msg.header.stamp), T)
+
+    def _on_joints(self, msg):
+        if self._theta_joint in msg.name:
+            self.theta6 = msg.position[list(msg.name).index(self._theta_joint)]
+
+    def _on_clock(self, msg):
+        self.clock_s = _seconds(msg.clock)
+
+    def spin_until(self, predicate, timeout_s: float, what: str):
+        deadline = time.monotonic() + timeout_s
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'{what}: nothing within {timeout_s:g} s')
+            self._rclpy.spin_once(self.node, timeout_sec=0.05)
+
+    def wait_ready(self, timeout_s: float = 60.0):
+        self.spin_until(lambda: None not in (self.image, self.pose) and math.isfinite(self.theta6),
+                        timeout_s, 'camera, tool pose and joint states')
+        if not self.move_client.wait_for_server(timeout_sec=timeout_s):
+            raise TimeoutError('/puma/move_to is not available')
+        for client in (self.truth_client, self.param_client):
+            if not client.wait_for_service(timeout_sec=timeout_s):
+                raise TimeoutError(f'{client.srv_name} is not available')
+
+    def _call(self, client, request, timeout_s: float = 20.0):
+        future = client.call_async(request)
+        self.spin_until(future.done, timeout_s, client.srv_name)
+        return future.result()
+
+    def truth(self, hole: int = -1):
+        return self._call(self.truth_client, self._GetSimTruth.Request(target_hole=hole))
+
+    def set_params(self, **values) -> None:
+        params = [self._Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        results = self._call(self.param_client, self._SetParameters.Request(parameters=params)).results
+        refused = [f'{k}: {r.reason}' for k, r in zip(values, results) if not r.successful]
+        if refused:
+            raise RuntimeError('simulator refused ' + '; '.join(refused))
+
+    def move(self, x, y, z, theta6, speed: float = 0.0, turn_rate: float = 0.0):
+        """Move there and wait for the result (the simulator counts the moves: truth.moves)."""
+        goal = self._MoveTo.Goal(x=float(x), y=float(y), z=float(z), theta6=float(theta6),
+                                 max_linear_speed=float(speed), max_turn_rate=float(turn_rate))
+        sent = self.move_client.send_goal_async(goal)
+        self.spin_until(sent.done, 20.0, 'move_to goal')
+        result_future = sent.result().get_result_async()
+        self.spin_until(result_future.done, 120.0, 'move_to result')
+        result = result_future.result().result
+        if not result.success:
+            raise RuntimeError(f'move_to ({x:.4f}, {y:.4f}, {z:.4f}, {theta6:.3f}) refused: {result.message}')
+        return result
+
+    def still_frame(self):
+        """(frame, 4x4 tool pose) from the first frame at least SETTLE_S after now."""
+        after = self.clock_s + SETTLE_S
+        self.spin_until(lambda: self.image is not None and self.image[0] >= after, 10.0, 'a frame at rest')
+        return self.image[1], self.pose[1]
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+# --- baselines against the running graph ---------------------------------------------------------
+
+def nearest_hole(frame, u, v, radius_px):
+    """The product's detector's candidate nearest (u, v), or None beyond radius_px."""
+    from peg_align_vision.tracker import detect, nearest
+
+    found, distance = nearest(detect(frame), u, v)
+    return (found.u, found.v) if found is not None and distance <= radius_px else None
+
+
+def calibrate_a(cell: Cell, world: SimWorld, surface_z: float) -> dict:
+    """Baseline A's calibration: board views, intrinsics, hand-eye. The calibration's figures."""
+    pattern = plan.BOARD.inner_corners
+    objp = cal.board_points(pattern, plan.BOARD.square_m)
+    before = cell.truth()
+    size = (world.params.image_width, world.params.image_height)
+    intr_pose, placements = plan.intrinsics_views(world, surface_z)
+    if intr_pose is None:
+        raise RuntimeError('no tool pose sees the board held up over the block')
+    cell.move(intr_pose.x, intr_pose.y, intr_pose.z, intr_pose.theta6)
+    views, seen = [], 0
+    for xyz, rpy in placements:
+        cell.set_params(calibration_target=True, calibration_target_xyz_m=xyz, calibration_target_rpy_rad=rpy)
+        frame, _ = cell.still_frame()
+        corners = cal.detect_board(frame, pattern)
+        if corners is not None:
+            views.append(corners)
+    board_xyz = [*world.params.block_center_xy, surface_z + plan.BOARD.thickness_m]
+    cell.set_params(calibration_target_xyz_m=board_xyz, calibration_target_rpy_rad=[0.0, 0.0, 0.0])
+    world.update(world.params.with_updates(calibration_target=True, calibration_target_xyz_m=board_xyz))
+    tool_poses, he_views = [], []
+    for pose in plan.hand_eye_poses(world, board_xyz):
+        cell.move(pose.x, pose.y, pose.z, pose.theta6)
+        frame, T_tool = cell.still_frame()
+        corners = cal.detect_board(frame, pattern)
+        seen += 1
+        if corners is not None:
+            he_views.append(corners)
+            tool_poses.append(T_tool)
+    cell.set_params(calibration_target=False)
+    intr = cal.calibrate_intrinsics(views + he_views, objp, size)
+    boards = [cal.board_pose(c, objp, intr) for c in he_views]
+    candidates = cal.calibrate_hand_eye(tool_poses, boards, he_views, objp, intr, board_xyz[2])
+    chosen = cal.choose_hand_eye(candidates)
+    methods = [dict(method=c.method, spread_mm=c.spread_mm, spread_deg=c.spread_deg,
+                    reprojection_px=c.reprojection_px, note=c.note) for c in candidates]
+    out = dict(intrinsics=intr, hand_eye=chosen, K=intr.K.tolist(), dist=intr.dist.tolist(),
+               reprojection_px=intr.rms_px, views=len(views), held=len(placements),
+               hand_eye_views=len(he_views), hand_eye_poses=seen, methods=methods, chosen=chosen.method)
+    after = cell.truth()
+    out.update(moves=after.moves - before.moves, sim_s=_seconds(after.stamp) - _seconds(before.stamp))
+    return out
+
+
+def run_calibrated(cell: Cell, calib: dict, click, surface_z: float, theta6: float) -> dict:
+    """Baseline A's goal, from where the arm is: one image, one move, the insertion."""
+    frame, T_tool = cell.still_frame()
+    hole = nearest_hole(frame, *click, CLICK_RADIUS_PX)
+    if hole is None:
+        return dict(outcome='NOT_DETECTED', message=NOT_DETECTED)
+    T_cam = T_tool @ calib['hand_eye'].T_tool_cam
+    try:
+        x, y = cal.back_project(*hole, calib['intrinsics'], T_cam, surface_z)
+    except ValueError as err:
+        return dict(outcome='NO_TARGET', message=str(err))
+    cell.move(x, y, T_tool[2, 3], theta6, SPEED_M_S)
+    return insert(cell, x, y, surface_z, theta6)
+
+
+def teach_b(cell: Cell, world: SimWorld, target_hole: int, start) -> dict:
+    """Baseline B's teaching: the peg held over the hole (truth: a person jogging the robot
+    there), the hole's image position recorded, and back to the start."""
+    before = cell.truth(target_hole)
+    pose = plan.teach_pose(world)
+    cell.move(pose.x, pose.y, pose.z, pose.theta6)
+    frame, _ = cell.still_frame()
+    hole = cell.truth(target_hole).holes[target_hole]
+    taught = nearest_hole(frame, hole.u, hole.v, CLICK_RADIUS_PX) if hole.in_view else None
+    go_to_start(cell, start)
+    after = cell.truth(target_hole)
+    return dict(taught_px=taught, moves=after.moves - before.moves,
+                sim_s=_seconds(after.stamp) - _seconds(before.stamp))
+
+
+def run_taught(cell: Cell, taught_px, click, surface_z: float, theta6: float) -> dict:
+    """Baseline B's goal, from where the arm is: probes, Broyden servo, the insertion."""
+    if taught_px is None:
+        return dict(outcome='NOT_TAUGHT',
+                    message='the hole was not seen with the peg over it: nothing to servo to')
+    servo = taught_servo.BroydenServo(taught_px)
+    frame, T_tool = cell.still_frame()
+    now = nearest_hole(frame, *click, CLICK_RADIUS_PX)
+    if now is None:
+        return dict(outcome='NOT_DETECTED', message=NOT_DETECTED)
+    x, y, z = T_tool[:3, 3]
+    h = servo.settings.probe_step_m
+    seen = []
+    for dx, dy in ((h, 0.0), (0.0, h)):
+        cell.move(x + dx, y + dy, z, theta6, SPEED_M_S)
+        frame, _ = cell.still_frame()
+        # where the hole went: nearest to the click, the probe is short
+        seen.append(nearest_hole(frame, *now, FOLLOW_RADIUS_PX))
+        if seen[-1] is None:
+            return dict(outcome='FEATURE_LOST', message='the hole was not found after a probe move')
+        cell.move(x, y, z, theta6, SPEED_M_S)
+    servo.probe_jacobian(now, *seen)
+    steps = 0
+    while True:
+        try:
+            step = servo.step(now)
+        except np.linalg.LinAlgError as err:
+            return dict(outcome='JACOBIAN_SINGULAR', message=str(err))
+        if step is None:
+            break
+        if steps == servo.settings.max_steps:
+            return dict(outcome='NOT_CONVERGED',
+                        message=f'{steps} steps, still {servo.error_px(now):.2f} px off')
+        predicted = np.asarray(now) + servo.J @ step
+        cell.move(x + step[0], y + step[1], z, theta6, SPEED_M_S)
+        frame, T_tool = cell.still_frame()
+        found = nearest_hole(frame, *predicted, FOLLOW_RADIUS_PX)
+        if found is None:
+            return dict(outcome='FEATURE_LOST', message=f'the hole was not found after step {steps + 1}')
+        moved = T_tool[:2, 3] - (x, y)
+        servo.broyden_update(moved, np.asarray(found) - now)
+        x, y = T_tool[:2, 3]
+        now = found
+        steps += 1
+    out = insert(cell, x, y, surface_z, theta6)
+    out['steps'] = steps
+    return out
+
+
+def insert(cell: Cell, x, y, surface_z, theta6) -> dict:
+    cell.move(x, y, surface_z - INSERTION_DEPTH_M, theta6, SPEED_M_S)
+    return dict(outcome='DONE', message='moved over the hole and down')
+
+
+# --- one scene ------------------------------------------------------------------------------------
+def ladder(rotations_deg, shifts_mm) -> list[tuple[float, float]]:
+    """(deg, mm): the camera as mounted, then every turn with every shift."""
+    return [(0.0, 0.0)] + [(r, s) for r in rotations_deg for s in shifts_mm]
+
+
+def draw_bump(rng, deg: float, mm: float) -> tuple[list, list]:
+    """A turn of `deg` about a random axis and a shift of `mm` along a random direction, as
+    camera_bump_rpy_rad and camera_bump_xyz_m."""
+    from scipy.spatial.transform import Rotation
+
+    axis, direction = rng.normal(size=3), rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    direction /= np.linalg.norm(direction)
+    rpy = Rotation.from_rotvec(axis * math.radians(deg)).as_euler('xyz')  # R = Rz Ry Rx: camera.rpy_matrix
+    return [float(a) for a in rpy], [float(d) for d in direction * mm * 1e-3]
+
+
+def go_to_start(cell: Cell, start) -> None:
+    """Back to the scene's start: straight up out of the hole first."""
+    x, y, z, theta6 = start
+    here = cell.pose[1][:3, 3]
+    if here[2] < z - 1e-4:
+        cell.move(here[0], here[1], z, cell.theta6, *RETURN_SPEED)
+    cell.move(x, y, z, theta6, *RETURN_SPEED)
+
+
+def run_product(out: Path) -> dict:
+    client = executable_path('peg_align_control', 'align_client')
+    result_file = out / 'result.json'
+    result_file.unlink(missing_ok=True)
+    command = [str(client), '--sim-target', '--sim-truth', '--figures', str(out / 'figures'),
+               '--json', str(result_file)]
+    try:
+        proc = subprocess.run(command, capture_output=True, text=True, timeout=CLIENT_TIMEOUT_S)
+        (out / 'client.log').write_text(proc.stdout + proc.stderr)
+        why = proc.stderr.strip()[-300:] or f'exit code {proc.returncode}'
+    except subprocess.TimeoutExpired:
+        why = f'no result in {CLIENT_TIMEOUT_S} s'
+    try:
+        r = json.loads(result_file.read_text())
+    except (OSError, ValueError):
+        return dict(outcome='CLIENT_FAILED', message=f'align_client: {why}', finished=False)
+    return dict(outcome=r['outcome'], message=r['message'], finished=bool(r['success']),
+                positions=r['positions'], probe_moves=r['probe_moves'])
+
+
+def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
+    """Calibrate A, teach B, then every method at every rung; each row to emit()."""
+    preset_params = presets.preset_parameters(preset) if preset != 'plain' else {}
+    sim = {**scene, 'real_time_factor': args.rtf}
+    overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in sim.items()]
+    config = load_config(default_config(), overrides, [preset] if preset != 'plain' else [])
+    surface_z = float(config['align_server']['ros__parameters']['hole_top_z_m'])  # what the product knows
+    world = SimWorld(SimParams(**{**preset_params, **scene}))  # the engineer's eyes: ground truth
+    target = world.params.target_hole
+    start = world.start_tip()
+    out = args.out / preset / f'scene{index}'
+    out.mkdir(parents=True, exist_ok=True)
+    base = dict(preset=preset, scene_index=index, scene=scene)
+    with Graph(config, out / 'logs', quiet=True) as graph:
+        graph.start()
+        cell = Cell()
+        try:
+            cell.wait_ready()
+            try:
+                calib = calibrate_a(cell, world, surface_z)
+                emit({**base, 'kind': 'calibration', **{k: v for k, v in calib.items()
+                                                          if k not in ('intrinsics', 'hand_eye')}})
+            except (RuntimeError, ValueError) as err:
+                calib = None
+                emit({**base, 'kind': 'calibration', 'failed': str(err)})
+            go_to_start(cell, start)
+            teach = teach_b(cell, world, target, start)
+            emit({**base, 'kind': 'teaching', **teach})
+            for deg, mm in ladder(args.rotations_deg, args.shifts_mm):
+                rpy, xyz = draw_bump(rng, deg, mm)
+                cell.set_params(camera_bump_rpy_rad=rpy, camera_bump_xyz_m=xyz)
+                for method in METHODS:
+                    go_to_start(cell, start)
+                    before = cell.truth(target)
+                    click = (before.holes[target].u, before.holes[target].v)
+                    wall = time.monotonic()
+                    try:
+                        if method == 'product':
+                            r = run_product(out / f'bump{deg:g}-{mm:g}')
+                        elif calib is None and method == 'calibrated':
+                            r = dict(outcome='NOT_CALIBRATED', message='the calibration failed',
+                                     finished=False)
+                        elif method == 'calibrated':
+                            r = run_calibrated(cell, calib, click, surface_z, start[3])
+                        else:
+                            r = run_taught(cell, teach['taught_px'], click, surface_z, start[3])
+                    except RuntimeError as err:  # a move refused (outside the workspace, unreachable)
+                        r = dict(outcome='ROBOT_REFUSED', message=str(err), finished=False)
+                    after = cell.truth(target)
+                    r.setdefault('finished', r['outcome'] == 'DONE')
+                    emit({**base, 'kind': 'goal', 'method': method, 'bump_deg': deg, 'bump_mm': mm,
+                          'bump_rpy_rad': rpy, 'bump_xyz_m': xyz, **r,
+                          'success': bool(r['finished'] and after.inserted), 'inserted': bool(after.inserted),
+                          'lateral_error_m': after.lateral_error, 'verdict': after.verdict,
+                          'sim_s': _seconds(after.stamp) - _seconds(before.stamp),
+                          'moves': after.moves - before.moves, 'wall_s': time.monotonic() - wall})
+            cell.set_params(camera_bump_rpy_rad=[0.0] * 3, camera_bump_xyz_m=[0.0] * 3)
+        finally:
+            cell.close()
+            world.close()
+
+
+# --- report ---------------------------------------------------------------------------------------
+
+def _median_max(values, scale=1.0, fmt='{:.3f}') -> str:
+    values = [v * scale for v in values if v is not None and math.isfinite(v)]
+    if not values:
+        return '-'
+    return f'{fmt.format(np.median(values))} / {fmt.format(max(values))}'
+
+
+def report(rows: list[dict]) -> list[str]:
+    lines = []
+    goals = [r for r in rows if r['kind'] == 'goal']
+    for preset in dict.fromkeys(r['preset'] for r in rows):
+        mine = [r for r in goals if r['preset'] == preset]
+        scenes = sorted({r['scene_index'] for r in mine})
+        lines += [f'\n== preset {preset}: {len(scenes)} scenes ==',
+                  f'{"bump":>11} {"method":<11} {"success":>8} {"error mm med / max":>20} '
+                  f'{"(over)":>6} {"sim s med / max":>16} {"moves med / max":>16}']
+        for deg, mm in dict.fromkeys((r['bump_deg'], r['bump_mm']) for r in mine):
+            for method in METHODS:
+                cell = [r for r in mine
+                        if r['method'] == method and (r['bump_deg'], r['bump_mm']) == (deg, mm)]
+                if not cell:
+                    continue
+                ok = sum(r['success'] for r in cell)
+                ended = [r for r in cell if r['finished']]  # a final position to judge (inserted or not)
+                label = 'none' if deg == 0 and mm == 0 else f'{deg:g} deg {mm:g} mm'
+                lines.append(f'{label:>11} {method:<11} {ok:>3}/{len(cell):<4} '
+                             f'{_median_max([r["lateral_error_m"] for r in ended], 1e3):>20} {len(ended):>6} '
+                             f'{_median_max([r["sim_s"] for r in cell], 1, "{:.1f}"):>16} '
+                             f'{_median_max([r["moves"] for r in cell], 1, "{:.0f}"):>16}')
+        calibs = [r for r in rows if r['kind'] == 'calibration' and r['preset'] == preset]
+        done = [r for r in calibs if 'failed' not in r]
+        lines.append(f'\ncalibration A ({len(done)} of {len(calibs)} scenes calibrated; median / max): '
+                     'calibrateCamera reprojection '
+                     f'{_median_max([r["reprojection_px"] for r in done])} px over '
+                     f'{_median_max([r["views"] + r["hand_eye_views"] for r in done], 1, "{:.0f}")} views; '
+                     f'{_median_max([r["moves"] for r in done], 1, "{:.0f}")} robot moves, '
+                     f'{_median_max([r["sim_s"] for r in done], 1, "{:.1f}")} s simulated')
+        for r in calibs:
+            if 'failed' in r:
+                lines.append(f'  scene {r["scene_index"]}: calibration failed: {r["failed"]}')
+        chosen = {}
+        for r in done:
+            chosen[r['chosen']] = chosen.get(r['chosen'], 0) + 1
+        lines.append('  hand-eye, chosen by the least reprojection error with the board at its mean pose: '
+                     + ', '.join(f'{m} {n}x' for m, n in chosen.items()))
+        methods = dict.fromkeys(m['method'] for r in done for m in r['methods'])
+        for name in methods:
+            per = [m for r in done for m in r['methods'] if m['method'] == name]
+            lines.append(f'  {name:<46} board spread {_median_max([m["spread_mm"] for m in per])} mm, '
+                         f'{_median_max([m["spread_deg"] for m in per])} deg; reprojection '
+                         f'{_median_max([m["reprojection_px"] for m in per])} px'
+                         + (f' ({sum(not math.isfinite(m["spread_mm"]) for m in per)} failed)'
+                            if any(not math.isfinite(m['spread_mm']) for m in per) else ''))
+        teach = [r for r in rows if r['kind'] == 'teaching' and r['preset'] == preset]
+        taught = sum(r['taught_px'] is not None for r in teach)
+        lines.append(f'teaching B: {taught} of {len(teach)} scenes taught; '
+                     f'{_median_max([r["sim_s"] for r in teach], 1, "{:.1f}")} s simulated, '
+                     f'{_median_max([r["moves"] for r in teach], 1, "{:.0f}")} moves (there and back)')
+        failed = [r for r in mine if not r['success']]
+        lines.append(f'goals not aligned and inserted: {len(failed)}')
+        for r in failed:
+            lines.append(f'  {r["method"]} scene {r["scene_index"]} '
+                         f'bump {r["bump_deg"]:g} deg {r["bump_mm"]:g} mm: '
+                         f'{r["outcome"]}: {r["message"]} -- {r["verdict"]}')
+    return lines
+
+
+def plot(rows: list[dict], path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    from peg_align_control.report import save_figure
+
+    goals = [r for r in rows if r['kind'] == 'goal']
+    presets_seen = list(dict.fromkeys(r['preset'] for r in goals))
+    fig, axes = plt.subplots(1, len(presets_seen), figsize=(6.5 * len(presets_seen), 4.8), squeeze=False)
+    for ax, preset in zip(axes[0], presets_seen):
+        mine = [r for r in goals if r['preset'] == preset]
+        rungs = list(dict.fromkeys((r['bump_deg'], r['bump_mm']) for r in mine))
+        x = np.arange(len(rungs))
+        for k, method in enumerate(METHODS):
+            med, lo, hi = [], [], []
+            for rung in rungs:
+                errs = [r['lateral_error_m'] * 1e3 for r in mine if r['method'] == method and r['finished']
+                        and (r['bump_deg'], r['bump_mm']) == rung]
+                med.append(np.median(errs) if errs else np.nan)
+                lo.append(min(errs) if errs else np.nan)
+                hi.append(max(errs) if errs else np.nan)
+            ax.semilogy(x, med, 'o-', color=f'C{k}', label=f'{method} (median; band: min-max)')
+            ax.fill_between(x, lo, hi, color=f'C{k}', alpha=0.15, lw=0)
+        ax.axhline(0.5, color='0.4', lw=0.8, ls='--', label='0.5 mm: the peg no longer goes in')
+        ax.set_xticks(x, ['none' if d == 0 and m == 0 else f'{d:g}°\n{m:g} mm' for d, m in rungs], fontsize=8)
+        ax.set_xlabel('camera bump (turn about a random axis, shift along a random direction)')
+        ax.set_ylabel('final lateral error, mm (simulator truth)')
+        n = len({r['scene_index'] for r in mine})
+        ax.set_title(f'{preset} preset, {n} scenes')
+        ax.grid(True, which='both', alpha=0.3)
+        ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+# --- main -----------------------------------------------------------------------------------------
+
+def _floats(text: str) -> list[float]:
+    return [float(t) for t in text.split(',') if t]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--scenes', type=int, default=20)
+    ap.add_argument('--seed', type=int, default=1, help='seed of the scene and bump draws')
+    ap.add_argument('--presets', default='plain,realistic',
+                    help="comma-separated: 'plain' and simulator presets")
+    ap.add_argument('--rotations-deg', type=_floats, default=[0.5, 1.0, 2.0, 5.0])
+    ap.add_argument('--shifts-mm', type=_floats, default=[1.0, 3.0])
+    ap.add_argument('--rtf', type=float, default=2.0, help='simulator real-time factor')
+    ap.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_versus')
+    ap.add_argument('--resume', action='store_true', help='keep rows.jsonl and skip the scenes it has')
+    ap.add_argument('--report-only', action='store_true', help='the table and figure from rows.jsonl')
+    args = ap.parse_args(argv)
+    interrupt_on_signals()
+    os.environ.setdefault('ROS_DOMAIN_ID', '127')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows_file = args.out / 'rows.jsonl'
+    presets_run = [p for p in args.presets.split(',') if p]
+    import pybullet  # noqa: F401  (it prints its build time when imported: before the table)
+
+    print(f'bench_versus: {args.scenes} scenes x presets {", ".join(presets_run)}; bumps '
+          + ', '.join('none' if d == 0 and m == 0 else f'{d:g} deg + {m:g} mm'
+                      for d, m in ladder(args.rotations_deg, args.shifts_mm))
+          + f'; real-time factor {args.rtf:g}, rng seed {args.seed}, '
+            f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}')
+    print(f'machine: {machine()}')
+    print('command: python benchmarks/bench_versus.py ' + ' '.join(sys.argv[1:] if argv is None else argv))
+    if not args.report_only:
+        if not args.resume:
+            rows_file.unlink(missing_ok=True)
+        have = {(r['preset'], r['scene_index']) for r in _read(rows_file) if r['kind'] == 'goal'}
+
+        def emit(row):
+            with rows_file.open('a') as f:
+                f.write(json.dumps(row, default=_jsonable) + '\n')
+            if row['kind'] == 'goal':
+                print(f'  {row["preset"]:<9} scene {row["scene_index"]:2d}  bump {row["bump_deg"]:3g} deg '
+                      f'{row["bump_mm"]:g} mm  {row["method"]:<10} {row["outcome"]:<16} '
+                      f'error {row["lateral_error_m"] * 1e3:8.3f} mm  '
+                      f'ins {"yes" if row["inserted"] else "no ":3} '
+                      f'{row["sim_s"]:5.1f} s sim  {row["moves"]:3d} moves', flush=True)
+            elif row['kind'] == 'calibration':
+                print(f'  {row["preset"]:<9} scene {row["scene_index"]:2d}  calibration: '
+                      + (f'failed: {row["failed"]}' if 'failed' in row else
+                         f'{row["views"]} + {row["hand_eye_views"]} views, '
+                         f'reprojection {row["reprojection_px"]:.3f} px, hand-eye {row["chosen"]}, '
+                         f'{row["moves"]} moves, {row["sim_s"]:.1f} s sim'), flush=True)
+
+        for preset in presets_run:
+            rng = np.random.default_rng(args.seed)
+            started = time.monotonic()
+            for index in range(args.scenes):
+                while True:  # the scenes bench_align draws: redrawn only where a user could not start
+                    scene = draw_scene(rng)
+                    preset_params = presets.preset_parameters(preset) if preset != 'plain' else {}
+                    scene.update({k: v for k, v in preset_params.items() if k in scene})
+                    why, _ = examine(SimParams(**{**preset_params, **scene}))
+                    if not why:
+                        break
+                bump_rng = np.random.default_rng([args.seed, index])
+                if (preset, index) in have:
+                    continue
+                print(f'{preset} scene {index}: {describe(scene)}', flush=True)
+                run_scene(index, scene, preset, args, bump_rng, emit)
+                print(f'  ({(time.monotonic() - started) / 60:.1f} min for {preset} so far)', flush=True)
+    rows = _read(rows_file)
+    print('\n'.join(report(rows)))
+    print(f'\nfigure: {plot(rows, args.out / "bench_versus.png")}; rows: {rows_file}')
+
+
+def _read(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _jsonable(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return asdict(value) if hasattr(value, '__dataclass_fields__') else str(value)
+
+
+if __name__ == '__main__':
+    try:
+        main()
+    except KeyboardInterrupt:
+        sys.exit(130)
