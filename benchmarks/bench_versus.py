@@ -403,7 +403,12 @@ def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
                 rpy, xyz = draw_bump(rng, deg, mm)
                 cell.set_params(camera_bump_rpy_rad=rpy, camera_bump_xyz_m=xyz)
                 for method in METHODS:
-                    go_to_start(cell, start)
+                    try:
+                        go_to_start(cell, start)
+                    except (RuntimeError, TimeoutError) as err:
+                        emit({**base, 'kind': 'error', 'method': method, 'bump_deg': deg, 'bump_mm': mm,
+                              'message': f'could not return to the start: {err}'})
+                        continue
                     before = cell.truth(target)
                     click = (before.holes[target].u, before.holes[target].v)
                     wall = time.monotonic()
@@ -419,6 +424,8 @@ def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
                             r = run_taught(cell, teach['taught_px'], click, surface_z, start[3])
                     except RuntimeError as err:  # a move refused (outside the workspace, unreachable)
                         r = dict(outcome='ROBOT_REFUSED', message=str(err), finished=False)
+                    except TimeoutError as err:
+                        r = dict(outcome='TIMEOUT', message=str(err), finished=False)
                     after = cell.truth(target)
                     r.setdefault('finished', r['outcome'] == 'DONE')
                     emit({**base, 'kind': 'goal', 'method': method, 'bump_deg': deg, 'bump_mm': mm,
@@ -493,6 +500,9 @@ def report(rows: list[dict]) -> list[str]:
         lines.append(f'teaching B: {taught} of {len(teach)} scenes taught; '
                      f'{_median_max([r["sim_s"] for r in teach], 1, "{:.1f}")} s simulated, '
                      f'{_median_max([r["moves"] for r in teach], 1, "{:.0f}")} moves (there and back)')
+        for r in rows:
+            if r['kind'] == 'error' and r['preset'] == preset:
+                lines.append(f'  benchmark error, scene {r["scene_index"]}: {r["message"]}')
         failed = [r for r in mine if not r['success']]
         lines.append(f'goals not aligned and inserted: {len(failed)}')
         for r in failed:
@@ -584,6 +594,9 @@ def main(argv=None):
                       f'error {row["lateral_error_m"] * 1e3:8.3f} mm  '
                       f'ins {"yes" if row["inserted"] else "no ":3} '
                       f'{row["sim_s"]:5.1f} s sim  {row["moves"]:3d} moves', flush=True)
+            elif row['kind'] == 'error':
+                print(f'  {row["preset"]:<9} scene {row["scene_index"]:2d}  error: {row["message"]}',
+                      flush=True)
             elif row['kind'] == 'calibration':
                 print(f'  {row["preset"]:<9} scene {row["scene_index"]:2d}  calibration: '
                       + (f'failed: {row["failed"]}' if 'failed' in row else
@@ -606,7 +619,11 @@ def main(argv=None):
                 if (preset, index) in have:
                     continue
                 print(f'{preset} scene {index}: {describe(scene)}', flush=True)
-                run_scene(index, scene, preset, args, bump_rng, emit)
+                try:
+                    run_scene(index, scene, preset, args, bump_rng, emit)
+                except (RuntimeError, TimeoutError, OSError) as err:  # the graph itself failed
+                    emit(dict(preset=preset, scene_index=index, scene=scene, kind='error',
+                              message=f'scene abandoned: {err!r}'))
                 print(f'  ({(time.monotonic() - started) / 60:.1f} min for {preset} so far)', flush=True)
     rows = _read(rows_file)
     print('\n'.join(report(rows)))
