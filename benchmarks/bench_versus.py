@@ -449,15 +449,17 @@ def _median_max(values, scale=1.0, fmt='{:.3f}') -> str:
     return f'{fmt.format(np.median(values))} / {fmt.format(max(values))}'
 
 
-def report(rows: list[dict]) -> list[str]:
-    lines = []
+def _rung_label(deg: float, mm: float) -> str:
+    return 'none' if deg == 0 and mm == 0 else f'{deg:g} deg {mm:g} mm'
+
+
+def table(rows: list[dict]) -> list[str]:
+    """The one table: per preset, bump and method."""
     goals = [r for r in rows if r['kind'] == 'goal']
-    for preset in dict.fromkeys(r['preset'] for r in rows):
+    lines = [f'{"preset":<10} {"bump":>11} {"method":<11} {"success":>8} {"error mm med / max":>20} '
+             f'{"(over)":>6} {"sim s med / max":>16} {"moves med / max":>16}']
+    for preset in dict.fromkeys(r['preset'] for r in goals):
         mine = [r for r in goals if r['preset'] == preset]
-        scenes = sorted({r['scene_index'] for r in mine})
-        lines += [f'\n== preset {preset}: {len(scenes)} scenes ==',
-                  f'{"bump":>11} {"method":<11} {"success":>8} {"error mm med / max":>20} '
-                  f'{"(over)":>6} {"sim s med / max":>16} {"moves med / max":>16}']
         for deg, mm in dict.fromkeys((r['bump_deg'], r['bump_mm']) for r in mine):
             for method in METHODS:
                 cell = [r for r in mine
@@ -466,14 +468,44 @@ def report(rows: list[dict]) -> list[str]:
                     continue
                 ok = sum(r['success'] for r in cell)
                 ended = [r for r in cell if r['finished']]  # a final position to judge (inserted or not)
-                label = 'none' if deg == 0 and mm == 0 else f'{deg:g} deg {mm:g} mm'
-                lines.append(f'{label:>11} {method:<11} {ok:>3}/{len(cell):<4} '
+                lines.append(f'{preset:<10} {_rung_label(deg, mm):>11} {method:<11} {ok:>3}/{len(cell):<4} '
                              f'{_median_max([r["lateral_error_m"] for r in ended], 1e3):>20} {len(ended):>6} '
                              f'{_median_max([r["sim_s"] for r in cell], 1, "{:.1f}"):>16} '
                              f'{_median_max([r["moves"] for r in cell], 1, "{:.0f}"):>16}')
+    return lines
+
+
+def _median_error(rows, preset, method, deg, mm) -> float:
+    errs = [r['lateral_error_m'] for r in rows if r['kind'] == 'goal' and r['preset'] == preset
+            and r['method'] == method and r['finished'] and (r['bump_deg'], r['bump_mm']) == (deg, mm)]
+    return float(np.median(errs)) if errs else math.nan
+
+
+def targets(rows: list[dict]) -> list[str]:
+    """Issue 12's targets, measured (not tuned to)."""
+    lines = []
+    for preset in dict.fromkeys(r['preset'] for r in rows if r['kind'] == 'goal'):
+        product = _median_error(rows, preset, 'product', 2, 1)
+        a0 = _median_error(rows, preset, 'calibrated', 0, 0)
+        ratios = [(m, _median_error(rows, preset, m, 2, 1) / product) for m in ('calibrated', 'taught')]
+        lines.append(f'{preset}: after 2 deg + 1 mm, the product\'s median error is '
+                     + ' and '.join(f'{ratio:.0f} x smaller than {m}\'s' for m, ratio in ratios)
+                     + f' (target >= 10 x: {"met" if all(r >= 10 for _, r in ratios) else "NOT met"}); '
+                     f'unbumped, product {_median_error(rows, preset, "product", 0, 0) * 1e3:.3f} mm against '
+                     f'calibrated {a0 * 1e3:.3f} mm (target: at least as accurate: '
+                     f'{"met" if _median_error(rows, preset, "product", 0, 0) <= a0 else "NOT met"})')
+    return lines
+
+
+def details(rows: list[dict]) -> list[str]:
+    """A's calibrations, B's teachings, and every goal that did not align and insert."""
+    lines = []
+    for preset in dict.fromkeys(r['preset'] for r in rows):
+        mine = [r for r in rows if r['kind'] == 'goal' and r['preset'] == preset]
         calibs = [r for r in rows if r['kind'] == 'calibration' and r['preset'] == preset]
         done = [r for r in calibs if 'failed' not in r]
-        lines.append(f'\ncalibration A ({len(done)} of {len(calibs)} scenes calibrated; median / max): '
+        lines.append(f'\n{preset}: calibration A ({len(done)} of {len(calibs)} scenes calibrated; '
+                     'median / max): '
                      'calibrateCamera reprojection '
                      f'{_median_max([r["reprojection_px"] for r in done])} px over '
                      f'{_median_max([r["views"] + r["hand_eye_views"] for r in done], 1, "{:.0f}")} views; '
@@ -487,27 +519,26 @@ def report(rows: list[dict]) -> list[str]:
             chosen[r['chosen']] = chosen.get(r['chosen'], 0) + 1
         lines.append('  hand-eye, chosen by the least reprojection error with the board at its mean pose: '
                      + ', '.join(f'{m} {n}x' for m, n in chosen.items()))
-        methods = dict.fromkeys(m['method'] for r in done for m in r['methods'])
-        for name in methods:
+        for name in dict.fromkeys(m['method'] for r in done for m in r['methods']):
             per = [m for r in done for m in r['methods'] if m['method'] == name]
+            failed = sum(not math.isfinite(m['spread_mm']) for m in per)
             lines.append(f'  {name:<46} board spread {_median_max([m["spread_mm"] for m in per])} mm, '
                          f'{_median_max([m["spread_deg"] for m in per])} deg; reprojection '
                          f'{_median_max([m["reprojection_px"] for m in per])} px'
-                         + (f' ({sum(not math.isfinite(m["spread_mm"]) for m in per)} failed)'
-                            if any(not math.isfinite(m['spread_mm']) for m in per) else ''))
+                         + (f' ({failed} failed)' if failed else ''))
         teach = [r for r in rows if r['kind'] == 'teaching' and r['preset'] == preset]
         taught = sum(r['taught_px'] is not None for r in teach)
-        lines.append(f'teaching B: {taught} of {len(teach)} scenes taught; '
+        lines.append(f'{preset}: teaching B: {taught} of {len(teach)} scenes taught; '
                      f'{_median_max([r["sim_s"] for r in teach], 1, "{:.1f}")} s simulated, '
                      f'{_median_max([r["moves"] for r in teach], 1, "{:.0f}")} moves (there and back)')
         for r in rows:
             if r['kind'] == 'error' and r['preset'] == preset:
                 lines.append(f'  benchmark error, scene {r["scene_index"]}: {r["message"]}')
         failed = [r for r in mine if not r['success']]
-        lines.append(f'goals not aligned and inserted: {len(failed)}')
+        lines.append(f'{preset}: goals not aligned and inserted: {len(failed)} of {len(mine)}')
         for r in failed:
-            lines.append(f'  {r["method"]} scene {r["scene_index"]} '
-                         f'bump {r["bump_deg"]:g} deg {r["bump_mm"]:g} mm: '
+            rung = _rung_label(r['bump_deg'], r['bump_mm'])
+            lines.append(f'  {r["method"]:<10} scene {r["scene_index"]:2d} {rung:>11}: '
                          f'{r["outcome"]}: {r["message"]} -- {r["verdict"]}')
     return lines
 
@@ -573,11 +604,19 @@ def main(argv=None):
     presets_run = [p for p in args.presets.split(',') if p]
     import pybullet  # noqa: F401  (it prints its build time when imported: before the table)
 
-    print(f'bench_versus: {args.scenes} scenes x presets {", ".join(presets_run)}; bumps '
-          + ', '.join('none' if d == 0 and m == 0 else f'{d:g} deg + {m:g} mm'
-                      for d, m in ladder(args.rotations_deg, args.shifts_mm))
-          + f'; real-time factor {args.rtf:g}, rng seed {args.seed}, '
-            f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}')
+    if args.report_only:
+        rows = _read(rows_file)
+        goals = [r for r in rows if r['kind'] == 'goal']
+        print(f'bench_versus: the rows in {rows_file}: '
+              + ', '.join(f'{p} {len({r["scene_index"] for r in goals if r["preset"] == p})} scenes'
+                          for p in dict.fromkeys(r['preset'] for r in goals))
+              + '; bumps ' + ', '.join(_rung_label(*b) for b in dict.fromkeys((r['bump_deg'], r['bump_mm'])
+                                                                             for r in goals)))
+    else:
+        print(f'bench_versus: {args.scenes} scenes x presets {", ".join(presets_run)}; bumps '
+              + ', '.join(_rung_label(d, m) for d, m in ladder(args.rotations_deg, args.shifts_mm))
+              + f'; real-time factor {args.rtf:g}, rng seed {args.seed}, '
+                f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}')
     print(f'machine: {machine()}')
     print('command: python benchmarks/bench_versus.py ' + ' '.join(sys.argv[1:] if argv is None else argv))
     if not args.report_only:
@@ -626,7 +665,11 @@ def main(argv=None):
                               message=f'scene abandoned: {err!r}'))
                 print(f'  ({(time.monotonic() - started) / 60:.1f} min for {preset} so far)', flush=True)
     rows = _read(rows_file)
-    print('\n'.join(report(rows)))
+    print('\n' + '\n'.join(table(rows)))
+    print('(error: final lateral error, simulator truth, over the goals that reached a final position, '
+          '"over"; success: aligned and inserted; moves: /puma/move_to goals in the goal)\n')
+    print('\n'.join(targets(rows)))
+    print('\n'.join(details(rows)))
     print(f'\nfigure: {plot(rows, args.out / "bench_versus.png")}; rows: {rows_file}')
 
 
