@@ -76,10 +76,11 @@ class Cell:
     def __init__(self):
         import rclpy
         from geometry_msgs.msg import PoseStamped
-        from rcl_interfaces.srv import SetParameters
+        from rcl_interfaces.srv import SetParametersAtomically
         from rclpy.action import ActionClient
         from rclpy.parameter import Parameter
         from rclpy.qos import qos_profile_sensor_data
+        from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Image, JointState
 
@@ -88,8 +89,10 @@ class Cell:
         from peg_align_interfaces.srv import GetSimTruth
 
         self._rclpy, self._Parameter, self._MoveTo, self._GetSimTruth = rclpy, Parameter, MoveTo, GetSimTruth
-        self._SetParameters = SetParameters
-        rclpy.init()
+        self._SetParameters = SetParametersAtomically
+        # No rclpy signal handlers: Ctrl-C is launcher.interrupt_on_signals' KeyboardInterrupt, which
+        # stops the graph and this node in order (rclpy's own would shut the context down first).
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('bench_versus', parameter_overrides=[
             Parameter('use_sim_time', Parameter.Type.BOOL, True)])
         self.image = None  # (stamp s, grey frame)
@@ -103,11 +106,12 @@ class Cell:
         self.node.create_subscription(Clock, contract.CLOCK_TOPIC, self._on_clock, 10)
         self.move_client = ActionClient(self.node, MoveTo, contract.MOVE_TO_ACTION)
         self.truth_client = self.node.create_client(GetSimTruth, contract.SIM_TRUTH_SERVICE)
-        self.param_client = self.node.create_client(SetParameters, '/puma_sim_node/set_parameters')
+        self.param_client = self.node.create_client(SetParametersAtomically,
+                                                    '/puma_sim_node/set_parameters_atomically')
 
     def close(self):
         self.node.destroy_node()
-        self._rclpy.shutdown()
+        self._rclpy.try_shutdown()
 
     def _on_image(self, msg):
         from peg_align_common.grey_image import to_grey
@@ -156,11 +160,11 @@ class Cell:
         return self._call(self.truth_client, self._GetSimTruth.Request(target_hole=hole))
 
     def set_params(self, **values) -> None:
+        """Set simulator parameters, all or none (the simulator has applied them on return)."""
         params = [self._Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        results = self._call(self.param_client, self._SetParameters.Request(parameters=params)).results
-        refused = [f'{k}: {r.reason}' for k, r in zip(values, results) if not r.successful]
-        if refused:
-            raise RuntimeError('simulator refused ' + '; '.join(refused))
+        result = self._call(self.param_client, self._SetParameters.Request(parameters=params)).result
+        if not result.successful:
+            raise RuntimeError(f'simulator refused {sorted(values)}: {result.reason}')
 
     def move(self, x, y, z, theta6, speed: float = 0.0, turn_rate: float = 0.0):
         """Move there and wait for the result (the simulator counts the moves: truth.moves)."""
@@ -176,9 +180,14 @@ class Cell:
         return result
 
     def still_frame(self):
-        """(frame, 4x4 tool pose) from the first frame at least SETTLE_S after now."""
-        after = self.clock_s + SETTLE_S
-        self.spin_until(lambda: self.image is not None and self.image[0] >= after, 10.0, 'a frame at rest')
+        """(frame, 4x4 tool pose) from the first frame at least SETTLE_S after the simulator's now
+        (its truth's stamp: this node's /clock may lag behind it)."""
+        after = _seconds(self.truth().stamp) + SETTLE_S
+        def fresh(name):
+            return lambda: getattr(self, name) is not None and getattr(self, name)[0] >= after
+
+        self.spin_until(fresh('image'), 10.0, 'a frame at rest')
+        self.spin_until(fresh('pose'), 10.0, 'the tool pose at rest')
         return self.image[1], self.pose[1]
 
 
@@ -367,8 +376,9 @@ def run_product(out: Path) -> dict:
         r = json.loads(result_file.read_text())
     except (OSError, ValueError):
         return dict(outcome='CLIENT_FAILED', message=f'align_client: {why}', finished=False)
+    # The goal's own simulated time (accepted to result), not the client's start-up around it.
     return dict(outcome=r['outcome'], message=r['message'], finished=bool(r['success']),
-                positions=r['positions'], probe_moves=r['probe_moves'])
+                positions=r['positions'], probe_moves=r['probe_moves'], goal_sim_s=r['sim_s'])
 
 
 def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
@@ -378,12 +388,19 @@ def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
     overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in sim.items()]
     config = load_config(default_config(), overrides, [preset] if preset != 'plain' else [])
     surface_z = float(config['align_server']['ros__parameters']['hole_top_z_m'])  # what the product knows
-    world = SimWorld(SimParams(**{**preset_params, **scene}))  # the engineer's eyes: ground truth
-    target = world.params.target_hole
-    start = world.start_tip()
     out = args.out / preset / f'scene{index}'
     out.mkdir(parents=True, exist_ok=True)
-    base = dict(preset=preset, scene_index=index, scene=scene)
+    world = SimWorld(SimParams(**{**preset_params, **scene}))  # the engineer's eyes: ground truth
+    try:
+        _run_scene(world, config, out, dict(preset=preset, scene_index=index, scene=scene), surface_z,
+                   args, rng, emit)
+    finally:
+        world.close()
+
+
+def _run_scene(world, config, out, base, surface_z, args, rng, emit) -> None:
+    target = world.params.target_hole
+    start = world.start_tip()
     with Graph(config, out / 'logs', quiet=True) as graph:
         graph.start()
         cell = Cell()
@@ -403,11 +420,15 @@ def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
                 rpy, xyz = draw_bump(rng, deg, mm)
                 cell.set_params(camera_bump_rpy_rad=rpy, camera_bump_xyz_m=xyz)
                 for method in METHODS:
+                    rung = {'method': method, 'bump_deg': deg, 'bump_mm': mm, 'bump_rpy_rad': rpy,
+                            'bump_xyz_m': xyz}
                     try:
                         go_to_start(cell, start)
                     except (RuntimeError, TimeoutError) as err:
-                        emit({**base, 'kind': 'error', 'method': method, 'bump_deg': deg, 'bump_mm': mm,
-                              'message': f'could not return to the start: {err}'})
+                        emit({**base, 'kind': 'goal', **rung, 'outcome': 'NOT_STARTED', 'finished': False,
+                              'success': False, 'inserted': False, 'lateral_error_m': math.nan,
+                              'message': f'the benchmark could not return the arm to the start: {err}',
+                              'verdict': '', 'sim_s': math.nan, 'moves': 0, 'wall_s': 0.0})
                         continue
                     before = cell.truth(target)
                     click = (before.holes[target].u, before.holes[target].v)
@@ -428,16 +449,15 @@ def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
                         r = dict(outcome='TIMEOUT', message=str(err), finished=False)
                     after = cell.truth(target)
                     r.setdefault('finished', r['outcome'] == 'DONE')
-                    emit({**base, 'kind': 'goal', 'method': method, 'bump_deg': deg, 'bump_mm': mm,
-                          'bump_rpy_rad': rpy, 'bump_xyz_m': xyz, **r,
+                    sim_s = r.pop('goal_sim_s', _seconds(after.stamp) - _seconds(before.stamp))
+                    emit({**base, 'kind': 'goal', **rung, **r,
                           'success': bool(r['finished'] and after.inserted), 'inserted': bool(after.inserted),
-                          'lateral_error_m': after.lateral_error, 'verdict': after.verdict,
-                          'sim_s': _seconds(after.stamp) - _seconds(before.stamp),
+                          'lateral_error_m': after.lateral_error, 'verdict': after.verdict, 'sim_s': sim_s,
                           'moves': after.moves - before.moves, 'wall_s': time.monotonic() - wall})
             cell.set_params(camera_bump_rpy_rad=[0.0] * 3, camera_bump_xyz_m=[0.0] * 3)
+            emit({**base, 'kind': 'scene_done'})
         finally:
             cell.close()
-            world.close()
 
 
 # --- report ---------------------------------------------------------------------------------------
@@ -484,16 +504,28 @@ def _median_error(rows, preset, method, deg, mm) -> float:
 def targets(rows: list[dict]) -> list[str]:
     """Issue 12's targets, measured (not tuned to)."""
     lines = []
+
+    def success(preset, method, deg, mm):
+        cell = [r for r in rows if r['kind'] == 'goal' and r['preset'] == preset and r['method'] == method
+                and (r['bump_deg'], r['bump_mm']) == (deg, mm)]
+        return f'{sum(r["success"] for r in cell)}/{len(cell)}'
+
     for preset in dict.fromkeys(r['preset'] for r in rows if r['kind'] == 'goal'):
-        product = _median_error(rows, preset, 'product', 2, 1)
-        a0 = _median_error(rows, preset, 'calibrated', 0, 0)
-        ratios = [(m, _median_error(rows, preset, m, 2, 1) / product) for m in ('calibrated', 'taught')]
-        lines.append(f'{preset}: after 2 deg + 1 mm, the product\'s median error is '
-                     + ' and '.join(f'{ratio:.0f} x smaller than {m}\'s' for m, ratio in ratios)
-                     + f' (target >= 10 x: {"met" if all(r >= 10 for _, r in ratios) else "NOT met"}); '
-                     f'unbumped, product {_median_error(rows, preset, "product", 0, 0) * 1e3:.3f} mm against '
-                     f'calibrated {a0 * 1e3:.3f} mm (target: at least as accurate: '
-                     f'{"met" if _median_error(rows, preset, "product", 0, 0) <= a0 else "NOT met"})')
+        err = {(m, b): _median_error(rows, preset, m, *b) for m in METHODS for b in ((0, 0), (2, 1))}
+        if any(not math.isfinite(e) for e in err.values()):
+            lines.append(f'{preset}: the targets need the unbumped and the 2 deg + 1 mm rungs: not measured')
+            continue
+        ratios = [(m, err[m, (2, 1)] / max(err['product', (2, 1)], 1e-9)) for m in ('calibrated', 'taught')]
+        lines.append(f'{preset}, 2 deg + 1 mm: median error product {err["product", (2, 1)] * 1e3:.3f} mm ('
+                     f'{success(preset, "product", 2, 1)} inserted), '
+                     + ', '.join(f'{m} {err[m, (2, 1)] * 1e3:.3f} mm ({success(preset, m, 2, 1)} inserted, '
+                                 f'{ratio:.0f} x the product\'s)' for m, ratio in ratios)
+                     + f': target >= 10 x {"met" if all(r >= 10 for _, r in ratios) else "NOT met"}')
+        product, calibrated = err['product', (0, 0)], err['calibrated', (0, 0)]
+        lines.append(f'{preset}, unbumped: median error product {product * 1e3:.3f} mm ('
+                     f'{success(preset, "product", 0, 0)} inserted), calibrated {calibrated * 1e3:.3f} mm ('
+                     f'{success(preset, "calibrated", 0, 0)} inserted): target product at least as accurate '
+                     f'{"met" if product <= calibrated else "NOT met"}')
     return lines
 
 
@@ -510,7 +542,9 @@ def details(rows: list[dict]) -> list[str]:
                      f'{_median_max([r["reprojection_px"] for r in done])} px over '
                      f'{_median_max([r["views"] + r["hand_eye_views"] for r in done], 1, "{:.0f}")} views; '
                      f'{_median_max([r["moves"] for r in done], 1, "{:.0f}")} robot moves, '
-                     f'{_median_max([r["sim_s"] for r in done], 1, "{:.1f}")} s simulated')
+                     f'{_median_max([r["sim_s"] for r in done], 1, "{:.1f}")} s simulated; besides, '
+                     f'{_median_max([r["held"] for r in done], 1, "{:.0f}")} board placements held up to the '
+                     'camera for the intrinsics, each instant here (a person takes some seconds a placement)')
         for r in calibs:
             if 'failed' in r:
                 lines.append(f'  scene {r["scene_index"]}: calibration failed: {r["failed"]}')
@@ -622,7 +656,11 @@ def main(argv=None):
     if not args.report_only:
         if not args.resume:
             rows_file.unlink(missing_ok=True)
-        have = {(r['preset'], r['scene_index']) for r in _read(rows_file) if r['kind'] == 'goal'}
+        # Resuming: a scene counts only when it ran to its end; the rows of any other are dropped.
+        kept = _read(rows_file)
+        have = {(r['preset'], r['scene_index']) for r in kept if r['kind'] == 'scene_done'}
+        rows_file.write_text(''.join(json.dumps(r) + '\n' for r in kept
+                                     if (r['preset'], r['scene_index']) in have))
 
         def emit(row):
             with rows_file.open('a') as f:

@@ -42,13 +42,6 @@ class ToolPose:
     theta6: float
 
 
-def board_transform(xyz, rpy) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = camera.rpy_matrix(np.asarray(rpy, dtype=float))
-    T[:3, 3] = xyz
-    return T
-
-
 def _in_workspace(world: SimWorld, x, y, z) -> bool:
     lo, hi = world.params.workspace_min, world.params.workspace_max
     return all(a <= c <= b for a, c, b in zip(lo, (x, y, z), hi))
@@ -117,7 +110,7 @@ def intrinsics_views(world: SimWorld, surface_z: float) -> tuple[ToolPose | None
     theta0 = world.params.start_theta6
     best: tuple[ToolPose | None, list] = (None, [])
     for turn in (0.0, 0.5, -0.5, 1.0, -1.0):
-        pose = aim_clear(world, board_transform(centre, [0.0, 0.0, 0.0]), INTRINSICS_TIP_Z, theta0 + turn)
+        pose = aim_clear(world, camera.pose_matrix([0.0, 0.0, 0.0], centre), INTRINSICS_TIP_Z, theta0 + turn)
         if pose is None:
             continue
         world.set_joints(world.tool_down_joints(pose.x, pose.y, pose.z, pose.theta6))
@@ -129,7 +122,7 @@ def intrinsics_views(world: SimWorld, surface_z: float) -> tuple[ToolPose | None
         for (roll, pitch), (a, b) in zip(BOARD_TILTS, BOARD_SHIFTS * len(BOARD_TILTS)):
             xyz = centre + a * right + b * down
             xyz[2] = centre[2]
-            if view_margin(world, pose, board_transform(xyz, [roll, pitch, yaw])) >= 0:
+            if view_margin(world, pose, camera.pose_matrix([roll, pitch, yaw], xyz)) >= 0:
                 placements.append((xyz.tolist(), [roll, pitch, yaw]))
         if len(placements) > len(best[1]):
             best = (pose, placements)
@@ -138,7 +131,7 @@ def intrinsics_views(world: SimWorld, surface_z: float) -> tuple[ToolPose | None
 
 def hand_eye_poses(world: SimWorld, board_xyz) -> list[ToolPose]:
     """Tool-down poses that see the flat board: turns of joint 6, and translations at one turn."""
-    T_board = board_transform(board_xyz, [0.0, 0.0, 0.0])
+    T_board = camera.pose_matrix([0.0, 0.0, 0.0], board_xyz)
     theta0 = world.params.start_theta6
     poses = []
     for z in HAND_EYE_TIP_Z:

@@ -44,7 +44,7 @@ def _show_board(world, xyz, rpy):
 
 
 def _corners_truth(world, xyz, rpy):
-    T = plan.board_transform(xyz, rpy)
+    T = camera.pose_matrix(rpy, xyz)
     u, v, _ = world.project((T[:3, :3] @ OBJECT.T).T + T[:3, 3])
     return np.column_stack([u, v])
 
@@ -72,6 +72,13 @@ def test_a_bump_turns_and_shifts_the_camera_in_its_optical_frame(world):
     assert math.hypot(u1 - hole.u, v1 - hole.v) < 0.3  # the frame shows what the truth says
     world.update(world.params.with_updates(camera_bump_rpy_rad=[0.0] * 3))
     np.testing.assert_allclose(world.truth().camera_mount, mount, atol=1e-12)
+    # The probe is modelled up to the camera's plane: a knock moves that, and undoing it restores it.
+    top = world.probe_top_m
+    world.update(world.params.with_updates(camera_bump_rpy_rad=[0.0, -0.3, 0.0],
+                                           camera_bump_xyz_m=[0.02, 0.0, 0.0]))
+    assert world.probe_top_m != top
+    world.update(world.params.with_updates(camera_bump_rpy_rad=[0.0] * 3, camera_bump_xyz_m=[0.0] * 3))
+    assert world.probe_top_m == top
 
 
 @pytest.mark.parametrize('values, reason', [
@@ -94,7 +101,7 @@ def test_the_chessboard_is_found_in_its_own_order(preset):
     try:
         surface = w.geometry.block_top_z
         xyz = [*w.params.block_center_xy, surface + plan.BOARD.thickness_m]
-        pose = plan.aim_clear(w, plan.board_transform(xyz, [0, 0, 0]), 0.18, 0.0)
+        pose = plan.aim_clear(w, camera.pose_matrix([0, 0, 0], xyz), 0.18, 0.0)
         assert pose is not None
         errors = []
         for yaw in (0.0, math.pi / 2 + 0.3, math.pi, -2.5):
@@ -160,6 +167,10 @@ def test_the_calibrated_pipeline_is_accurate_until_the_camera_is_bumped(world):
     (u, v), hole = _hole_pixel(world)
     xy = cal.back_project(u, v, intr, world.tip_pose() @ X, surface)
     assert math.hypot(xy[0] - hole.x, xy[1] - hole.y) > 1e-3  # twice the peg's 0.5 mm clearance
+
+
+def test_the_pipeline_knows_the_board_the_simulator_draws():
+    np.testing.assert_array_equal(OBJECT, plan.BOARD.corner_points())
 
 
 def test_back_projection_meets_the_plane():

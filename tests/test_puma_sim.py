@@ -257,7 +257,8 @@ def test_camera_bump_knocks_the_mount_from_the_next_frame(sim, ros_node):
         assert not result.successful and result.reason, value
     np.testing.assert_allclose(_pose_matrix(_truth(ros_node, 0).camera_mount), expected, atol=1e-9)
 
-    results = _set_params(ros_node, {'camera_bump_rpy_rad': [0.0] * 3, 'camera_bump_xyz_m': [0.0] * 3})
+    # integers, as `ros2 param set /puma_sim_node camera_bump_xyz_m "[0, 0, 0]"` sends them
+    results = _set_params(ros_node, {'camera_bump_rpy_rad': [0, 0, 0], 'camera_bump_xyz_m': [0, 0, 0]})
     assert all(r.successful for r in results), [r.reason for r in results]
     np.testing.assert_allclose(_pose_matrix(_truth(ros_node, 0).camera_mount),
                                _pose_matrix(before.camera_mount), atol=1e-9)

@@ -73,13 +73,18 @@ def rpy_matrix(rpy) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
-def bump_transform(rpy_rad, xyz_m) -> np.ndarray:
-    """4x4 optical frame before a knock -> after it: a rotation (rpy about the optical frame's
-    axes) and a shift (in that frame), as camera_bump_rpy_rad and camera_bump_xyz_m give them."""
+def pose_matrix(rpy_rad, xyz_m) -> np.ndarray:
+    """4x4 [R(rpy) | xyz]: a frame given as URDF gives one (rotation, then the origin)."""
     T = np.eye(4)
     T[:3, :3] = rpy_matrix(np.asarray(rpy_rad, dtype=float))
     T[:3, 3] = np.asarray(xyz_m, dtype=float)
     return T
+
+
+def bump_transform(rpy_rad, xyz_m) -> np.ndarray:
+    """4x4 optical frame before a knock -> after it: a rotation (rpy about the optical frame's
+    axes) and a shift (in that frame), as camera_bump_rpy_rad and camera_bump_xyz_m give them."""
+    return pose_matrix(rpy_rad, xyz_m)
 
 
 def bump_problems(rpy_rad, xyz_m) -> list[str]:

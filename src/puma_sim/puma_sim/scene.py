@@ -222,12 +222,7 @@ def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
                                     rgbaColor=list(HOLE_DARK), physicsClientId=rc)
     plugs = [pb.createMultiBody(0.0, -1, plug_vis, [x, y, g.block_top_z + PLUG_ABOVE_TOP_M],
                                 physicsClientId=rc) for x, y in g.holes_xy]
-    sections = _probe_sections(probe, probe_top_m)
-    probe_visual = pb.createMultiBody(0.0, -1, _probe_shape(pb, rc, sections, visual=True), [0, 0, -1],
-                                      physicsClientId=rc)
-    pb.changeVisualShape(probe_visual, -1, rgbaColor=list(PROBE_GREY), physicsClientId=rc)
-    probe_collision = pb.createMultiBody(0.0, _probe_shape(pb, cc, sections, visual=False), -1,
-                                         [0, 0, -1], physicsClientId=cc)
+    probe_visual, probe_collision = _make_probe(pb, rc, cc, _probe_sections(probe, probe_top_m))
     return SceneBodies(rc, cc, block_parts, plugs, probe_visual, probe_collision, look)
 
 
@@ -269,18 +264,23 @@ def _probe_shape(pb, client, sections, visual: bool) -> int:
     return pb.createCollisionShapeArray(collisionFramePositions=frames, **kw)
 
 
-def shorten_probe(pb, bodies: SceneBodies, probe: ProbeGeometry, probe_top_m: float) -> None:
-    """Rebuild the probe's bodies up to a new top (a moved camera's plane may now cut it lower)."""
-    sections = _probe_sections(probe, probe_top_m)
+def _make_probe(pb, render_client: int, collision_client: int, sections) -> tuple[int, int]:
+    """The probe's (visual, collision) bodies from its sections."""
+    visual = pb.createMultiBody(0.0, -1, _probe_shape(pb, render_client, sections, visual=True), [0, 0, -1],
+                                physicsClientId=render_client)
+    pb.changeVisualShape(visual, -1, rgbaColor=list(PROBE_GREY), physicsClientId=render_client)
+    collision = pb.createMultiBody(0.0, _probe_shape(pb, collision_client, sections, visual=False), -1,
+                                   [0, 0, -1], physicsClientId=collision_client)
+    return visual, collision
+
+
+def rebuild_probe(pb, bodies: SceneBodies, probe: ProbeGeometry, probe_top_m: float) -> None:
+    """The probe's bodies again, up to a new top (a knocked camera's plane cuts it elsewhere)."""
     pb.removeBody(bodies.probe_visual, physicsClientId=bodies.render_client)
     pb.removeBody(bodies.probe_collision, physicsClientId=bodies.collision_client)
-    bodies.probe_visual = pb.createMultiBody(0.0, -1, _probe_shape(pb, bodies.render_client, sections, True),
-                                             [0, 0, -1], physicsClientId=bodies.render_client)
-    pb.changeVisualShape(bodies.probe_visual, -1, rgbaColor=list(PROBE_GREY),
-                         physicsClientId=bodies.render_client)
-    collision = _probe_shape(pb, bodies.collision_client, sections, False)
-    bodies.probe_collision = pb.createMultiBody(0.0, collision, -1, [0, 0, -1],
-                                                physicsClientId=bodies.collision_client)
+    sections = _probe_sections(probe, probe_top_m)
+    bodies.probe_visual, bodies.probe_collision = _make_probe(pb, bodies.render_client,
+                                                              bodies.collision_client, sections)
 
 
 def place_probe(pb, bodies: SceneBodies, T_base_tip: np.ndarray) -> None:

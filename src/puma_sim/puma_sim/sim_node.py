@@ -48,6 +48,7 @@ from puma_sim.params import PARAM_FIELDS, SimParams
 from puma_sim.world import SimWorld
 
 FEEDBACK_PERIOD_S = 0.05  # wall time
+APPLY_WAIT_S = 1.0  # wall time a parameter set waits for the simulation thread to take it
 
 
 def stamp(t_s: float) -> Time:
@@ -131,6 +132,9 @@ class PumaSimNode(Node):
                                     callback_group=group)
         self.create_service(GetSimTruth, relative(names.GET_TRUTH_SERVICE),
                             self._get_truth, callback_group=group)
+        self._pending: SimParams | None = None  # a parameter set the simulation thread is to apply
+        self._applied = threading.Event()
+        self.add_pre_set_parameters_callback(self._coerce_numbers)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._thread = threading.Thread(target=self._run, name='puma_sim_step', daemon=True)
         self._thread.start()
@@ -187,8 +191,6 @@ class PumaSimNode(Node):
                 return SetParametersResult(successful=False, reason=f'unknown parameter {change.name}')
             value = change.value
             default = getattr(self.params, change.name)
-            if isinstance(default, float) and isinstance(value, int):
-                value = float(value)
             updates[change.name] = list(value) if isinstance(default, list) else value
         candidate = self.params.with_updates(**updates)
         problems = candidate.problems()
@@ -196,10 +198,28 @@ class PumaSimNode(Node):
             return SetParametersResult(successful=False, reason='; '.join(problems))
         with self._lock:
             self.params = candidate
-            self.world.update(candidate)
+            # Only the simulation thread touches the world (it renders outside the lock): it takes
+            # the new set at its next step, so a frame never shows half a change.
+            self._pending = candidate
+            applied = self._applied = threading.Event()
             if 'real_time_factor' in updates:
                 self.pacer.set_rate(candidate.real_time_factor, self._step * self._dt)
+        applied.wait(APPLY_WAIT_S)  # then the truth and the next frame show it (unless the sim is stalled)
         return SetParametersResult(successful=True)
+
+    def _coerce_numbers(self, changes: list[Parameter]) -> list[Parameter]:
+        # `ros2 param set ... "[0, 0, 0]"` sends integers: a double (array) parameter takes them as
+        # doubles, rather than rclpy refusing them as the wrong type before the values are checked.
+        out = []
+        for change in changes:
+            default = getattr(SimParams(), change.name, None)
+            value = change.value
+            if isinstance(default, float) and change.type_ == Parameter.Type.INTEGER:
+                change = Parameter(change.name, Parameter.Type.DOUBLE, float(value))
+            elif isinstance(default, list) and change.type_ == Parameter.Type.INTEGER_ARRAY:
+                change = Parameter(change.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value])
+            out.append(change)
+        return out
 
     # --- the simulation thread ---
     def _tip_of(self, q) -> TipPose:
@@ -218,6 +238,10 @@ class PumaSimNode(Node):
 
     def _one_step(self) -> None:
         with self._lock:
+            if self._pending is not None:
+                self.world.update(self._pending)
+                self._pending = None
+                self._applied.set()
             self._step += 1
             now = self._step * self._dt
             self.motion.advance(now)

@@ -74,10 +74,10 @@ class SimWorld:
                                             p.camera_azimuth_rad, p.camera_drop_m)
         self.T_flange_cam = self._bumped_mount(p)
         self.probe_top_m = scene.probe_top_in_front_of(self.probe, self.T_flange_cam, PROBE_CLEARANCE_M)
+        self.calibration_target: scene.CalibrationTarget | None = None  # built when first shown
         try:
             self.bodies = scene.build_scene(pb, self.client, self.collision_client, self.geometry, self.probe,
                                             self.probe_top_m, p.scene_style, self.T_flange_cam)
-            self.calibration_target = scene.CalibrationTarget(pb, self.client)
         except Exception:
             self.close()
             raise
@@ -99,9 +99,9 @@ class SimWorld:
         if not np.array_equal(T, self.T_flange_cam):
             self.T_flange_cam = T
             top = scene.probe_top_in_front_of(self.probe, T, PROBE_CLEARANCE_M)
-            if top < self.probe_top_m:  # the knock brought the camera's plane down the probe
+            if top != self.probe_top_m:  # the camera's plane now cuts the probe elsewhere
                 self.probe_top_m = top
-                scene.shorten_probe(self._pb, self.bodies, self.probe, top)
+                scene.rebuild_probe(self._pb, self.bodies, self.probe, top)
             if self.bodies.look is not None:
                 self.bodies.look.T_flange_cam = T  # the camera's shadow moves with it
             scene.place_probe(self._pb, self.bodies, self.tip_pose())
@@ -112,12 +112,14 @@ class SimWorld:
 
     def _place_calibration_target(self) -> None:
         p = self.params
-        T = None
-        if p.calibration_target:
-            T = np.eye(4)
-            T[:3, :3] = camera.rpy_matrix(np.asarray(p.calibration_target_rpy_rad, dtype=float))
-            T[:3, 3] = p.calibration_target_xyz_m
-        self.calibration_target.place(T)
+        if not p.calibration_target:
+            if self.calibration_target is not None:
+                self.calibration_target.place(None)
+            return
+        if self.calibration_target is None:
+            self.calibration_target = scene.CalibrationTarget(self._pb, self.client)
+        pose = camera.pose_matrix(p.calibration_target_rpy_rad, p.calibration_target_xyz_m)
+        self.calibration_target.place(pose)
 
     # --- robot ---
     def start_tip(self) -> tuple[float, float, float, float]:
