@@ -1,8 +1,11 @@
 """A bad start-up parameter is refused: one line saying which and why, exit code 2, no traceback.
 
 The simulator has its own test (test_puma_sim.py); these are the vision and control nodes,
-started as their installed executables with a parameters file, as `ros2 run` would.
+started as their installed executables with a parameters file, as `ros2 run` would. A file rcl
+itself cannot read is refused the same way by every executable, the tools included.
 """
+
+from pathlib import Path
 
 import pytest
 
@@ -24,3 +27,26 @@ def test_bad_parameter_is_refused_with_a_reason(launch, package, executable, par
     assert node.proc.wait(timeout=30) == BAD_PARAMETERS_EXIT, node.output()
     output = node.output()
     assert 'Traceback' not in output and 'ERROR: bad parameter' in output and name in output, output
+
+
+DATA = Path(__file__).parent / 'data'
+EXECUTABLES = [('puma_sim', 'puma_sim_node', ()), ('peg_align_vision', 'tracker_node', ()),
+               ('peg_align_vision', 'ellipse_fitter_node', ()), ('peg_align_control', 'align_server', ()),
+               ('peg_align_control', 'align_client', ('--list',)),
+               ('peg_align_bag_tools', 'bag_record', ('-o', 'BAG')),
+               ('peg_align_bag_tools', 'bag_play', ('BAG',))]
+
+
+@pytest.mark.parametrize('package, executable, args', EXECUTABLES, ids=[e[1] for e in EXECUTABLES])
+def test_a_parameters_file_rcl_cannot_read_is_refused_with_a_reason(launch, tmp_path, package, executable,
+                                                                     args):
+    # `[-0.06, 0]` mixes a double and an integer: rcl refuses the whole file before any node exists.
+    # bag_play gets the CI's recorded bag, so only the arguments are wrong
+    bag = DATA / 'alignment_default' if executable == 'bag_play' else tmp_path / 'bag'
+    node = launch(package, executable, {'start_offset_xy': [-0.06, 0]},
+                  args=[str(bag) if a == 'BAG' else a for a in args])
+    assert node.proc.wait(timeout=30) == BAD_PARAMETERS_EXIT, node.output()
+    output = node.output()
+    assert 'Traceback' not in output and 'ERROR: bad ROS arguments' in output, output
+    if executable == 'bag_record':
+        assert not bag.exists()  # nothing half-made left behind

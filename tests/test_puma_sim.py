@@ -305,3 +305,14 @@ def test_inconsistent_start_parameters_exit_with_a_reason(launch):
     node = launch('puma_sim', 'puma_sim_node', {'camera_rate_hz': 7.0})
     assert node.proc.wait(timeout=30) == 2
     assert 'whole multiple of camera_rate_hz' in node.output() and 'Traceback' not in node.output()
+
+
+def test_integer_values_in_a_parameters_file_are_taken_as_doubles(launch, ros_node):
+    # A hand-written YAML says `4` and `[0, 0, 0]` where the parameters are doubles: the node
+    # starts with them, as `ros2 param set` already takes them live.
+    node = launch('puma_sim', 'puma_sim_node', {'real_time_factor': 4, 'camera_bump_rpy_rad': [0, 0, 0],
+                                                 'camera_bump_xyz_m': [0, 0, 0]})
+    node.wait_for_output('puma_sim ready', timeout=30)
+    assert _truth(ros_node).holes  # it answers
+    assert 'Traceback' not in node.output()
+

@@ -37,6 +37,7 @@ from std_srvs.srv import Trigger
 from peg_align_bag_tools import bag_io
 from peg_align_bag_tools.bag_record import message_class, qos_profile
 from peg_align_common import contract
+from peg_align_common.node_support import BAD_PARAMETERS_EXIT, init_rclpy, user_args
 
 READY = 'bag_play ready'
 PLAYBACK_MIN_DEPTH = 200
@@ -171,7 +172,9 @@ def _serve(executor, stop: threading.Event) -> None:
 
 
 def main(args=None):
-    argv = rclpy.utilities.remove_ros_args(sys.argv if args is None else args)[1:]
+    argv = user_args(sys.argv if args is None else args)
+    if argv is None:
+        return BAD_PARAMETERS_EXIT
     options = parse_args(argv)
     try:
         reader = bag_io.BagReader(options.bag)
@@ -179,7 +182,8 @@ def main(args=None):
     except bag_io.BagError as err:
         print(f'bag_play: error: {err}', file=sys.stderr)
         return 1
-    rclpy.init(args=args)
+    if not init_rclpy(args):
+        return BAD_PARAMETERS_EXIT
     node = None
     executor = SingleThreadedExecutor()
     began, loops, code = time.monotonic(), 0, 0

@@ -33,6 +33,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from peg_align_bag_tools import bag_io
 from peg_align_common import contract, vision_names
+from peg_align_common.node_support import BAD_PARAMETERS_EXIT, init_rclpy, user_args
 from peg_align_control import names as control_names
 
 READY = 'bag_record ready'
@@ -124,20 +125,24 @@ class BagRecorder(Node):
 
 
 def main(args=None):
-    argv = rclpy.utilities.remove_ros_args(sys.argv if args is None else args)[1:]
+    argv = user_args(sys.argv if args is None else args)
+    if argv is None:
+        return BAD_PARAMETERS_EXIT
     options = parse_args(argv)
-    try:
-        writer = bag_io.BagWriter(options.output, options.storage, options.compression)
-    except bag_io.BagError as err:
-        print(f'bag_record: error: {err}', file=sys.stderr)
-        return 2
     # Own SIGINT/SIGTERM handling: the signal only ends the spin loop, and the bag is closed
     # while the context is still valid (rclpy's handlers shut the context down under a running
     # spin, which can end it in an RCLError instead of a clean exit).
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if not init_rclpy(args, signal_handler_options=SignalHandlerOptions.NO):
+        return BAD_PARAMETERS_EXIT
+    try:  # after rclpy: bad ROS arguments leave no empty bag behind
+        writer = bag_io.BagWriter(options.output, options.storage, options.compression)
+    except bag_io.BagError as err:
+        print(f'bag_record: error: {err}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return BAD_PARAMETERS_EXIT
     node = None
     try:
         node = BagRecorder(writer, options.topics)

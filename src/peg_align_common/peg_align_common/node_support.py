@@ -163,6 +163,37 @@ def call_with_resend(client, request, timeout_s: float, wait: Callable[[object, 
                 client.remove_pending_request(future)
 
 
+# rcl refuses ROS arguments it cannot parse (an unreadable parameters file, a list of mixed
+# types, a malformed remap) with an RCLError, a RuntimeError: one line on stderr, not a traceback.
+
+def _bad_ros_arguments(err: Exception) -> None:
+    print(f'ERROR: bad ROS arguments: {err}', file=sys.stderr)
+
+
+def init_rclpy(args=None, **kwargs) -> bool:
+    """rclpy.init(); False (said on stderr) when rcl cannot parse the ROS arguments."""
+    import rclpy
+
+    try:
+        rclpy.init(args=args, **kwargs)
+    except RuntimeError as err:
+        _bad_ros_arguments(err)
+        return False
+    return True
+
+
+def user_args(argv: list[str]) -> list[str] | None:
+    """argv (program name first) without its ROS arguments; None (said on stderr) when rcl
+    cannot parse them."""
+    import rclpy.utilities
+
+    try:
+        return rclpy.utilities.remove_ros_args(argv)[1:]
+    except RuntimeError as err:
+        _bad_ros_arguments(err)
+        return None
+
+
 def run_node(make_node, args=None, threads: int = 1) -> int:
     """A node's main(): init, construct, spin until Ctrl-C or shutdown, clean up; the exit code.
 
@@ -173,7 +204,8 @@ def run_node(make_node, args=None, threads: int = 1) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 
-    rclpy.init(args=args)
+    if not init_rclpy(args):
+        return BAD_PARAMETERS_EXIT
     node = None
     try:
         try:

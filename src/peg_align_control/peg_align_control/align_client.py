@@ -33,7 +33,13 @@ from sensor_msgs.msg import Image
 
 from peg_align_common import contract, vision_names
 from peg_align_common.grey_image import BadImage, to_grey
-from peg_align_common.node_support import call_with_resend, relative
+from peg_align_common.node_support import (
+    BAD_PARAMETERS_EXIT,
+    call_with_resend,
+    init_rclpy,
+    relative,
+    user_args,
+)
 from peg_align_control import names, report
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
@@ -278,9 +284,12 @@ def follow_robot_clock(node, args_in) -> bool:
 
 def main(argv=None):
     args_in = sys.argv[1:] if argv is None else argv
-    ros_args = rclpy.utilities.remove_ros_args(['align_client', *args_in])[1:]
+    ros_args = user_args(['align_client', *args_in])
+    if ros_args is None:
+        return BAD_PARAMETERS_EXIT
     args = parse_args(ros_args)
-    rclpy.init(args=['align_client', *args_in], signal_handler_options=SignalHandlerOptions.NO)
+    if not init_rclpy(['align_client', *args_in], signal_handler_options=SignalHandlerOptions.NO):
+        return BAD_PARAMETERS_EXIT
     node = rclpy.create_node('align_client')
     code = 1
     try:

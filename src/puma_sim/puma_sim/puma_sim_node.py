@@ -19,11 +19,13 @@ def main(args=None):
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 
+    from peg_align_common.node_support import BAD_PARAMETERS_EXIT, init_rclpy
     from puma_sim.sim_node import PumaSimNode
 
     signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy installs its own handlers
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    rclpy.init(args=args)
+    if not init_rclpy(args):
+        sys.exit(BAD_PARAMETERS_EXIT)
     node, code = None, 0
     try:
         node = PumaSimNode()

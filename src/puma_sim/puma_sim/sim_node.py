@@ -157,15 +157,17 @@ class PumaSimNode(Node):
 
     # --- parameters ---
     def _declare_parameters(self) -> SimParams:
-        defaults = SimParams()
+        defaults = self._defaults = SimParams()
         values = {}
         for f in PARAM_FIELDS:
             meta, default = f.metadata, getattr(defaults, f.name)
             desc = ParameterDescriptor(description=meta['description'], read_only=meta['read_only'])
+            override = self._parameter_overrides.get(f.name)
+            if override is not None:  # a YAML `5` or `[0, 0, 0]` would otherwise abort start-up
+                self._parameter_overrides[f.name] = self._as_declared(override)
             if isinstance(default, float):
                 desc.floating_point_range = [FloatingPointRange(from_value=float(meta['lo']),
                                                                 to_value=float(meta['hi']))]
-                self._coerce_override(f.name)
             elif isinstance(default, int) and not isinstance(default, bool):
                 desc.integer_range = [IntegerRange(from_value=int(meta['lo']), to_value=int(meta['hi']),
                                                    step=1)]
@@ -176,12 +178,6 @@ class PumaSimNode(Node):
         if problems:
             raise ValueError('bad puma_sim parameters: ' + '; '.join(problems))
         return params
-
-    def _coerce_override(self, name: str) -> None:
-        # A YAML `5` for a double parameter would otherwise abort start-up with a type error.
-        override = self._parameter_overrides.get(name)
-        if override is not None and override.type_ == Parameter.Type.INTEGER:
-            self._parameter_overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(override.value))
 
     def _on_set_parameters(self, changes) -> SetParametersResult:
         known = {f.name: f for f in fields(SimParams)}
@@ -207,19 +203,19 @@ class PumaSimNode(Node):
         applied.wait(APPLY_WAIT_S)  # then the truth and the next frame show it (unless the sim is stalled)
         return SetParametersResult(successful=True)
 
+    def _as_declared(self, param: Parameter) -> Parameter:
+        """Integers for a double (array) parameter, as `ros2 param set ... "[0, 0, 0]"` or a YAML
+        `5` send them, taken as doubles rather than refused as the wrong type before the values
+        are checked."""
+        default = getattr(self._defaults, param.name, None)
+        if isinstance(default, float) and param.type_ == Parameter.Type.INTEGER:
+            return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+        if isinstance(default, list) and param.type_ == Parameter.Type.INTEGER_ARRAY:
+            return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
+        return param
+
     def _coerce_numbers(self, changes: list[Parameter]) -> list[Parameter]:
-        # `ros2 param set ... "[0, 0, 0]"` sends integers: a double (array) parameter takes them as
-        # doubles, rather than rclpy refusing them as the wrong type before the values are checked.
-        out = []
-        for change in changes:
-            default = getattr(SimParams(), change.name, None)
-            value = change.value
-            if isinstance(default, float) and change.type_ == Parameter.Type.INTEGER:
-                change = Parameter(change.name, Parameter.Type.DOUBLE, float(value))
-            elif isinstance(default, list) and change.type_ == Parameter.Type.INTEGER_ARRAY:
-                change = Parameter(change.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value])
-            out.append(change)
-        return out
+        return [self._as_declared(change) for change in changes]
 
     # --- the simulation thread ---
     def _tip_of(self, q) -> TipPose:
