@@ -135,22 +135,27 @@ def run_play(bag):
                           capture_output=True, text=True, timeout=60)
 
 
-def test_play_of_a_truncated_bag_fails_with_one_clear_line(tmp_path):
+@pytest.mark.parametrize('case', ['truncated', 'no metadata'])
+def test_play_of_a_bag_cut_off_recovers_it_and_says_so(launch, tmp_path, case):
     bag = synthetic_bag(tmp_path / 'cut')
     storage = bag / 'cut.mcap'
-    storage.write_bytes(storage.read_bytes()[: storage.stat().st_size * 2 // 3])
-    run = run_play(bag)
-    assert run.returncode == 1
-    assert run.stderr.strip().count('\n') == 0 and 'truncated' in run.stderr
-    assert 'Traceback' not in run.stderr + run.stdout
+    if case == 'truncated':  # the summary and the footer gone, every chunk intact
+        storage.write_bytes(storage.read_bytes()[: storage.stat().st_size * 2 // 3])
+    else:
+        (bag / 'metadata.yaml').unlink()
+    play = launch('peg_align_bag_tools', 'bag_play', args=[str(bag), '--rate', '10'])
+    assert play.proc.wait(60) == 0, play.output()
+    output = play.output()
+    assert 'recovered it as bag_reindex does' in output and 'Traceback' not in output, output
+    assert f'{3 * N_FRAMES} messages published' in output, output  # images, joint states, clock
 
 
-@pytest.mark.parametrize('case', ['missing', 'no metadata', 'unknown type'])
+@pytest.mark.parametrize('case', ['missing', 'not a storage file', 'unknown type'])
 def test_play_refuses_bags_it_cannot_replay(tmp_path, case):
     bag = tmp_path / 'b'
-    if case == 'no metadata':
-        synthetic_bag(bag)
-        (bag / 'metadata.yaml').unlink()
+    if case == 'not a storage file':  # no metadata, and an .mcap that is not one
+        bag.mkdir()
+        (bag / 'b.mcap').write_bytes(b'not an mcap file' * 10)
     elif case == 'unknown type':
         store = get_typestore(Stores.ROS2_JAZZY)
         store.register(get_types_from_msg('float64 x', 'other_pkg/msg/Thing'))

@@ -20,9 +20,9 @@
   <exec_depend>peg_align_control</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-yaml</test_depend>
   <test_depend>mcap-ros2-support</test_depend>  <!-- the tests read the bags with an independent mcap reader -->
 
   <export>

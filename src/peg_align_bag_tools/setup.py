@@ -21,6 +21,7 @@ setup(
         'console_scripts': [
             'bag_record = peg_align_bag_tools.bag_record:main',
             'bag_play = peg_align_bag_tools.bag_play:main',
+            'bag_reindex = peg_align_bag_tools.bag_reindex:main',
         ],
     },
 )

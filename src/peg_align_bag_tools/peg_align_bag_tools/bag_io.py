@@ -16,12 +16,15 @@ Errors are BagError subclasses whose str() is one line saying what is wrong and 
 
 from __future__ import annotations
 
+import os
 import re
+import socket
 import sqlite3
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -33,6 +36,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import Reader, ReaderError, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.base import TypesysError
 from rosbags.typesys.store import Typestore
@@ -60,6 +64,11 @@ class BagNotFound(BagError):
 
 class BagCorrupt(BagError):
     """Missing or unreadable metadata, a truncated or damaged storage file."""
+
+
+class BagNotClosed(BagCorrupt):
+    """A recording that was never closed (its recorder killed, or the power lost): bag_recovery
+    makes it whole."""
 
 
 class UnknownType(BagError):
@@ -242,6 +251,80 @@ def playback_qos(profiles: Sequence[Qos], default_depth: int = 10) -> PlaybackQo
     return PlaybackQos(best_effort, transient, depth)
 
 
+# --- metadata.yaml --------------------------------------------------------------------------
+
+METADATA = 'metadata.yaml'
+# How often a recorder puts what it has on disk: a killed recording loses at most this much.
+CHECKPOINT_PERIOD_S = 0.5
+# custom_data keys of a bag being recorded (and of one whose recording was cut off)
+RECORDING_KEY, RECORDER_KEY = 'peg_align.recording', 'peg_align.recorder'
+
+
+@dataclass(frozen=True)
+class TopicRecord:
+    topic: str
+    msgtype: str
+    serialization_format: str
+    offered_qos: list
+    digest: str
+    count: int
+
+
+def metadata_document(storage: str, file_name: str, topics: Sequence[TopicRecord], start_ns: int,
+                      end_ns: int, compression_mode: str = '', compression_format: str = '',
+                      custom_data: dict | None = None) -> dict:
+    """rosbag2's metadata (version 9) of a one-file bag, laid out as rosbags writes it on close."""
+    count = sum(t.count for t in topics)
+    duration = {'nanoseconds': max(0, end_ns - start_ns)}
+    start = {'nanoseconds_since_epoch': start_ns}
+    return {'rosbag2_bagfile_information': {
+        'version': BAG_VERSION, 'storage_identifier': storage, 'relative_file_paths': [file_name],
+        'duration': duration, 'starting_time': start, 'message_count': count,
+        'topics_with_message_count': [
+            {'topic_metadata': {'name': t.topic, 'type': t.msgtype,
+                                'serialization_format': t.serialization_format,
+                                'offered_qos_profiles': dump_qos_v9(t.offered_qos),
+                                'type_description_hash': t.digest},
+             'message_count': t.count} for t in topics],
+        'compression_format': compression_format, 'compression_mode': compression_mode,
+        'files': [{'path': file_name, 'starting_time': start, 'duration': duration, 'message_count': count}],
+        'custom_data': custom_data or None, 'ros_distro': 'rosbags'}}
+
+
+def write_metadata(bag: Path, document: dict) -> None:
+    """Replace metadata.yaml atomically and durably: a reader sees the old or the new one."""
+    tmp = bag / (METADATA + '.tmp')
+    with tmp.open('w') as handle:
+        yaml.safe_dump(document, handle, sort_keys=False)
+        handle.flush()
+        os.fsync(handle.fileno())
+    tmp.replace(bag / METADATA)
+    folder = os.open(bag, os.O_RDONLY)
+    try:
+        os.fsync(folder)  # the rename itself survives a power loss
+    finally:
+        os.close(folder)
+
+
+@dataclass(frozen=True)
+class Recording:
+    pid: int
+    host: str
+
+
+def recording_state(bag: Path) -> Recording | None:
+    """Who was recording this bag when its metadata was last written, if it was left open."""
+    try:
+        info = yaml.safe_load((bag / METADATA).read_text())['rosbag2_bagfile_information']
+        custom = info.get('custom_data') or {}
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return None
+    if custom.get(RECORDING_KEY) != 'open':
+        return None
+    pid, _, host = str(custom.get(RECORDER_KEY, '')).partition('@')
+    return Recording(int(pid), host) if pid.isdigit() else Recording(0, host)
+
+
 # --- writing --------------------------------------------------------------------------------
 
 class BagWriter:
@@ -272,8 +355,12 @@ class BagWriter:
             self._writer.open()
         except (WriterError, OSError) as err:
             raise BagError(f'cannot create {self.path}: {err}') from None
+        self.storage = storage
+        self.compression = compression
         self.connections: dict[str, Connection] = {}
         self.counts: dict[str, int] = {}
+        self._first_ns, self._last_ns = None, None
+        self.checkpoint()  # metadata.yaml from the start: an unclosed bag says who records it
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = ()) -> Connection:
         require_type(self.typestore, msgtype)
@@ -285,8 +372,32 @@ class BagWriter:
         return conn
 
     def write(self, topic: str, timestamp_ns: int, data: bytes | memoryview) -> None:
-        self._writer.write(self.connections[topic], int(timestamp_ns), data)
+        timestamp_ns = int(timestamp_ns)
+        self._writer.write(self.connections[topic], timestamp_ns, data)
         self.counts[topic] += 1
+        self._first_ns = timestamp_ns if self._first_ns is None else min(self._first_ns, timestamp_ns)
+        self._last_ns = timestamp_ns if self._last_ns is None else max(self._last_ns, timestamp_ns)
+
+    def checkpoint(self) -> None:
+        """Put everything written so far on disk, readable after a crash (bag_recovery), and say
+        so in metadata.yaml: the MCAP chunk being filled is closed (rosbags closes one per MiB
+        otherwise), or the sqlite3 transaction committed; the file is fsynced."""
+        store = self._writer.storage  # rosbags' storage writer (pinned version: test_bag_recovery)
+        if self.storage == 'mcap':
+            if store.chunk.msgs:
+                store.close_chunk()
+            store.bio.flush()
+            os.fsync(store.bio.fileno())
+        else:
+            store.conn.commit()
+        topics = [TopicRecord(topic, conn.msgtype, conn.ext.serialization_format,
+                              list(conn.ext.offered_qos_profiles), conn.digest, self.counts[topic])
+                  for topic, conn in self.connections.items()]
+        message_mode = self.storage == 'sqlite3' and self.compression == 'zstd'
+        write_metadata(self.path, metadata_document(
+            self.storage, store.path.name, topics, self._first_ns or 0, self._last_ns or 0,
+            'message' if message_mode else '', 'zstd' if message_mode else '',
+            {RECORDING_KEY: 'open', RECORDER_KEY: f'{os.getpid()}@{socket.gethostname()}'}))
 
     def write_message(self, topic: str, timestamp_ns: int, message: object) -> None:
         """Serialize a rosbags message object (tests, tools) and write it."""
@@ -294,6 +405,7 @@ class BagWriter:
         self.write(topic, timestamp_ns, self.typestore.serialize_cdr(message, msgtype))
 
     def close(self) -> None:
+        """Finish the bag: rosbags writes the MCAP summary and the final metadata.yaml."""
         if self._writer.storage is not None:
             self._writer.close()
 
@@ -314,6 +426,10 @@ class BagMessage:
     data: bytes
 
 
+NOT_CLOSED = 'its recording was cut off before it was closed (recorder killed, or a power loss)'
+RECOVER_HINT = 'bag_reindex {} recovers every message up to its last checkpoint'
+
+
 def _check_storage_files(path: Path) -> None:
     """Catch what rosbags would read past silently: a truncated mcap (no footer magic)."""
     for mcap in path.glob('*.mcap'):
@@ -325,8 +441,8 @@ def _check_storage_files(path: Path) -> None:
         if head != MCAP_MAGIC:
             raise BagCorrupt(f'{mcap} is not an MCAP file (bad magic): the bag is corrupt')
         if tail != MCAP_MAGIC:
-            raise BagCorrupt(f'{mcap} is truncated ({size} bytes, no MCAP footer): the recording was '
-                             f'cut off before it was closed; re-record it')
+            raise BagNotClosed(f'{mcap} is truncated (no MCAP footer, {size} bytes): {NOT_CLOSED}; '
+                               + RECOVER_HINT.format(path))
 
 
 class BagReader:
@@ -338,9 +454,16 @@ class BagReader:
             raise BagNotFound(f'no bag at {self.path}')
         if not self.path.is_dir():
             raise BagCorrupt(f'{self.path} is a file, not a rosbag2 bag folder (with metadata.yaml)')
-        if not (self.path / 'metadata.yaml').is_file():
-            raise BagCorrupt(f'{self.path} has no metadata.yaml: not a rosbag2 bag, or not closed')
+        if not (self.path / METADATA).is_file():
+            if any(self.path.glob('*.mcap')) or any(self.path.glob('*.db3')):
+                raise BagNotClosed(f'{self.path} has no {METADATA}: {NOT_CLOSED}, or it was written by '
+                                   f'a recorder that only writes it on close; '
+                                   + RECOVER_HINT.format(self.path))
+            raise BagCorrupt(f'{self.path} has no {METADATA} and no storage file: not a rosbag2 bag')
         _check_storage_files(self.path)
+        if recording_state(self.path) is not None:
+            raise BagNotClosed(f'{self.path} is still being recorded, or {NOT_CLOSED}; '
+                               + RECOVER_HINT.format(self.path))
         self.typestore = typestore or make_typestore()
         self._reader = Reader(self.path)
         try:

@@ -34,7 +34,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
-from peg_align_bag_tools import bag_io
+from peg_align_bag_tools import bag_io, bag_recovery
 from peg_align_bag_tools.bag_record import message_class, qos_profile
 from peg_align_common import contract
 from peg_align_common.node_support import BAD_PARAMETERS_EXIT, init_rclpy, user_args
@@ -165,6 +165,20 @@ class BagPlayer(Node):
                 raise KeyboardInterrupt
 
 
+def open_bag(path: str) -> bag_io.BagReader:
+    """The bag, verified; one whose recording was cut off is first recovered as bag_reindex
+    does, and that is said on stdout."""
+    try:
+        reader = bag_io.BagReader(path)
+    except bag_io.BagNotClosed as err:
+        print(f'bag_play: {err}', flush=True)
+        recovery = bag_recovery.recover(path)  # refuses a bag still being recorded
+        print(f'bag_play: recovered it as bag_reindex does: {recovery.describe()}', flush=True)
+        reader = bag_io.BagReader(path)
+    reader.verify()
+    return reader
+
+
 def _serve(executor, stop: threading.Event) -> None:
     with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
         while not stop.is_set() and rclpy.ok(context=executor.context):
@@ -177,8 +191,7 @@ def main(args=None):
         return BAD_PARAMETERS_EXIT
     options = parse_args(argv)
     try:
-        reader = bag_io.BagReader(options.bag)
-        reader.verify()
+        reader = open_bag(options.bag)
     except bag_io.BagError as err:
         print(f'bag_play: error: {err}', file=sys.stderr)
         return 1

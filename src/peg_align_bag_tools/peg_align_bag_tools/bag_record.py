@@ -9,7 +9,10 @@ they are: no deserialization. Each connection stores the QoS its publishers offe
 subscription adapts to them as `ros2 bag record` does (best effort if any publisher is,
 transient local only if all are). Bag timestamps are the receive time on the system clock
 (`ros2 bag record`'s default); sim time is in the recorded /clock and the header stamps.
-SIGINT or SIGTERM closes the bag, complete and readable, and exits 0.
+SIGINT or SIGTERM closes the bag, complete and readable, and exits 0. Every half second the
+bag is checkpointed (bag_io.BagWriter.checkpoint): a recorder killed with SIGKILL, or a power
+loss, leaves a bag from which bag_reindex (or bag_play, which does the same) recovers every
+message up to the last checkpoint.
 
 The alignment's defaults are its feedback, its goal status, and /align/result, where
 align_server publishes (latched) every finished goal's result, the action's get_result reply
@@ -91,7 +94,15 @@ class BagRecorder(Node):
         self._waiting = list(dict.fromkeys(topics))
         self._recordings = []
         self.create_timer(DISCOVERY_PERIOD_S, self._discover)
+        self.create_timer(bag_io.CHECKPOINT_PERIOD_S, self._checkpoint)
         self.get_logger().info(f'{READY}: {writer.path} ({len(self._waiting)} topics wanted)')
+
+    def _checkpoint(self) -> None:
+        try:
+            self._writer.checkpoint()
+        except OSError as err:  # a full disk: say so, keep recording into the buffers
+            self.get_logger().error(f'checkpoint of {self._writer.path} failed: {err}',
+                                    throttle_duration_sec=10.0)
 
     def _discover(self) -> None:
         if not self._waiting:
