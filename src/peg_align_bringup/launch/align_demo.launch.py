@@ -5,7 +5,8 @@ installed): the same four nodes, each reading its section of config/align_demo.y
 `preset:=realistic` lays the simulator's preset (puma_sim's config/realistic.yaml) over it, as
 `launcher --preset realistic` does. Unlike `launcher`, this passes the YAML as is, so keep
 align_server's hole_top_z_m and workspace_min_m / workspace_max_m consistent
-with puma_sim's scene if you change it.
+with puma_sim's scene if you change it. `enclaves:=true` starts each node in its SROS2 enclave
+(/peg_align/<node>, as `launcher --enclaves`; docs/security.md).
 """
 
 import os
@@ -16,6 +17,8 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from peg_align_bringup import security
+
 NODES = (('puma_sim', 'puma_sim_node', 'puma_sim_node'),
          ('peg_align_vision', 'tracker_node', 'tracker'),
          ('peg_align_vision', 'ellipse_fitter_node', 'ellipse_fitter'),
@@ -25,13 +28,15 @@ NODES = (('puma_sim', 'puma_sim_node', 'puma_sim_node'),
 def _nodes(context):
     config = LaunchConfiguration('config').perform(context)
     preset = LaunchConfiguration('preset').perform(context)
+    enclaves = LaunchConfiguration('enclaves').perform(context).lower() in ('true', '1')
     files = [config]
     if preset:
         path = os.path.join(get_package_share_directory('puma_sim'), 'config', preset + '.yaml')
         if not os.path.isfile(path):
             raise RuntimeError(f"no simulator preset '{preset}' ({path} does not exist)")
         files.append(path)  # later files win: the preset over the config
-    return [Node(package=pkg, executable=exe, name=name, parameters=files, output='screen')
+    return [Node(package=pkg, executable=exe, name=name, parameters=files, output='screen',
+                 ros_arguments=['--enclave', security.enclave(name)] if enclaves else None)
             for pkg, exe, name in NODES]
 
 
@@ -41,5 +46,7 @@ def generate_launch_description():
         DeclareLaunchArgument('config', default_value=default, description='parameters YAML'),
         DeclareLaunchArgument('preset', default_value='',
                               description="simulator preset over the config, e.g. 'realistic'"),
+        DeclareLaunchArgument('enclaves', default_value='false',
+                              description='start each node in its SROS2 enclave /peg_align/<node>'),
         OpaqueFunction(function=_nodes),
     ])

@@ -4,6 +4,8 @@
     launcher -p puma_sim_node.seed=3 -- align_client --sim-target --sim-truth
                                               run a command against the graph, then stop it
     launcher --preset realistic               the simulator's realistic scene and camera
+    launcher --write-policy policy.xml        the graph's SROS2 policy (docs/security.md), then exit
+    launcher --enclaves -- align_client ...   each node in its enclave, the command in the operator's
 
 Each node is a separate process (its installed executable, as `ros2 run` starts it) in its
 own process group, with its output in <log-dir>/<node>.log. The launcher waits for each
@@ -33,6 +35,7 @@ from pathlib import Path
 
 import yaml
 
+from peg_align_bringup import security
 from peg_align_common import vision_names
 from peg_align_control import names as control_names
 from puma_sim import names as sim_names
@@ -105,11 +108,32 @@ def executable_path(package: str, executable: str) -> Path:
     return path
 
 
+def node_command(spec: NodeSpec, params_file: Path, enclaves: bool = False) -> list[str]:
+    """A node's command line, as `ros2 run` would start it; with `enclaves`, its SROS2 enclave
+    (security.enclave), which rcl uses when ROS_SECURITY_ENABLE=true (docs/security.md)."""
+    cmd = [str(executable_path(spec.package, spec.executable)), '--ros-args',
+           '--params-file', str(params_file)]
+    return cmd + (['--enclave', security.enclave(spec.name)] if enclaves else [])
+
+
+def security_environment(enclaves: bool, operator: bool = False) -> dict:
+    """The environment of a node (or, with `operator`, of the command run against the graph).
+    With `enclaves`, a ROS_SECURITY_ENCLAVE_OVERRIDE from this shell, which rcl would let win
+    over every node's own enclave, is dropped for the nodes; the command runs as the operator
+    (align_client's enclave) unless the shell's override says otherwise."""
+    env = dict(os.environ)
+    if enclaves and operator:
+        env.setdefault(security.ENCLAVE_OVERRIDE_ENV, security.enclave(security.CLIENT_NODE))
+    elif enclaves:
+        env.pop(security.ENCLAVE_OVERRIDE_ENV, None)
+    return env
+
+
 class Graph:
     """The running processes; a context manager that always stops them."""
 
-    def __init__(self, config: dict, log_dir: Path, quiet: bool = False):
-        self.config, self.log_dir, self.quiet = config, log_dir, quiet
+    def __init__(self, config: dict, log_dir: Path, quiet: bool = False, enclaves: bool = False):
+        self.config, self.log_dir, self.quiet, self.enclaves = config, log_dir, quiet, enclaves
         self.procs: list[tuple[NodeSpec, subprocess.Popen, Path]] = []
         log_dir.mkdir(parents=True, exist_ok=True)
         self.params_file = log_dir / 'parameters.yaml'
@@ -124,11 +148,11 @@ class Graph:
     def start(self, ready_timeout_s: float = 90.0):
         for spec in GRAPH:
             log = self.log_dir / f'{spec.name}.log'
-            cmd = [str(executable_path(spec.package, spec.executable)), '--ros-args',
-                   '--params-file', str(self.params_file)]
+            cmd = node_command(spec, self.params_file, self.enclaves)
+            env = {**security_environment(self.enclaves), 'PYTHONUNBUFFERED': '1'}
             with open(log, 'w') as out:
                 proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                        start_new_session=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'})
+                                        start_new_session=True, env=env)
             self.procs.append((spec, proc, log))
             self._wait_ready(spec, proc, log, ready_timeout_s)
             if not self.quiet:
@@ -179,14 +203,19 @@ def parse_args(argv):
                     help="a simulator preset over the YAML, e.g. 'realistic' (puma_sim's config/NAME.yaml)")
     ap.add_argument('--log-dir', type=Path, help='where the node logs go (default: a new temp folder)')
     ap.add_argument('--ready-timeout', type=float, default=90.0, help='s per node')
+    ap.add_argument('--enclaves', action='store_true',
+                    help='start each node in its SROS2 enclave /peg_align/<node>, the command in '
+                         "align_client's (used when ROS_SECURITY_ENABLE=true; docs/security.md)")
+    ap.add_argument('--write-policy', type=Path, metavar='FILE',
+                    help="write the graph's SROS2 policy (who may move the robot) to FILE and exit")
     ap.add_argument('command', nargs=argparse.REMAINDER, help='-- a command to run against the graph')
     return ap.parse_args(argv)
 
 
-def run_command(command) -> int:
+def run_command(command, env=None) -> int:
     """Run a command to its end. Ctrl-C reaches it too (same terminal process group); the graph
     stays up meanwhile so that the command can finish cleanly (align_client cancels its goal)."""
-    proc = subprocess.Popen(command)
+    proc = subprocess.Popen(command, env=env)
     deadline = None
     while True:
         try:
@@ -215,16 +244,20 @@ def interrupt_on_signals() -> None:
 def main(argv=None):
     args = parse_args(sys.argv[1:] if argv is None else argv)
     command = args.command[1:] if args.command[:1] == ['--'] else args.command
+    if args.write_policy:
+        say(f'{args.write_policy}: {security.write_policy(args.write_policy)} enclaves under '
+            f'{security.ENCLAVE_ROOT} (docs/security.md)')
+        sys.exit(0)
     interrupt_on_signals()
     code = 0
     try:
         config = load_config(args.config or default_config(), args.param, args.preset)
         log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix='peg_align_'))
-        with Graph(config, log_dir) as graph:
+        with Graph(config, log_dir, enclaves=args.enclaves) as graph:
             graph.start(args.ready_timeout)
             say('graph ready' + (f': running {" ".join(command)}' if command else ' (Ctrl-C stops it)'))
             if command:
-                code = run_command(command)
+                code = run_command(command, security_environment(args.enclaves, operator=True))
             else:
                 while True:
                     graph.check_alive()
