@@ -104,7 +104,8 @@ def graph(launch, ros_node):
     launcher's loader), the simulator presets named, these align_server parameters (a dict) and
     these puma_sim_node parameters; each node waited
     for until it logged its ready line, then until the tracker has camera images (before that
-    the server rejects every goal)."""
+    the server rejects every goal). Returns the node processes by node name (their output is
+    each node's log)."""
     from peg_align_bringup.launcher import GRAPH, default_config, load_config
     from peg_align_common import vision_names
     from peg_align_interfaces.srv import DetectFeatures
@@ -114,13 +115,16 @@ def graph(launch, ros_node):
         overrides = ([f'puma_sim_node.{k}={v}' for k, v in sim.items()]
                      + [f'align_server.{k}={v}' for k, v in (server or {}).items()])
         config = load_config(default_config(), overrides, presets)
+        nodes = {}
         for spec in GRAPH:
-            node = launch(spec.package, spec.executable, config[spec.name]['ros__parameters'], name=spec.name)
+            node = nodes[spec.name] = launch(spec.package, spec.executable,
+                                             config[spec.name]['ros__parameters'], name=spec.name)
             node.wait_for_output(spec.ready, timeout=90.0)
         detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
         assert detect.wait_for_service(timeout_sec=10.0)
         assert spin_until(ros_node, lambda: call_service(ros_node, detect, DetectFeatures.Request(),
                                                          10.0).success, timeout=30.0), \
             'no camera images at the tracker'
+        return nodes
 
     return start

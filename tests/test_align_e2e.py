@@ -4,19 +4,30 @@ Each scenario starts puma_sim_node, tracker_node, ellipse_fitter_node and align_
 product's own configuration (config/align_demo.yaml through the launcher's loader), clicks the
 target hole where the simulator says it is (as an operator would), aligns and inserts, then asks
 the simulator's ground truth (evaluation only) for the lateral error and the insertion verdict.
-A second group checks the server's contract: bad goals rejected, one goal at a time, cancel.
+A second group checks the server's contract: bad goals rejected (with the reason the server
+logs), one goal at a time, cancel (answered, the arm stopped part-way through its move). The last
+runs the installed launcher and align_client, as a user does, on the paper's loop.
 """
 
+import json
 import math
 
+import matplotlib
+import matplotlib.image as mpimg
+import numpy as np
 import pytest
 from action_msgs.msg import GoalStatus
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from action_msgs.srv import CancelGoal
+from geometry_msgs.msg import PoseStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import JointState
 
-from harness import align_action, send_goal, sim_truth, spin_until, wait_future
+from harness import align_action, executable_path, send_goal, sim_truth, spin_until, wait_future
+from peg_align_common import contract, vision_names
 from peg_align_control import names
+from peg_align_control.axis_image import projective_centre
 from peg_align_interfaces.action import Align
-from peg_align_interfaces.msg import AlignResult
+from peg_align_interfaces.msg import AlignResult, ImageEllipse
 
 
 @pytest.mark.parametrize('seed, target_hole, encoding', [(-1, 0, 'mono8'), (0, 1, 'mono8'), (2, 2, 'rgb8'),
@@ -50,38 +61,156 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole, encoding):
     assert end.inserted and not end.collided, end.verdict
 
 
+class ArmRecord:
+    """What the robot driver reports, stamped on the robot's clock (s): joint 6's angle and the tip."""
+
+    def __init__(self, node):
+        self.theta6, self.tip = [], []
+        sensor = qos_profile_sensor_data
+        node.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints, sensor)
+        node.create_subscription(PoseStamped, contract.TOOL_POSE_TOPIC, self._on_tool, sensor)
+
+    def _on_joints(self, msg):
+        if contract.THETA_JOINT in msg.name:
+            self.theta6.append((_stamp_s(msg), msg.position[list(msg.name).index(contract.THETA_JOINT)]))
+
+    def _on_tool(self, msg):
+        p = msg.pose.position
+        self.tip.append((_stamp_s(msg), np.array([p.x, p.y, p.z])))
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def stopped(samples, since_s, tol):
+    """(robot time the recorded value last changed by more than tol after since_s, its final value)."""
+    after = [(t, np.asarray(value)) for t, value in samples if t >= since_s]
+    final = after[-1][1]
+    moving = [t for t, value in after if np.max(np.abs(value - final)) > tol]
+    return (moving[-1] if moving else since_s), final
+
+
+def rejections(server) -> list[str]:
+    """The reasons align_server gave for the goals it rejected (its WARN lines, on /rosout too,
+    where align_client prints them from), oldest first."""
+    marker = names.GOAL_REJECTED_LOG + ': '
+    return [line.split(marker, 1)[1] for line in server.output().splitlines() if marker in line]
+
+
+def cancel_and_check(node, handle, samples, tol):
+    """Cancel a running goal; check the answer, the outcome, and that the arm stopped within a
+    second of robot time; return where it stopped."""
+    since_s = samples[-1][0]
+    response = wait_future(node, handle.cancel_goal_async(), 10.0)
+    assert response.return_code == CancelGoal.Response.ERROR_NONE, response
+    assert [bytes(g.goal_id.uuid) for g in response.goals_canceling] == [bytes(handle.goal_id.uuid)]
+    result = wait_future(node, handle.get_result_async(), 30.0)
+    assert result.status == GoalStatus.STATUS_CANCELED
+    assert result.result.outcome == Align.Result.OUTCOME_CANCELED, result.result.message
+    spin_until(node, lambda: False, 1.0)  # 2 s of robot time: an arm still moving would show it
+    stop_s, where = stopped(samples, since_s, tol)
+    assert stop_s - since_s < 1.0, f'the arm moved on for {stop_s - since_s:.2f} s of robot time'
+    return where
+
+
 def test_bad_goals_are_rejected_and_one_goal_runs_at_a_time_and_cancel_stops(graph, ros_node):
-    graph()
+    server = graph()[names.ALIGN_SERVER_NODE]
+    arm = ArmRecord(ros_node)
     hole = sim_truth(ros_node, 0).holes[0]
     client = align_action(ros_node)
     good = dict(feature_u=hole.u, feature_v=hole.v)
-    for bad in (dict(feature_u=300.0, feature_v=50.0), dict(feature_u=math.nan, feature_v=hole.v),
-                dict(good, sweep_angle=0.0), dict(good, sweep_angle=7.0), dict(good, size_tolerance_px2=0.0),
-                dict(good, probe_step=-0.005), dict(feature_u=hole.u + 40.0, feature_v=hole.v + 30.0)):
+    far_u, far_v = hole.u + 40.0, hole.v + 30.0
+    for k, (bad, reason) in enumerate([
+            (dict(feature_u=300.0, feature_v=50.0), 'pixel (300, 50) is outside the 256x242 image'),
+            (dict(feature_u=math.nan, feature_v=hole.v), 'feature_u is not a number (nan)'),
+            (dict(good, sweep_angle=0.0), 'sweep_angle must be in (0, 2 pi] rad (got 0)'),
+            (dict(good, sweep_angle=7.0), 'sweep_angle must be in (0, 2 pi] rad (got 7)'),
+            (dict(good, size_tolerance_px2=0.0), 'size_tolerance_px2 must be > 0 (got 0)'),
+            (dict(good, probe_step=-0.005), 'probe_step is negative (-0.005)'),
+            (dict(feature_u=far_u, feature_v=far_v), f'no feature within 10 px of ({far_u:g}, {far_v:g})')]):
         assert not send_goal(ros_node, client, **bad).accepted, bad
+        assert spin_until(ros_node, lambda k=k: len(rejections(server)) > k, 5.0), server.output()
+        assert reason in rejections(server)[k], (reason, rejections(server)[k])
 
     phases = []
+    assert spin_until(ros_node, lambda: arm.theta6 and arm.tip, 5.0)
+    theta_start = arm.theta6[-1][1]
     running = send_goal(ros_node, client, lambda msg: phases.append(msg.feedback.phase), **good)
     assert running.accepted
     assert not send_goal(ros_node, client, **good).accepted  # one goal at a time
+    assert spin_until(ros_node, lambda: len(rejections(server)) == 8, 5.0), server.output()
+    assert rejections(server)[-1] == 'another alignment is running (one goal at a time)'
     assert spin_until(ros_node, lambda: Align.Feedback.PHASE_SWEEPING in phases, 60.0)
     # planned sweeps: the probes come first, at the sweep's start angle
     assert phases[:3] == [Align.Feedback.PHASE_SELECTING, Align.Feedback.PHASE_PROBING,
                           Align.Feedback.PHASE_SWEEPING]
-    wait_future(ros_node, running.cancel_goal_async(), 10.0)
-    result = wait_future(ros_node, running.get_result_async(), 30.0)
-    assert result.status == GoalStatus.STATUS_CANCELED
-    assert result.result.outcome == Align.Result.OUTCOME_CANCELED
-    stopped = sim_truth(ros_node, 0).peg_tip.position
+    assert spin_until(ros_node, lambda: abs(arm.theta6[-1][1] - theta_start) > 0.05, 10.0)  # turning
+    theta_stop = cancel_and_check(ros_node, running, arm.theta6, 1e-6)
+    assert abs(theta_stop - theta_start) < math.pi / 2 - 0.5  # well short of the quarter turn
+    stopped_tip = sim_truth(ros_node, 0).peg_tip
     spin_until(ros_node, lambda: False, 1.0)
-    assert sim_truth(ros_node, 0).peg_tip.position == stopped  # the arm stays where it stopped
+    assert sim_truth(ros_node, 0).peg_tip == stopped_tip  # the arm stays where it stopped, turned too
 
-    # after a cancel the server takes a new goal (the hole has moved in the image meanwhile)
+    # After a cancel the server takes a new goal (the hole has moved in the image meanwhile). Its
+    # first probe, +X by 50 mm, takes 2.5 s of robot time at 20 mm/s: a cancel once it is under
+    # way stops it part-way.
     hole = sim_truth(ros_node, 0).holes[0]
-    again = send_goal(ros_node, client, feature_u=hole.u, feature_v=hole.v, max_positions=1, insert=False)
+    base = arm.tip[-1][1]
+    again = send_goal(ros_node, client, feature_u=hole.u, feature_v=hole.v, probe_step=0.05, max_positions=1,
+                      insert=False)
     assert again.accepted
-    wait_future(ros_node, again.cancel_goal_async(), 10.0)
-    wait_future(ros_node, again.get_result_async(), 30.0)
+    assert spin_until(ros_node, lambda: arm.tip[-1][1][0] - base[0] > 0.002, 30.0)
+    travelled = cancel_and_check(ros_node, again, arm.tip, 1e-5) - base
+    assert 0.002 < travelled[0] < 0.04 and np.hypot(*travelled[1:]) < 1e-4, travelled  # cut short, on +X
+
+
+def test_launcher_and_align_client_run_the_papers_loop(launch, ros_node, tmp_path):
+    """The installed `launcher` and `align_client`, started where `ros2 run` finds them, end to end
+    on the default scene, with the paper's loop: each step aims at the ellipse centre (C, F)
+    (`projective_centre` false) and is never corrected (`max_step_corrections` 0)."""
+    published = []  # the full result, positions and Jacobians, as bag_record would see it
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    ros_node.create_subscription(AlignResult, names.RESULT_TOPIC, published.append, latched)
+    ellipses = {}  # the fitter's final image-ellipses, with their samples
+    ros_node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC,
+                                 lambda m: m.final and ellipses.setdefault(m.sweep_id, m), 10)
+    figures, summary = tmp_path / 'figures', tmp_path / 'result.json'
+    client = [str(executable_path('peg_align_control', 'align_client')), '--sim-target', '--sim-truth',
+              '--figures', str(figures), '--json', str(summary)]
+    run = launch(None, 'launcher', command=[
+        str(executable_path('peg_align_bringup', 'launcher')), '--log-dir', str(tmp_path / 'logs'),
+        '-p', 'puma_sim_node.real_time_factor=2.0', '-p', 'align_server.projective_centre=false',
+        '-p', 'align_server.max_step_corrections=0', '--', *client])
+    assert spin_until(ros_node, lambda: run.returncode is not None, 300.0), run.output()
+    assert run.returncode == 0, run.output()
+    report = json.loads(summary.read_text())
+    assert report['outcome'] == 'ALIGNED' and report['success'], report['message']
+    assert report['lateral_error_m'] <= 0.5e-3 and report['inserted'], report['verdict']
+    assert 'outcome: ALIGNED' in run.output() and ' position    X (mm)    Y (mm)' in run.output()
+
+    assert spin_until(ros_node, lambda: published, 10.0)
+    result = published[-1]
+    assert result.outcome == Align.Result.OUTCOME_ALIGNED and len(result.positions) == report['positions']
+    assert result.probe_moves == 2 * len(result.positions)  # two probes per position, no corrections
+    # The first step, J s = (C, F) - p: aimed at the ellipse centre, not at the projective axis
+    # image of the same samples (the default loop's target, px off it on this ~100 mm ellipse),
+    # and where the robot went (not corrected).
+    first = result.positions[0]
+    assert first.size_px2 > 1e4
+    sweep = ellipses[first.sweep_id]
+    projective = projective_centre(sweep.sample_theta, sweep.sample_u, sweep.sample_v)
+    assert math.dist(projective, (first.center_u, first.center_v)) > 2.0
+    moved_px = np.reshape(first.jacobian, (2, 2)) @ (first.step_x, first.step_y)
+    np.testing.assert_allclose(moved_px, (first.center_u - first.feature_u, first.center_v - first.feature_v),
+                               atol=0.5)
+
+    # The figures show this run: its image-ellipses (in the first position's colour), positions, first frame.
+    shown = {name: mpimg.imread(figures / name)[..., :3]
+             for name in ('image_ellipses.png', 'robot_positions.png', 'first_frame.png')}
+    first_colour = matplotlib.colormaps['viridis'](0.0)[:3]
+    assert (np.abs(shown['image_ellipses.png'] - first_colour).max(axis=-1) < 0.08).sum() > 300
+    assert all(image.std() > 0.05 for image in shown.values())
 
 
 def test_a_simulator_slower_than_real_time_does_not_time_out_its_moves(graph, ros_node):

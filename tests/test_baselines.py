@@ -221,5 +221,5 @@ def test_the_taught_servo_refuses_a_singular_jacobian():
     with pytest.raises(RuntimeError, match='probe first'):
         servo.step((90.0, 90.0))
     servo.probe_jacobian((90.0, 90.0), (91.0, 91.0), (92.0, 92.0))  # both probes move the image alike
-    with pytest.raises(np.linalg.LinAlgError):
+    with pytest.raises(np.linalg.LinAlgError, match='the image Jacobian is singular'):
         servo.step((90.0, 90.0))

@@ -6,11 +6,12 @@ import time
 import numpy as np
 import pytest
 
-from harness import call_service, spin_until, wait_future
+from harness import call_service, get_parameters, spin_until, wait_future
 from puma_sim import names
 from puma_sim.params import SimParams
 
 RTF = 4.0  # tests run the simulator faster than real time
+SIM_NODE = '/puma_sim_node'
 
 
 @pytest.fixture
@@ -149,7 +150,8 @@ def test_move_to_reaches_and_rejects(sim, ros_node):
     result = _move(ros_node, client, *target, speed=-1.0)[0].result
     assert result.error_code == R.ERROR_INVALID
     # Unreachable: widen the workspace box, then ask for a point beyond the arm's reach.
-    _set_params(ros_node, {'workspace_max': [1.5, 0.15, 0.22]})
+    (widened,) = _set_params(ros_node, {'workspace_max': [1.5, 0.15, 0.22]})
+    assert widened.successful, widened.reason
     result = _move(ros_node, client, 1.2, 0.0, 0.15, 0.0)[0].result
     assert result.error_code == R.ERROR_UNREACHABLE, result.message
     # The arm did not move on any refusal.
@@ -183,23 +185,59 @@ def _set_params(ros_node, values):
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
-    client = ros_node.create_client(SetParameters, '/puma_sim_node/set_parameters')
+    client = ros_node.create_client(SetParameters, f'{SIM_NODE}/set_parameters')
     request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
                                                 for k, v in values.items()])
     return call_service(ros_node, client, request).results
 
 
 def test_bad_parameters_refused(sim, ros_node):
+    from rclpy.action import ActionClient
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image, JointState
+
+    from peg_align_interfaces.action import MoveTo
+
+    watched = ('real_time_factor', 'workspace_min', 'camera_fov_rad', 'noise_sigma')
+    before = get_parameters(ros_node, SIM_NODE, watched)
+    assert before == [RTF, SimParams().workspace_min, SimParams().camera_fov_rad, 0.0]
+    focal_px = _truth(ros_node).focal_length_px
     refused = [
-        {'real_time_factor': -1.0},                      # outside its range
-        {'workspace_min': [0.8, -0.15, 0.09]},           # above workspace_max in X
-        {'camera_fov_rad': 1.0},                         # read-only: meaningless live
+        ({'real_time_factor': -1.0}, 'out of range'),                                  # outside its range
+        ({'workspace_min': [0.8, -0.15, 0.09]}, 'workspace_min must be below workspace_max'),  # X above max
+        ({'camera_fov_rad': 1.0}, 'read-only'),                                        # meaningless live
     ]
-    for values in refused:
+    for values, reason in refused:
         (result,) = _set_params(ros_node, values)
-        assert not result.successful and result.reason, values
+        assert not result.successful and reason in result.reason, (values, result.reason)
+    # Left as they were, in the parameters and in what the simulator does: the camera's focal
+    # length, and a move to X 0.50 m, inside the workspace box but outside the refused one.
+    assert get_parameters(ros_node, SIM_NODE, watched) == before
+    assert _truth(ros_node).focal_length_px == focal_px
+    joints = []
+    ros_node.create_subscription(JointState, names.JOINT_STATES_TOPIC, joints.append, 10)
+    assert spin_until(ros_node, lambda: joints, 10)
+    tip = _truth(ros_node).peg_tip.position
+    client = ActionClient(ros_node, MoveTo, names.MOVE_TO_ACTION)
+    moved = _move(ros_node, client, 0.50, tip.y, tip.z, joints[-1].position[5])[0].result
+    assert moved.success and moved.x == pytest.approx(0.50), moved.message
+
+    # Accepted, and in effect from the next frames: a still arm's frames were identical, now
+    # they differ by the read noise.
+    frames = []
+    ros_node.create_subscription(Image, names.IMAGE_TOPIC, frames.append, qos_profile_sensor_data)
+
+    def frame_to_frame_std(after_s):
+        assert spin_until(ros_node, lambda: len([f for f in frames if _stamp(f) > after_s]) >= 2, 10)
+        a, b = (np.frombuffer(bytes(f.data), np.uint8).astype(float) for f in
+                [f for f in frames if _stamp(f) > after_s][:2])
+        return float(np.std(a - b))
+
+    assert frame_to_frame_std(_stamp_of(_truth(ros_node))) == 0.0
     (result,) = _set_params(ros_node, {'noise_sigma': 2.0})
     assert result.successful, result.reason
+    assert get_parameters(ros_node, SIM_NODE, ['noise_sigma']) == [2.0]
+    assert frame_to_frame_std(_stamp_of(_truth(ros_node))) > 1.0  # 2 grey levels per frame, some clipped
 
 
 def _pose_matrix(pose):

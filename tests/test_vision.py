@@ -17,7 +17,7 @@ from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 
-from harness import call_service, spin_until
+from harness import call_service, get_parameters, spin_until
 from peg_align_common import contract
 from peg_align_common import vision_names as names
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
@@ -254,15 +254,37 @@ def test_bad_parameter_values_are_refused_with_reasons(vision, ros_node):
 
     tracker, fitter = vision
     service = '/tracker/set_parameters'
+    watched = ('window_px', 'max_jump_px')
+    before = get_parameters(ros_node, '/tracker', watched)
     even = set_parameter(ros_node, service, Parameter('window_px', Parameter.Type.INTEGER, 14))
-    assert not even.successful and even.reason
+    assert not even.successful and 'window_px is not a valid step' in even.reason, even.reason  # odd only
     too_far = set_parameter(ros_node, service, Parameter('max_jump_px', Parameter.Type.DOUBLE, 9.0))
     assert not too_far.successful and 'window_px/2' in too_far.reason
+    assert get_parameters(ros_node, '/tracker', watched) == before
     fine = set_parameter(ros_node, service, Parameter('max_jump_px', Parameter.Type.DOUBLE, 3.0))
-    assert fine.successful
+    assert fine.successful, fine.reason
+    assert get_parameters(ros_node, '/tracker', watched) == [before[0], 3.0]
     fixed = set_parameter(ros_node, '/ellipse_fitter/set_parameters',
                           Parameter('joint_name', Parameter.Type.STRING, 'joint_5'))
     assert not fixed.successful and 'read-only' in fixed.reason.lower()
+    assert get_parameters(ros_node, '/ellipse_fitter', ['joint_name']) == [contract.THETA_JOINT]
+
+    # select_radius_px, live: the selection a click 6 px from the hole gets follows the accepted
+    # value and ignores a refused one.
+    robot = FakeRobot(ros_node, synthetic.PinholeSweep())
+    select = ros_node.create_client(SelectFeature, names.SELECT_SERVICE)
+    u0, v0 = robot.truth(0.0)
+    click = SelectFeature.Request(u=u0 - 6.0, v=v0)  # the other hole is 15 px away
+    # within the default 10 px, once the tracker has frames (a new publisher takes a moment)
+    assert spin_until(ros_node, lambda: robot.frame(0.0, spin_s=0.1)
+                      or call_service(ros_node, select, click).success, timeout=20.0)
+    narrow = set_parameter(ros_node, service, Parameter('select_radius_px', Parameter.Type.DOUBLE, 4.0))
+    assert narrow.successful, narrow.reason
+    refused = set_parameter(ros_node, service, Parameter('select_radius_px', Parameter.Type.DOUBLE, 0.1))
+    assert not refused.successful and 'out of range' in refused.reason, refused.reason
+    assert get_parameters(ros_node, '/tracker', ['select_radius_px']) == [4.0]
+    far = call_service(ros_node, select, click)
+    assert not far.success and 'no feature within 4 px' in far.message, far.message
     for node in (tracker, fitter):  # SIGTERM, as a launcher sends it, also exits 0
         os.killpg(node.proc.pid, signal.SIGTERM)
         assert node.proc.wait(timeout=10) == 0

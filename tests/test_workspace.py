@@ -1,13 +1,14 @@
 """The workspace sets itself up idempotently, finds executables like `ros2 run`, and lints clean."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from harness import NodeProcess
+from harness import NodeProcess, executable_path
 
 ROOT = Path(__file__).resolve().parents[1]
 WS = ROOT / 'ros_ws'
@@ -77,15 +78,26 @@ def test_executables_run_under_the_venvs_interpreter():
 
 
 def test_executables_are_where_ros2_run_looks():
-    """Each ament_python package's console scripts sit in <prefix>/lib/<package>/."""
+    """Each ament_python package's console scripts are installed in <prefix>/lib/<package>/, as
+    executables that start the package's entry point. (test_align_e2e runs `launcher` and
+    `align_client` from there end to end; the nodes start from there in every system test.)"""
     from ament_index_python.packages import get_package_prefix
 
+    declared = {}
     for package in ('peg_align_common', 'puma_sim', 'peg_align_vision', 'peg_align_control',
                     'peg_align_bringup', 'peg_align_bag_tools'):
         prefix = Path(get_package_prefix(package))
         setup_cfg = (ROOT / 'src' / package / 'setup.cfg').read_text()
         assert f'install_scripts=$base/lib/{package}' in setup_cfg
         assert prefix == WS / 'install' / package
+        setup_py = (ROOT / 'src' / package / 'setup.py').read_text()
+        for name in re.findall(r"'(\w+) = [\w.]+:main'", setup_py):
+            declared[name] = package
+            path = executable_path(package, name)  # where `ros2 run <package> <name>` looks
+            assert path == prefix / 'lib' / package / name
+            assert f"'console_scripts', '{name}'" in path.read_text(), path  # this entry point's script
+    assert {'puma_sim_node', 'tracker_node', 'ellipse_fitter_node', 'align_server', 'align_client',
+            'launcher', 'bag_record', 'bag_play'} <= declared.keys(), declared
 
 
 def test_harness_escalates_to_sigkill(ros_domain):

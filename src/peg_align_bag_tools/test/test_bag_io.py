@@ -156,7 +156,7 @@ def test_truncated_mcap_is_reported(tmp_path, typestore):
 def test_missing_metadata_and_garbage_storage_are_reported(tmp_path, typestore):
     bag = write_bag(tmp_path / 'run', typestore, storage='sqlite3')
     (bag / 'run.db3').write_bytes(b'not a database' * 100)
-    with pytest.raises(bag_io.BagCorrupt):
+    with pytest.raises(bag_io.BagCorrupt, match=r'run\.db3: file is not a database'):
         with bag_io.BagReader(bag) as reader:
             reader.verify()
     (bag / 'metadata.yaml').unlink()
@@ -170,7 +170,7 @@ def test_truncated_sqlite3_is_reported(tmp_path, typestore):
     with sqlite3.connect(db) as con:  # a few pages worth of messages, so truncation hits data
         con.execute('VACUUM')
     os.truncate(db, db.stat().st_size // 2)
-    with pytest.raises(bag_io.BagCorrupt):
+    with pytest.raises(bag_io.BagCorrupt, match=r'run\.db3: database disk image is malformed'):
         with bag_io.BagReader(bag) as reader:
             reader.verify()
 

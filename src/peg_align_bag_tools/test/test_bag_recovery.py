@@ -136,5 +136,5 @@ def test_recover_reports_what_cannot_be_recovered(tmp_path):
     (tmp_path / 'junk' / 'junk.mcap').write_bytes(b'not an mcap file at all')
     with pytest.raises(bag_io.BagCorrupt, match='bad magic'):
         bag_recovery.recover(tmp_path / 'junk')
-    with pytest.raises(bag_io.BagNotFound):
+    with pytest.raises(bag_io.BagNotFound, match='no bag folder at .*missing'):
         bag_recovery.recover(tmp_path / 'missing')

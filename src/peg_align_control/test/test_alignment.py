@@ -185,11 +185,16 @@ def test_insertion_refused_is_insertion_failed():
 
 
 def test_step_out_of_the_workspace_is_robot_refused():
+    # The loop is not told the workspace: the robot's refusal of the first step ends the goal.
     cell = random_cell(0, noise_px=0.05)
-    cell.workspace = ((0.2, 0.8), (-0.3, cell.state.y + 0.01))  # the robot may not go further +Y
+    limit = cell.state.x + 0.01  # the robot may not go further +X...
+    assert cell.hole[0] > limit + 0.05  # ...and the hole is beyond that: the first step must leave it
+    cell.workspace = ((0.2, limit), (-0.3, 0.3))
     result = align(cell)
-    if cell.hole[1] > cell.state.y + 0.01:
-        assert result.outcome == Outcome.ROBOT_REFUSED and 'workspace' in result.message
+    assert result.outcome == Outcome.ROBOT_REFUSED and 'outside the workspace' in result.message
+    assert len(result.positions) == 1 and result.positions[0].size_px2 > 1e3  # refused after one sweep
+    assert all(move.x <= limit for move in cell.moves)
+    assert result.final_pose == cell.state
 
 
 def test_too_short_sweep_is_fit_failed():

@@ -164,7 +164,7 @@ def test_the_tools_translation_is_taken_along_its_own_axes_at_the_first_pose():
         for scale in (1.0, -3.0):  # any scale and sign of the quaternion: the same rotation
             moved = translation.displacement((*p0, *np.multiply(q0, scale)), (*p1, *q1))
             assert moved == pytest.approx((R0.T @ (p1 - p0))[:2], abs=1e-12)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match='zero quaternion'):
         translation.displacement((*p0, 0.0, 0.0, 0.0, 0.0), (*p1, *q1))
 
 
@@ -177,5 +177,5 @@ def test_tool_poses_are_interpolated_with_the_quaternions_sign_kept():
     assert pose[:3] == pytest.approx((0.55, 0.05, 0.2)) and np.linalg.norm(pose[3:]) == pytest.approx(1.0)
     assert abs(np.dot(pose[3:], q)) == pytest.approx(1.0)
     assert poses.at(0.9) is None and poses.at(1.2) is None
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match='non-finite tool pose'):
         poses.add(1.2, (np.nan, 0.0, 0.0), q)

@@ -6,6 +6,7 @@ as the 2 mm holes appear in the 256x242 wrist camera.
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -209,10 +210,12 @@ def test_detect_lists_the_holes_best_first_and_nothing_in_noise():
     assert tracker.nearest([], 1, 1) == (None, math.inf)
 
 
-@pytest.mark.parametrize('bad', [dict(window_px=14), dict(max_jump_px=0.0), dict(min_quality=1.5),
-                                 dict(max_radius_px=9.0), dict(min_contrast=50.0)])
-def test_config_refuses_bad_values(bad):
-    with pytest.raises(ValueError):
+@pytest.mark.parametrize('bad, words', [
+    (dict(window_px=14), 'window_px=14: must be odd'), (dict(max_jump_px=0.0), 'max_jump_px=0.0: must be in'),
+    (dict(min_quality=1.5), 'min_quality=1.5: must be in'), (dict(max_radius_px=9.0), 'max_radius_px=9.0'),
+    (dict(min_contrast=50.0), 'min_contrast must be > 0 and <= reference_contrast')])
+def test_config_refuses_bad_values(bad, words):
+    with pytest.raises(ValueError, match=re.escape(words)):
         WindowTracker(TrackerConfig(**bad))
 
 

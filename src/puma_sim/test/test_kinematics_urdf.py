@@ -60,7 +60,7 @@ def test_unreachable_and_joint_limit_are_value_errors_with_reasons():
         kin.inverse(far)
     with pytest.raises(kin.JointLimitError, match='joint_6'):
         kin.tool_down_joints(0.5, 0.0, 0.15, math.radians(300), 0.11)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r'non-finite target \(nan'):
         kin.tool_down_joints(math.nan, 0.0, 0.15, 0.0, 0.11)
 
 

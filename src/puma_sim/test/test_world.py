@@ -189,10 +189,13 @@ def test_move_planner_bounds_and_refusals(world):
     assert slow.duration_s == pytest.approx(0.2 / 0.035)
     mid = move.pose_at(move.duration_s / 2)
     assert (mid.x, mid.y) == pytest.approx(((start.x + target.x) / 2, (start.y + target.y) / 2))
-    cases = [(driver.OutsideWorkspaceError, driver.TipPose(0.9, 0.0, 0.15, 0.0), 0.05),
-             (driver.InvalidMoveError, driver.TipPose(math.nan, 0.0, 0.15, 0.0), 0.05),
-             (driver.InvalidMoveError, target, -0.1),
-             (driver.JointLimitError, driver.TipPose(start.x, start.y, start.z, 5.0), 0.05)]
-    for error, goal, speed in cases:
-        with pytest.raises(error):
+    cases = [(driver.OutsideWorkspaceError, driver.TipPose(0.9, 0.0, 0.15, 0.0), 0.05,
+              r'target \(0\.9000, 0\.0000, 0\.1500\) m is outside the workspace box X \[0\.400, 0\.700\]'),
+             (driver.InvalidMoveError, driver.TipPose(math.nan, 0.0, 0.15, 0.0), 0.05,
+              'target and speeds must be finite numbers'),
+             (driver.InvalidMoveError, target, -0.1, r'speeds must be positive \(linear -0\.1'),
+             (driver.JointLimitError, driver.TipPose(start.x, start.y, start.z, 5.0), 0.05,
+              'joint_6 would be at 267.0 deg, outside its limits')]
+    for error, goal, speed, words in cases:
+        with pytest.raises(error, match=words):
             driver.plan_move(start, goal, speed, 0.5, box, world.tool_down_joints)
