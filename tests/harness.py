@@ -149,6 +149,18 @@ def call_service(node, client, request, timeout=10.0, resend=True):
                             RESEND_S if resend else None)
 
 
+def get_parameters(node, node_name, names):
+    """The current values of a running node's parameters (its get_parameters service), as Python
+    values (arrays as lists): what a refused set must have left alone and an accepted one changed."""
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    client = node.create_client(GetParameters, f'{node_name}/get_parameters')
+    values = call_service(node, client, GetParameters.Request(names=list(names))).values
+    return [v if isinstance(v, (bool, int, float, str)) else list(v)
+            for v in map(parameter_value_to_python, values)]
+
+
 # --- the /align action and the simulator's ground truth, for the end-to-end tests -------------
 
 def sim_truth(node, hole=-1):
@@ -178,3 +190,42 @@ def send_goal(node, client, feedback_callback=None, **fields):
 
     sent = client.send_goal_async(Align.Goal(**fields), feedback_callback=feedback_callback)
     return wait_future(node, sent, 30.0)
+
+
+LAUNCH_FILE = (Path(__file__).resolve().parents[1] / 'src' / 'peg_align_bringup' / 'launch'
+               / 'align_demo.launch.py')
+LAUNCH_DEFAULTS = {'config': 'c.yaml', 'preset': '', 'enclaves': 'false', 'respawn': 'true',
+                   'respawn_delay': '2.0', 'respawn_max_retries': '10'}
+
+
+def launch_file_nodes(monkeypatch, **arguments):
+    """The Node actions launch/align_demo.launch.py makes for these launch arguments (as
+    strings), with stand-ins for launch and launch_ros, which this workspace does not have."""
+    import importlib.util
+    import sys
+    import types
+
+    made = []
+
+    class Node:
+        def __init__(self, **kwargs):
+            made.append(kwargs)
+
+    class LaunchConfiguration:
+        def __init__(self, name):
+            self.name = name
+
+        def perform(self, context):
+            return context[self.name]
+
+    stubs = {'launch': {'LaunchDescription': list}, 'launch_ros': {},
+             'launch.actions': {'DeclareLaunchArgument': dict, 'OpaqueFunction': dict},
+             'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
+             'launch_ros.actions': {'Node': Node}}
+    for name, attrs in stubs.items():
+        monkeypatch.setitem(sys.modules, name, types.SimpleNamespace(**attrs))
+    spec = importlib.util.spec_from_file_location('align_demo_launch', LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module._nodes({**LAUNCH_DEFAULTS, **arguments})
+    return made

@@ -10,15 +10,13 @@ enclave is granted, or under ROS_SECURITY_STRATEGY=Enforce it would not start. N
 can enforce the policy: the PyPI Fast DDS has no DDS-Security (docs/security.md).
 """
 
-import importlib.util
-import sys
-import types
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 import yaml
 
+from harness import launch_file_nodes
 from peg_align_bringup import launcher, security
 from peg_align_common import contract, vision_names
 from peg_align_control import names as control_names
@@ -222,33 +220,10 @@ def test_enclaves_run_the_command_as_the_operator_and_each_node_as_itself(monkey
 
 def test_the_launch_file_gives_each_node_its_enclave_when_asked(monkeypatch):
     """launch/align_demo.launch.py with stand-ins for launch and launch_ros (not installed here)."""
-    made = []
-
-    class Node:
-        def __init__(self, **kwargs):
-            made.append(kwargs)
-
-    class LaunchConfiguration:
-        def __init__(self, name):
-            self.name = name
-
-        def perform(self, context):
-            return context[self.name]
-    stubs = {'launch': {'LaunchDescription': list}, 'launch_ros': {},
-             'launch.actions': {'DeclareLaunchArgument': dict, 'OpaqueFunction': dict},
-             'launch.substitutions': {'LaunchConfiguration': LaunchConfiguration},
-             'launch_ros.actions': {'Node': Node}}
-    for name, attrs in stubs.items():
-        monkeypatch.setitem(sys.modules, name, types.SimpleNamespace(**attrs))
-    path = SRC / 'peg_align_bringup' / 'launch' / 'align_demo.launch.py'
-    spec = importlib.util.spec_from_file_location('align_demo_launch', path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    module._nodes({'config': 'c.yaml', 'preset': '', 'enclaves': 'true'})
+    made = launch_file_nodes(monkeypatch, enclaves='true')
     assert [(n['name'], n['ros_arguments']) for n in made] == [
         (s.name, ['--enclave', f'/peg_align/{s.name}']) for s in launcher.GRAPH]
-    made.clear()
-    module._nodes({'config': 'c.yaml', 'preset': '', 'enclaves': 'false'})
+    made = launch_file_nodes(monkeypatch, enclaves='false')
     assert [n['ros_arguments'] for n in made] == [None] * len(launcher.GRAPH)
 
 
@@ -325,7 +300,7 @@ def test_the_operators_client_creates_what_its_enclave_grants(policy, rclpy_with
     try:
         client = AlignClient(node)
         assert client.sim_truth() is None  # what --sim-truth and --sim-target create on demand
-        with pytest.raises(TimeoutError):
+        with pytest.raises(TimeoutError, match='parameters are not available: is the simulator running'):
             client.sim_target_hole()
         node.set_parameters([Parameter('use_sim_time', value=True)])  # as main() does against /clock
         seen = created(node)

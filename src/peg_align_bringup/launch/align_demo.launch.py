@@ -6,7 +6,10 @@ installed): the same four nodes, each reading its section of config/align_demo.y
 `launcher --preset realistic` does. Unlike `launcher`, this passes the YAML as is, so keep
 align_server's hole_top_z_m and workspace_min_m / workspace_max_m consistent
 with puma_sim's scene if you change it. `enclaves:=true` starts each node in its SROS2 enclave
-(/peg_align/<node>, as `launcher --enclaves`; docs/security.md).
+(/peg_align/<node>, as `launcher --enclaves`; docs/security.md). A node that exits is started
+again after `respawn_delay` s (launch's respawn); `respawn_max_retries` bounds the restarts
+over the whole run (launch counts them in total, where `launcher --max-respawns` counts per
+minute); `respawn:=false` turns it off.
 """
 
 import os
@@ -18,6 +21,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from peg_align_bringup import security
+from peg_align_bringup.launcher import Respawn
 
 NODES = (('puma_sim', 'puma_sim_node', 'puma_sim_node'),
          ('peg_align_vision', 'tracker_node', 'tracker'),
@@ -29,6 +33,9 @@ def _nodes(context):
     config = LaunchConfiguration('config').perform(context)
     preset = LaunchConfiguration('preset').perform(context)
     enclaves = LaunchConfiguration('enclaves').perform(context).lower() in ('true', '1')
+    respawn = LaunchConfiguration('respawn').perform(context).lower() in ('true', '1')
+    delay = float(LaunchConfiguration('respawn_delay').perform(context))
+    retries = int(LaunchConfiguration('respawn_max_retries').perform(context))
     files = [config]
     if preset:
         path = os.path.join(get_package_share_directory('puma_sim'), 'config', preset + '.yaml')
@@ -36,7 +43,8 @@ def _nodes(context):
             raise RuntimeError(f"no simulator preset '{preset}' ({path} does not exist)")
         files.append(path)  # later files win: the preset over the config
     return [Node(package=pkg, executable=exe, name=name, parameters=files, output='screen',
-                 ros_arguments=['--enclave', security.enclave(name)] if enclaves else None)
+                 ros_arguments=['--enclave', security.enclave(name)] if enclaves else None,
+                 respawn=respawn, respawn_delay=delay, respawn_max_retries=retries)
             for pkg, exe, name in NODES]
 
 
@@ -48,5 +56,10 @@ def generate_launch_description():
                               description="simulator preset over the config, e.g. 'realistic'"),
         DeclareLaunchArgument('enclaves', default_value='false',
                               description='start each node in its SROS2 enclave /peg_align/<node>'),
+        DeclareLaunchArgument('respawn', default_value='true', description='restart a node that exits'),
+        DeclareLaunchArgument('respawn_delay', default_value=str(Respawn.delay_s),
+                              description='s before a node that exited is started again'),
+        DeclareLaunchArgument('respawn_max_retries', default_value='10',
+                              description='restarts of one node over the whole run (-1: no bound)'),
         OpaqueFunction(function=_nodes),
     ])

@@ -29,8 +29,9 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
@@ -129,12 +130,38 @@ def security_environment(enclaves: bool, operator: bool = False) -> dict:
     return env
 
 
-class Graph:
-    """The running processes; a context manager that always stops them."""
+@dataclass(frozen=True)
+class Respawn:
+    """`ros2 launch`'s respawn: a node that exits while the graph runs is started again after
+    `delay_s`, at most `max_per_minute` times in any minute (then the graph stops: a node that
+    cannot stay up is a fault to fix, not to hide). `max_per_minute` 0: no respawn."""
 
-    def __init__(self, config: dict, log_dir: Path, quiet: bool = False, enclaves: bool = False):
+    delay_s: float = 2.0
+    max_per_minute: int = 3
+
+
+@dataclass
+class NodeRun:
+    spec: NodeSpec
+    proc: subprocess.Popen
+    log: Path
+    restarts: list[float] = field(default_factory=list)  # monotonic times of its restarts
+
+
+class Graph:
+    """The running processes; a context manager that always stops them. While it runs, a
+    supervisor thread restarts a node that exits (Respawn)."""
+
+    def __init__(self, config: dict, log_dir: Path, quiet: bool = False, enclaves: bool = False,
+                 respawn: Respawn = Respawn()):
         self.config, self.log_dir, self.quiet, self.enclaves = config, log_dir, quiet, enclaves
-        self.procs: list[tuple[NodeSpec, subprocess.Popen, Path]] = []
+        self.respawn = respawn
+        self.runs: list[NodeRun] = []
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._supervisor: threading.Thread | None = None
+        self.failure: str | None = None  # why the supervisor gave up
+        self._ready_timeout_s = 90.0
         log_dir.mkdir(parents=True, exist_ok=True)
         self.params_file = log_dir / 'parameters.yaml'
         self.params_file.write_text(yaml.safe_dump(config, sort_keys=False))
@@ -145,39 +172,90 @@ class Graph:
     def __exit__(self, *exc):
         self.stop()
 
+    def _spawn(self, spec: NodeSpec, log: Path, mode: str = 'w') -> subprocess.Popen:
+        cmd = node_command(spec, self.params_file, self.enclaves)
+        env = {**security_environment(self.enclaves), 'PYTHONUNBUFFERED': '1'}
+        with open(log, mode) as out:
+            if mode == 'a':
+                out.write(f'\n[launcher] --- {spec.name} restarted ---\n')
+                out.flush()
+            return subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                    start_new_session=True, env=env)
+
     def start(self, ready_timeout_s: float = 90.0):
+        self._ready_timeout_s = ready_timeout_s
         for spec in GRAPH:
             log = self.log_dir / f'{spec.name}.log'
-            cmd = node_command(spec, self.params_file, self.enclaves)
-            env = {**security_environment(self.enclaves), 'PYTHONUNBUFFERED': '1'}
-            with open(log, 'w') as out:
-                proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                        start_new_session=True, env=env)
-            self.procs.append((spec, proc, log))
-            self._wait_ready(spec, proc, log, ready_timeout_s)
+            run = NodeRun(spec, self._spawn(spec, log), log)
+            with self._lock:
+                self.runs.append(run)
+            self._wait_ready(run, ready_timeout_s)
             if not self.quiet:
-                say(f'{spec.name} ready (pid {proc.pid}, log {log})')
+                say(f'{spec.name} ready (pid {run.proc.pid}, log {log})')
+        self._supervisor = threading.Thread(target=self._supervise, name='launcher-respawn', daemon=True)
+        self._supervisor.start()
 
     @staticmethod
-    def _wait_ready(spec, proc, log, timeout_s):
+    def _wait_ready(run: NodeRun, timeout_s: float, offset: int = 0):
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            text = log.read_text(errors='replace')
-            if spec.ready in text:
+            text = run.log.read_text(errors='replace')[offset:]
+            if run.spec.ready in text:
                 return
-            if proc.poll() is not None:
-                raise RuntimeError(f'{spec.name} exited ({proc.returncode}) before it was ready:\n'
+            if run.proc.poll() is not None:
+                raise RuntimeError(f'{run.spec.name} exited ({run.proc.returncode}) before it was ready:\n'
                                    + text[-3000:])
             time.sleep(0.1)
-        raise TimeoutError(f"{spec.name} did not log '{spec.ready}' within {timeout_s:g} s (see {log})")
+        raise TimeoutError(f"{run.spec.name} did not log '{run.spec.ready}' within {timeout_s:g} s "
+                           f'(see {run.log})')
+
+    def _supervise(self):
+        while not self._stopping.wait(0.2):
+            for run in list(self.runs):
+                code = run.proc.poll()
+                if code is None or self._stopping.is_set():
+                    continue
+                try:
+                    self._restart(run, code)
+                except (RuntimeError, TimeoutError, OSError) as err:
+                    self.failure = str(err)
+                    say(f'error: {err}: stopping the graph')
+                    os.kill(os.getpid(), signal.SIGTERM)  # the main thread stops everything
+                    return
+
+    def _restart(self, run: NodeRun, code: int):
+        now = time.monotonic()
+        run.restarts = [t for t in run.restarts if now - t < 60.0]
+        if len(run.restarts) >= self.respawn.max_per_minute:
+            limit = self.respawn.max_per_minute
+            raise RuntimeError(f'{run.spec.name} exited ({code}; see {run.log}) and was restarted {limit} '
+                               f'time(s) within a minute already' if limit else
+                               f'{run.spec.name} exited ({code}; see {run.log}); respawn is off')
+        say(f'{run.spec.name} exited ({code}): restarting it in {self.respawn.delay_s:g} s '
+            f'(restart {len(run.restarts) + 1} of at most {self.respawn.max_per_minute} a minute)')
+        if self._stopping.wait(self.respawn.delay_s):
+            return
+        offset = run.log.stat().st_size
+        run.restarts.append(time.monotonic())
+        with self._lock:
+            if self._stopping.is_set():
+                return
+            run.proc = self._spawn(run.spec, run.log, mode='a')
+        self._wait_ready(run, self._ready_timeout_s, offset)
+        say(f'{run.spec.name} ready again (pid {run.proc.pid})')
 
     def check_alive(self):
-        for spec, proc, log in self.procs:
-            if proc.poll() is not None:
-                raise RuntimeError(f'{spec.name} exited ({proc.returncode}); see {log}')
+        if self.failure is not None:
+            raise RuntimeError(self.failure)
 
     def stop(self):
-        for _spec, proc, _log in reversed(self.procs):
+        self._stopping.set()
+        if self._supervisor is not None and self._supervisor is not threading.current_thread():
+            self._supervisor.join(10.0)
+        with self._lock:
+            runs, self.runs = list(self.runs), []
+        for run in reversed(runs):
+            proc = run.proc
             for sig, wait_s in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
                 if proc.poll() is not None:
                     break
@@ -187,7 +265,6 @@ class Graph:
                     proc.wait(wait_s)
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(proc.pid, signal.SIGKILL)  # anything the node left in its group
-        self.procs.clear()
 
 
 def say(text):
@@ -203,6 +280,11 @@ def parse_args(argv):
                     help="a simulator preset over the YAML, e.g. 'realistic' (puma_sim's config/NAME.yaml)")
     ap.add_argument('--log-dir', type=Path, help='where the node logs go (default: a new temp folder)')
     ap.add_argument('--ready-timeout', type=float, default=90.0, help='s per node')
+    ap.add_argument('--respawn-delay', type=float, default=Respawn.delay_s, metavar='S',
+                    help='s before a node that exited is started again (default %(default)s)')
+    ap.add_argument('--max-respawns', type=int, default=Respawn.max_per_minute, metavar='N',
+                    help='restarts of one node in any minute before the graph stops (default '
+                         '%(default)s; 0: no respawn, a node that exits stops the graph)')
     ap.add_argument('--enclaves', action='store_true',
                     help='start each node in its SROS2 enclave /peg_align/<node>, the command in '
                          "align_client's (used when ROS_SECURITY_ENABLE=true; docs/security.md)")
@@ -221,13 +303,19 @@ def run_command(command, env=None) -> int:
         try:
             return proc.wait(timeout=None if deadline is None else max(0.1, deadline - time.monotonic()))
         except KeyboardInterrupt:
+            if deadline is None and _TERMINATED.is_set():  # a SIGTERM (or the supervisor giving
+                proc.terminate()  # up) reached only this process: pass it on
             deadline = deadline or time.monotonic() + 30.0
         except subprocess.TimeoutExpired:
             proc.kill()
             return proc.wait()
 
 
+_TERMINATED = threading.Event()
+
+
 def _raise_interrupt(_signum, _frame):
+    _TERMINATED.set()
     raise KeyboardInterrupt
 
 
@@ -249,11 +337,14 @@ def main(argv=None):
             f'{security.ENCLAVE_ROOT} (docs/security.md)')
         sys.exit(0)
     interrupt_on_signals()
-    code = 0
+    code, graph = 0, None
     try:
         config = load_config(args.config or default_config(), args.param, args.preset)
         log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix='peg_align_'))
-        with Graph(config, log_dir, enclaves=args.enclaves) as graph:
+        if args.respawn_delay < 0 or args.max_respawns < 0:
+            raise ValueError('--respawn-delay and --max-respawns must be >= 0')
+        respawn = Respawn(args.respawn_delay, args.max_respawns)
+        with Graph(config, log_dir, enclaves=args.enclaves, respawn=respawn) as graph:
             graph.start(args.ready_timeout)
             say('graph ready' + (f': running {" ".join(command)}' if command else ' (Ctrl-C stops it)'))
             if command:
@@ -264,8 +355,9 @@ def main(argv=None):
                     time.sleep(0.5)
             graph.check_alive()
     except KeyboardInterrupt:
-        say('stopping')
-        code = 130
+        failure = graph.failure if graph is not None else None
+        say('stopping' + (' (a node could not be kept running)' if failure else ''))
+        code = 1 if failure else 130
     except (RuntimeError, TimeoutError, FileNotFoundError, ValueError) as err:
         say(f'error: {err}')
         code = 1

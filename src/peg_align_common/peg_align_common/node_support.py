@@ -167,7 +167,11 @@ def call_with_resend(client, request, timeout_s: float, wait: Callable[[object, 
 # types, a malformed remap) with an RCLError, a RuntimeError: one line on stderr, not a traceback.
 
 def _bad_ros_arguments(err: Exception) -> None:
-    print(f'ERROR: bad ROS arguments: {err}', file=sys.stderr)
+    text = ' '.join(str(err).split())
+    if 'SECURITY' in text:  # rcl's SROS2 checks (ROS_SECURITY_*, docs/security.md)
+        print(f'ERROR: ROS security refused to start: {text}', file=sys.stderr)
+    else:
+        print(f'ERROR: bad ROS arguments: {text}', file=sys.stderr)
 
 
 def init_rclpy(args=None, **kwargs) -> bool:
@@ -213,6 +217,9 @@ def run_node(make_node, args=None, threads: int = 1) -> int:
         except (ParameterException, ValueError) as err:
             print(f'ERROR: bad parameter: {err}', file=sys.stderr)
             return BAD_PARAMETERS_EXIT
+        except RuntimeError as err:  # rcl refused the node (e.g. an rmw without DDS-Security)
+            print(f'ERROR: the node could not be created: {" ".join(str(err).split())}', file=sys.stderr)
+            return 1
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from action_msgs.msg import GoalStatus
 from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
 from rclpy.action import ActionClient
@@ -163,6 +164,49 @@ class AlignClient:
         return int(response.values[0].integer_value)
 
 
+class ServerLost(RuntimeError):
+    pass
+
+
+class ResultWatch:
+    """The goal's result, noticing a server that died or was restarted mid-goal: every
+    RESULT_CHECK_S the result is asked for again. A restarted server answers at once that it
+    does not know the goal (STATUS_UNKNOWN); a dead one leaves the action without a server."""
+
+    RESULT_CHECK_S = 3.0
+    GONE_S = 5.0  # s with no action server before the goal counts as lost
+
+    def __init__(self, client: AlignClient, handle):
+        self._client, self._handle = client, handle
+        self._futures = [handle.get_result_async()]
+        self._next_check = time.monotonic() + self.RESULT_CHECK_S
+        self._gone_since: float | None = None
+
+    def wait(self, timeout_s: float):
+        """The result response, None after timeout_s, or ServerLost."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self._client.spin_until(lambda: any(f.done() for f in self._futures),
+                                    min(0.5, max(0.0, deadline - time.monotonic())))
+            for future in (f for f in self._futures if f.done()):
+                response = future.result()
+                if response.status == GoalStatus.STATUS_UNKNOWN:
+                    raise ServerLost(f'{names.ALIGN_ACTION}: align_server no longer knows the goal (it was '
+                                     f'restarted mid-goal)')
+                return response
+            now = time.monotonic()
+            if self._client.action.server_is_ready():
+                self._gone_since = None
+            else:
+                self._gone_since = self._gone_since or now
+                if now - self._gone_since > self.GONE_S:
+                    raise ServerLost(f'{names.ALIGN_ACTION}: align_server left the graph mid-goal')
+            if now >= self._next_check:
+                self._futures.append(self._handle.get_result_async())
+                self._next_check = now + self.RESULT_CHECK_S
+        return None
+
+
 def build_goal(args, pixel) -> Align.Goal:
     return Align.Goal(
         feature_u=float(pixel[0]), feature_v=float(pixel[1]), sweep_angle=math.radians(args.sweep_deg),
@@ -204,18 +248,22 @@ def run(client: AlignClient, args) -> int:
         reason = client.rejections[-1] if client.rejections else f'{names.GOAL_REJECTED_LOG} (see its log)'
         print(reason, file=sys.stderr)
         return 2
-    result_future = handle.get_result_async()
+    watch = ResultWatch(client, handle)
     try:
-        client.spin_until(result_future.done, args.timeout)
+        response = watch.wait(args.timeout)
     except KeyboardInterrupt:
         print('\ncanceling: stopping the arm ...', flush=True)
         handle.cancel_goal_async()
-        client.spin_until(result_future.done, 30.0)
-    if not result_future.done():
+        response = watch.wait(30.0)
+    except ServerLost as lost:
+        print(f'{lost}: the goal has no result; the arm stops at the end of the move it was on',
+              file=sys.stderr)
+        return 1
+    if response is None:
         print('no result from align_server in time', file=sys.stderr)
         handle.cancel_goal_async()
         return 1
-    result = result_future.result().result
+    result = response.result
     sim_s = (client.node.get_clock().now() - sim_start).nanoseconds * 1e-9
     wall_s = time.monotonic() - wall_start
     client.spin_until(lambda: len(client.ellipses) >= len(result.positions), 2.0)

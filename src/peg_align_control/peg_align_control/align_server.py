@@ -30,8 +30,9 @@ from peg_align_common.node_support import Spec, declare, relative, run_node
 from peg_align_control import names
 from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feedback, run_alignment
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
+from peg_align_control.input_watch import InputWatch
 from peg_align_control.protocols import AlignmentFailure, Outcome
-from peg_align_control.ros_adapters import RosRobot, RosVision
+from peg_align_control.ros_adapters import RosRobot, RosVision, stream_descriptions
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import AlignResult, PositionRecord
 
@@ -68,6 +69,8 @@ PARAMS = (
     Spec('timeout_s', 10.0, 's (wall clock), bound on every service call, goal acceptance and sensor '
          'wait; a move gets twice its commanded duration plus this on the robot\'s clock (sim time '
          'under use_sim_time), and this much wall time while that clock stands still', 0.5, 600.0),
+    Spec('max_input_age_s', 2.0, 's of the robot\'s clock: while a goal runs, joint states or tracked '
+         'features older than this (a stream that stopped or lags) end it STALE_INPUT', 0.1, 60.0),
 )
 
 
@@ -116,12 +119,13 @@ class AlignServer(Node):
         self.p = declare(self, [replace(spec, read_only=True) for spec in PARAMS])
         self._workspace = workspace_box(self.p['workspace_min_m'], self.p['workspace_max_m'])
         group = ReentrantCallbackGroup()
+        self.watch = InputWatch(self.p['max_input_age_s'], stream_descriptions(self.p['joint_name']))
         self.robot = RosRobot(self, group, joint_name=self.p['joint_name'],
                               linear_speed=self.p['linear_speed_m_s'], turn_rate=self.p['turn_rate_rad_s'],
-                              timeout_s=self.p['timeout_s'])
+                              timeout_s=self.p['timeout_s'], watch=self.watch)
         self.vision = RosVision(self, group, probe_frames=self.p['probe_frames'],
                                 settle_frames=self.p['settle_frames'], timeout_s=self.p['timeout_s'],
-                                select_radius_px=self.p['select_radius_px'])
+                                select_radius_px=self.p['select_radius_px'], watch=self.watch)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._result_pub = self.create_publisher(AlignResult, relative(names.RESULT_TOPIC), latched)
@@ -177,6 +181,7 @@ class AlignServer(Node):
         try:
             result = self._align(goal_handle, goal)
         finally:
+            self.watch.disarm()
             self._release()
         for row in result.positions:
             self.get_logger().info(f'position {row.position}: ({row.x * 1e3:.2f}, {row.y * 1e3:.2f}) mm, '

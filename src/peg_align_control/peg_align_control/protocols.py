@@ -30,6 +30,7 @@ class Outcome(IntEnum):
     FIT_FAILED = 8
     INSERTION_FAILED = 9
     AXIS_NOT_VISIBLE = 10
+    STALE_INPUT = 11
 
 
 class Phase(IntEnum):
@@ -67,6 +68,12 @@ class OutsideWorkspace(RobotRefused):
 
 class WaitTimeout(AlignmentFailure):
     outcome = Outcome.TIMEOUT
+
+
+class StaleInput(AlignmentFailure):
+    """A sensor stream stopped or froze while the robot's clock ran: nothing new to align on."""
+
+    outcome = Outcome.STALE_INPUT
 
 
 class Canceled(AlignmentFailure):

@@ -9,6 +9,9 @@ single-threaded executor.
 
 What the robot "knows" is what its driver reports (the tool pose, the final joint's angle, the
 results of its moves), never the simulator's ground truth.
+
+Both adapters share the server's InputWatch: a goal ends STALE_INPUT when the joint states or
+the tracker's features stop, fall behind the robot's clock, or the camera freezes.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
@@ -27,6 +31,7 @@ from sensor_msgs.msg import JointState
 from peg_align_common import contract, vision_names
 from peg_align_common.node_support import RESEND_S, TimeBaseCheck, call_with_resend, relative
 from peg_align_control.action_client import SerializedActionClient
+from peg_align_control.input_watch import InputWatch
 from peg_align_control.protocols import (
     Canceled,
     FeatureLost,
@@ -36,12 +41,23 @@ from peg_align_control.protocols import (
     OutsideWorkspace,
     Pose,
     RobotRefused,
+    StaleInput,
     Sweep,
     WaitTimeout,
 )
 from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
+
+JOINTS_STREAM, FEATURES_STREAM = 'joints', 'features'
+
+
+def stream_descriptions(joint_name: str) -> dict[str, str]:
+    """What each watched stream's silence tells the user (InputWatch's `describe`)."""
+    return {JOINTS_STREAM: f'no {joint_name} angle on {contract.JOINT_STATES_TOPIC} (the robot driver '
+                           f'stopped publishing its joint states?)',
+            FEATURES_STREAM: f'no tracked feature on {vision_names.FEATURE_TOPIC} (the camera stopped, '
+                             f'or the tracker: see its log)'}
 
 
 def _done_within(future, timeout_s: float) -> bool:
@@ -58,10 +74,12 @@ def wait_for(future, timeout_s: float, what: str):
     return future.result()
 
 
-def wait_on_clock(future, clock, limit_s: float, stall_s: float, what: str, poll_s: float = 0.05):
+def wait_on_clock(future, clock, limit_s: float, stall_s: float, what: str, poll_s: float = 0.05,
+                  check: Callable[[], None] | None = None):
     """Block until an rclpy future is done, `limit_s` judged on `clock` (the robot's: sim time
     under use_sim_time, which may run far slower than the wall), or WaitTimeout. A clock that
-    stands still for `stall_s` of wall time (a stalled simulator) also ends the wait."""
+    stands still for `stall_s` of wall time (a stalled simulator) also ends the wait. `check` is
+    called at every poll and may raise (stale input)."""
     done = threading.Event()
     future.add_done_callback(lambda _f: done.set())
     start = last = clock.now().nanoseconds
@@ -74,6 +92,8 @@ def wait_on_clock(future, clock, limit_s: float, stall_s: float, what: str, poll
             raise WaitTimeout(f'timeout: {what}: the robot clock stood still for {stall_s:g} s')
         if (now - start) * 1e-9 > limit_s:
             raise WaitTimeout(f'timeout: {what} did not come within {limit_s:g} s of robot time')
+        if check is not None:
+            check()
     return future.result()
 
 
@@ -89,6 +109,10 @@ def call_service(client, request, timeout_s: float, what: str, resend: bool = Tr
         raise WaitTimeout(f'timeout: {what} did not answer: {err}') from err
 
 
+def clock_s(node) -> float:
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
 def stamp_s(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
@@ -99,8 +123,9 @@ class RosRobot:
     (JointState) for the pose. No kinematics: the driver knows its arm and its tool."""
 
     def __init__(self, node, group, *, joint_name: str, linear_speed: float, turn_rate: float,
-                 timeout_s: float):
+                 timeout_s: float, watch: InputWatch):
         self._node = node
+        self._watch = watch
         self._joint_name = joint_name
         self._linear_speed, self._turn_rate = linear_speed, turn_rate
         self._timeout_s = timeout_s
@@ -131,8 +156,14 @@ class RosRobot:
             if math.isfinite(theta):  # a NaN angle is no pose: the last good one stands
                 with self._lock:
                     self._theta = theta
+                self._watch.note(JOINTS_STREAM, stamp_s(msg.header.stamp))
+
+    def check_inputs(self) -> None:
+        """StaleInput when a watched stream stopped or froze (input_watch)."""
+        self._watch.check(clock_s(self._node))
 
     def pose(self) -> Pose:
+        self.check_inputs()
         deadline = time.monotonic() + self._timeout_s
         while True:
             with self._lock:
@@ -157,8 +188,9 @@ class RosRobot:
         return Pose(float(p.x), float(p.y), float(p.z), theta)
 
     def begin(self):
-        """A new goal: forget an earlier cancel."""
+        """A new goal: forget an earlier cancel; watch the joint states from now on."""
         self._canceled = False
+        self._watch.arm(JOINTS_STREAM, clock_s(self._node))
 
     def move_to(self, x, y, z, theta6, linear_speed: float | None = None) -> Pose:
         if self._canceled:
@@ -185,7 +217,10 @@ class RosRobot:
         limit = 2.0 * duration + self._timeout_s
         try:
             response = wait_on_clock(self._client.result(handle), self._node.get_clock(), limit,
-                                     self._timeout_s, 'move_to result')
+                                     self._timeout_s, 'move_to result', check=self.check_inputs)
+        except StaleInput:
+            self.stop()  # nothing to steer by: the arm stops where it is
+            raise
         finally:
             with self._lock:
                 self._goal_handle = None
@@ -211,8 +246,9 @@ class RosVision:
     """Vision protocol: the tracker's select service and feature stream, the fitter's sweeps."""
 
     def __init__(self, node, group, *, probe_frames: int, settle_frames: int, timeout_s: float,
-                 select_radius_px: float):
+                 select_radius_px: float, watch: InputWatch):
         self._node = node
+        self._watch = watch
         self._frames, self._settle = probe_frames, settle_frames
         self._timeout_s = timeout_s
         self._select_radius_px = select_radius_px
@@ -230,6 +266,10 @@ class RosVision:
                                  callback_group=group)
 
     def _on_feature(self, msg: FeaturePoint):
+        if msg.state != FeaturePoint.STATE_CANDIDATE:  # a track's frame (candidates answer detect)
+            self._watch.note(FEATURES_STREAM, stamp_s(msg.header.stamp))
+            self._watch.fault(FEATURES_STREAM, f'the camera froze: {msg.message}'
+                              if msg.state == FeaturePoint.STATE_STALE else None)
         with self._arrived:
             self._features.append(msg)
             self._arrived.notify_all()
@@ -251,6 +291,7 @@ class RosVision:
         response = call_service(self._select, request, self._timeout_s, 'tracker select')
         if not response.success:
             raise FeatureLost(f'feature not selected: {response.message}')
+        self._watch.arm(FEATURES_STREAM, clock_s(self._node))  # a track publishes every frame from now
         return response.feature.u, response.feature.v
 
     def _fresh(self, enough) -> list[FeaturePoint]:
@@ -260,6 +301,7 @@ class RosVision:
         deadline = time.monotonic() + self._timeout_s
         with self._arrived:
             while True:
+                self._watch.check(clock_s(self._node))
                 fresh = [f for f in self._features if stamp_s(f.header.stamp) >= since]
                 if enough(fresh) or any(f.state == FeaturePoint.STATE_LOST for f in fresh):
                     return fresh
@@ -309,7 +351,9 @@ class RosVision:
         response = call_service(self._sweep, request, self._timeout_s + 2.0, f'sweep {names[command]}',
                                 resend=False)
         if not response.success:
-            raise FitFailed(f'the fitter refused sweep {names[command]}: {response.message}')
+            lost = (f' (it no longer has sweep {self._sweep_id}: was it restarted?)'
+                    if command != SweepControl.Request.START and self._sweep_id else '')
+            raise FitFailed(f'the fitter refused sweep {names[command]}{lost}: {response.message}')
         return response
 
     def start_sweep(self) -> int:

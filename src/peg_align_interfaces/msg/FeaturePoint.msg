@@ -8,6 +8,8 @@ uint8 STATE_LOST = 2       # track lost; reason in `message`; select again to re
 uint8 STATE_CANDIDATE = 3  # a detection candidate (DetectFeatures), not a track
 uint8 STATE_OCCLUDED = 4   # hidden for now (behind the peg's image, or not measurable); u, v = where the
                            # motion model predicts it; the track resumes by itself when it reappears
+uint8 STATE_STALE = 5      # the camera's frames froze (the same image while the robot moved): u, v are the
+                           # last measured; the track resumes when the images change again
 
 std_msgs/Header header     # stamp = capture stamp of the image it was measured in; frame_id = camera optical frame
 float64 u                  # px, column of the feature centre

@@ -37,6 +37,7 @@ from peg_align_common.node_support import (
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature
 from peg_align_vision import self_mask, tracker, translation
+from peg_align_vision.frozen_camera import FrozenCameraCheck
 from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan
 
 JOINT_STATES_DEPTH = 200  # as the fitter: reliable and deep
@@ -109,6 +110,7 @@ class TrackerNode(Node):
         self._joint = values['joint_name']
         self._joints = JointAngleBuffer()
         self._tool = translation.ToolPoseBuffer()
+        self._frozen = FrozenCameraCheck()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._frame: np.ndarray | None = None
         self._header = None
@@ -185,13 +187,22 @@ class TrackerNode(Node):
         except BadImage as err:
             self._warnings.warn(str(err))
             return
+        theta, tool = self._theta_at(msg.header), self._tool_at(msg.header)
+        frozen = self._frozen.update(frame, theta, None if tool is None else tool[:3])
+        if frozen is not None:  # an old image: neither the track nor the self-mask learns from it
+            self._warnings.warn(f'camera frozen: {frozen}', key='frozen camera')
+            if self._tracker.state is not tracker.TrackState.IDLE:
+                stale = self._feature(self._tracker.last, msg.header)
+                stale.state, stale.message = FeaturePoint.STATE_STALE, f'camera frozen: {frozen}'
+                self._publisher.publish(stale)
+            return
         self._frame, self._header = frame, msg.header
         self._mask.update(frame)
         if self._tracker.state is tracker.TrackState.IDLE:
             return
         before = self._tracker.state
-        result = self._tracker.update(frame, stamp_s(msg.header), self._theta_at(msg.header), self._mask.mask,
-                                      self._mask.scene_moving, self._tool_at(msg.header))
+        result = self._tracker.update(frame, stamp_s(msg.header), theta, self._mask.mask,
+                                      self._mask.scene_moving, tool)
         if result.state is not before and result.state is not tracker.TrackState.TRACKING:
             self.get_logger().warning(f'track {result.state.value}: {result.reason}')
         elif result.state is not before:

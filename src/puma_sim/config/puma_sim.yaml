@@ -96,6 +96,14 @@ puma_sim_node:
     workspace_min: [0.4, -0.15, 0.09]
     # m, peg-tip workspace box upper corner X, Y, Z
     workspace_max: [0.7, 0.15, 0.22]
+    # evaluation only: the camera repeats its last frame with new stamps, as a hung driver does
+    fault_freeze_camera: false
+    # evaluation only: fraction of camera frames not published (at random)
+    fault_drop_frames: 0.0
+    # evaluation only: /joint_states stops (the tool pose and the clock go on)
+    fault_stop_joint_states: false
+    # s of simulated time, evaluation only: each frame is published this long after its stamp (a slow transport)
+    fault_image_latency_s: 0.0
     # Hz, fixed simulation steps per simulated second
     sim_rate_hz: 120.0
     # Hz of simulated time; sim_rate_hz must be a multiple

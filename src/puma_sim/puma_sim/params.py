@@ -112,6 +112,16 @@ class SimParams:
                              read_only=False)
     workspace_max: list = _p([0.70, 0.15, 0.22], 'm, peg-tip workspace box upper corner X, Y, Z',
                              read_only=False)
+    # --- sensor faults (evaluation only: what the controller must notice) ---
+    fault_freeze_camera: bool = _p(False, 'evaluation only: the camera repeats its last frame with new '
+                                          'stamps, as a hung driver does', read_only=False)
+    fault_drop_frames: float = _p(0.0, 'evaluation only: fraction of camera frames not published (at random)',
+                                  0.0, 1.0, read_only=False)
+    fault_stop_joint_states: bool = _p(False, 'evaluation only: /joint_states stops (the tool pose and the '
+                                              'clock go on)', read_only=False)
+    fault_image_latency_s: float = _p(0.0, 's of simulated time, evaluation only: each frame is published '
+                                           'this long after its stamp (a slow transport)', 0.0, 5.0,
+                                      read_only=False)
     # --- time ---
     sim_rate_hz: float = _p(120.0, 'Hz, fixed simulation steps per simulated second', 30.0, 1000.0)
     joint_state_rate_hz: float = _p(60.0, 'Hz of simulated time; sim_rate_hz must be a multiple',

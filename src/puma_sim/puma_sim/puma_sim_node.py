@@ -37,6 +37,9 @@ def main(args=None):
     except (ValueError, ParameterException) as err:  # bad parameters: say which, no traceback
         print(f'[puma_sim_node] ERROR: {err}', file=sys.stderr)
         code = 2
+    except RuntimeError as err:  # rcl refused the node (e.g. an rmw without DDS-Security)
+        print(f'[puma_sim_node] ERROR: the node could not be created: {err}', file=sys.stderr)
+        code = 1
     finally:
         if node is not None:
             node.shutdown()

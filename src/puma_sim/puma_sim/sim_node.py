@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import fields
 
 import numpy as np
@@ -102,6 +103,11 @@ class PumaSimNode(Node):
         self.motion = MotionState(self.world.q, self._tip_of)
         self._step = 0
         self._moves = 0  # move_to goals started (evaluation: robot moves per goal)
+        # Sensor faults (evaluation only): the last frame (frozen camera), frames on their way
+        # (latency), and the draw of dropped frames, seeded for repeatable runs.
+        self._last_frame: bytes | None = None
+        self._delayed: deque[tuple[float, Image]] = deque()
+        self._drop_rng = np.random.default_rng(max(p.seed, 0))
         self._dt = 1.0 / p.sim_rate_hz
         self._js_every = round(p.sim_rate_hz / p.joint_state_rate_hz)
         self._cam_every = round(p.sim_rate_hz / p.camera_rate_hz)
@@ -244,27 +250,45 @@ class PumaSimNode(Node):
             q = self.motion.q.copy()
             self.world.set_joints(q, now)  # timed: the camera's exposure integrates the motion
         t = stamp(now)
+        p = self.params
         self._clock_pub.publish(Clock(clock=t))
         if self._step % self._js_every == 0:
             # frame_id empty: joint positions are in no frame (as robot_state_publisher expects).
-            self._joint_pub.publish(JointState(header=self._header(t, ''), name=list(names.JOINT_NAMES),
-                                               position=q.tolist()))
+            if not p.fault_stop_joint_states:
+                self._joint_pub.publish(JointState(header=self._header(t, ''), name=list(names.JOINT_NAMES),
+                                                   position=q.tolist()))
             self._tool_pub.publish(PoseStamped(header=self._header(t, names.BASE_FRAME),
                                                pose=pose_msg(tip_pose(q, self.params.probe_length_m))))
             if self._tf_pub is not None:
                 self._tf_pub.publish(TFMessage(transforms=transform_msgs(tf_tree.joint_transforms(q),
                                                                          self._header(t, ''))))
         if self._step % self._cam_every == 0:
-            image = self.world.render()
-            if self.params.image_encoding == 'rgb8':
-                image = np.repeat(image[:, :, None], 3, axis=2)
-            image = np.ascontiguousarray(image)  # rows packed: step and data agree
-            h, w = image.shape[:2]
-            msg = Image(header=self._header(t, names.CAMERA_OPTICAL_FRAME), height=h, width=w,
-                        encoding=self.params.image_encoding, is_bigendian=0, step=image.strides[0])
-            msg.data = image.tobytes()
-            self._image_pub.publish(msg)
+            self._camera_frame(p, t, now)
+        while self._delayed and self._delayed[0][0] <= now:
+            self._image_pub.publish(self._delayed.popleft()[1])
         self.pacer.wait(now)
+
+    def _camera_frame(self, p: SimParams, t: Time, now: float) -> None:
+        """Render and publish one frame, through the sensor faults that are switched on."""
+        w, h = p.image_width, p.image_height
+        channels = 3 if p.image_encoding == 'rgb8' else 1
+        size = w * h * channels
+        if p.fault_freeze_camera and self._last_frame is not None and len(self._last_frame) == size:
+            data = self._last_frame  # the hung driver's last buffer, under a new stamp
+        else:
+            image = self.world.render()
+            if channels == 3:
+                image = np.repeat(image[:, :, None], 3, axis=2)
+            data = self._last_frame = np.ascontiguousarray(image).tobytes()  # rows packed
+        if p.fault_drop_frames > 0 and self._drop_rng.random() < p.fault_drop_frames:
+            return
+        msg = Image(header=self._header(t, names.CAMERA_OPTICAL_FRAME), height=h, width=w,
+                    encoding=p.image_encoding, is_bigendian=0, step=w * channels)
+        msg.data = data
+        if p.fault_image_latency_s > 0:
+            self._delayed.append((now + p.fault_image_latency_s, msg))
+        else:
+            self._image_pub.publish(msg)
 
     @staticmethod
     def _header(t: Time, frame_id: str) -> Header:

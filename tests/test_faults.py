@@ -1,0 +1,249 @@
+"""Faults on a running cell: a node killed, the simulator stalled, a sensor stopped or frozen.
+
+One `launcher` graph (its real executable: the respawn under test is the launcher's) serves the
+whole module, on the module's own domain. Each test injects one fault into a goal, checks the
+goal's outcome and message, that the graph is whole again with nothing left over (one process
+per node, the killed one replaced), and that the next goal aligns and inserts. Sensor faults
+are the simulator's evaluation-only switches (fault_*); a stall is a SIGSTOP.
+"""
+
+import os
+import re
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from harness import NodeProcess, align_action, call_service, send_goal, sim_truth, spin_until, wait_future
+from peg_align_interfaces.action import Align
+
+RTF = 2.0
+RESPAWN_DELAY_S = 1.0
+RECOVERY_OFFSET_M = (-0.03, 0.04)  # the next goal starts 50 mm from the target hole
+GOAL_TIMEOUT_S = 240.0
+NODES = ('puma_sim_node', 'tracker', 'ellipse_fitter', 'align_server')
+EXECUTABLES = {'puma_sim_node': 'puma_sim_node', 'tracker_node': 'tracker',
+               'ellipse_fitter_node': 'ellipse_fitter', 'align_server': 'align_server'}
+
+
+class Cell:
+    def __init__(self, launcher: NodeProcess, log_dir: Path):
+        self.launcher, self.log_dir = launcher, log_dir
+        self.params_file = str(log_dir / 'parameters.yaml')
+        self.start = None  # the peg tip's start (x, y, z) and the target hole, from the truth
+
+    def pids(self) -> dict[str, list[int]]:
+        """The live processes started with this graph's parameters file, by node name."""
+        found = {name: [] for name in NODES}
+        for entry in Path('/proc').iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                cmdline = (entry / 'cmdline').read_bytes().split(b'\0')
+                state = (entry / 'stat').read_text().split(') ')[-1][0]
+            except OSError:
+                continue
+            if self.params_file.encode() in cmdline and state != 'Z':
+                # the interpreter first, then the entry point script
+                names = {EXECUTABLES.get(Path(arg.decode()).name) for arg in cmdline[:2]} - {None}
+                if names:
+                    found[names.pop()].append(int(entry.name))
+        return found
+
+    def pid(self, name: str) -> int:
+        pids = self.pids()[name]
+        assert len(pids) == 1, pids
+        return pids[0]
+
+    def wait_whole(self, restarted: str | None = None, timeout_s: float = 60.0) -> None:
+        """One process per node again (the `restarted` one having said it is ready again)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            again = restarted is None or f'{restarted} ready again' in self.launcher.output()
+            if again and all(len(p) == 1 for p in self.pids().values()):
+                return
+            time.sleep(0.2)
+        raise AssertionError(f'graph not whole: {self.pids()}\n{self.launcher.output()[-3000:]}')
+
+
+@pytest.fixture(scope='module')
+def cell(ros_domain, tmp_path_factory):
+    log_dir = tmp_path_factory.mktemp('cell')
+    launcher = NodeProcess('peg_align_bringup', 'launcher', ros_domain.env(), args=[
+        '--log-dir', str(log_dir), '--respawn-delay', str(RESPAWN_DELAY_S),
+        '-p', f'puma_sim_node.real_time_factor={RTF}'])
+    the_cell = Cell(launcher, log_dir)
+    try:
+        launcher.wait_for_output('graph ready', timeout=180.0)
+        yield the_cell
+    finally:
+        launcher.stop(sigint_timeout=30.0)
+        for pids in the_cell.pids().values():  # nothing may outlive the module, even on failure
+            for pid in pids:
+                os.kill(pid, signal.SIGKILL)
+        launcher.cleanup_log()
+
+
+def set_sim(ros_node, **values):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    client = ros_node.create_client(SetParameters, '/puma_sim_node/set_parameters')
+    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                for k, v in values.items()])
+    results = call_service(ros_node, client, request).results
+    assert all(r.successful for r in results), [r.reason for r in results]
+
+
+def move(ros_node, x, y, z, theta6=0.0):
+    from rclpy.action import ActionClient
+
+    from peg_align_interfaces.action import MoveTo
+
+    client = ActionClient(ros_node, MoveTo, '/puma/move_to')
+    assert client.wait_for_server(timeout_sec=20.0)
+    handle = wait_future(ros_node, client.send_goal_async(MoveTo.Goal(x=x, y=y, z=z, theta6=theta6)), 20.0)
+    assert handle.accepted
+    result = wait_future(ros_node, handle.get_result_async(), 60.0).result
+    assert result.success, result.message
+
+
+def to_start(cell, ros_node, offset=RECOVERY_OFFSET_M):
+    """Lift the peg out of wherever it is, then go to `offset` from the target hole."""
+    truth = sim_truth(ros_node)
+    if cell.start is None:
+        tip = truth.peg_tip.position
+        cell.start = (tip.x, tip.y, tip.z, truth.target_hole)
+    x, y, z, target = cell.start
+    hole = truth.holes[target].center
+    here = truth.peg_tip.position
+    move(ros_node, here.x, here.y, z)
+    move(ros_node, hole.x + offset[0], hole.y + offset[1], z)
+
+
+def start_goal(ros_node, feedback=None):
+    """Click the target hole where the simulator shows it and send the default goal."""
+    truth = sim_truth(ros_node)
+    hole = truth.holes[truth.target_hole]
+    assert hole.in_view
+    handle = send_goal(ros_node, align_action(ros_node), feedback, feature_u=hole.u, feature_v=hole.v)
+    assert handle.accepted
+    return handle
+
+
+def result_of(ros_node, handle, timeout_s=GOAL_TIMEOUT_S):
+    return wait_future(ros_node, handle.get_result_async(), timeout_s).result
+
+
+def when_sweeping(ros_node, feedback, after_s=1.0):
+    """Spin until the goal's first sweep has run `after_s` of wall time."""
+    assert spin_until(ros_node, lambda: any(f.phase == Align.Feedback.PHASE_SWEEPING for f in feedback), 90)
+    spin_until(ros_node, lambda: False, after_s)
+
+
+def assert_next_goal_aligns(cell, ros_node, restarted=None):
+    cell.wait_whole(restarted)
+    to_start(cell, ros_node)
+    result = result_of(ros_node, start_goal(ros_node))
+    assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
+    truth = sim_truth(ros_node)
+    assert truth.lateral_error <= 0.2e-3 and truth.inserted and not truth.collided, truth.verdict
+
+
+def faulted_goal(cell, ros_node, inject, timeout_s=GOAL_TIMEOUT_S):
+    """A goal from the recovery start, `inject()` called while its first sweep runs; its result."""
+    to_start(cell, ros_node)
+    feedback = []
+    handle = start_goal(ros_node, lambda m: feedback.append(m.feedback))
+    when_sweeping(ros_node, feedback)
+    began = time.monotonic()
+    inject()
+    result = result_of(ros_node, handle, timeout_s)
+    return result, time.monotonic() - began
+
+
+@pytest.mark.parametrize('node', ['tracker', 'ellipse_fitter'])
+def test_a_vision_node_killed_mid_sweep_is_respawned(cell, ros_node, node):
+    victim = cell.pid(node)
+    result, _ = faulted_goal(cell, ros_node, lambda: os.kill(victim, signal.SIGKILL))
+    if node == 'tracker':  # its features stop: the server does not fit what it has
+        assert result.outcome == Align.Result.OUTCOME_STALE_INPUT, result.message
+        assert 'no tracked feature' in result.message and 'tracker' in result.message, result.message
+    else:  # the new fitter has no sweep open: the server notices
+        assert result.outcome == Align.Result.OUTCOME_FIT_FAILED, result.message
+        assert 'restarted' in result.message, result.message
+    assert re.search(rf'{node} exited \(-9\): restarting it', cell.launcher.output())
+    assert victim not in cell.pids()[node]
+    assert_next_goal_aligns(cell, ros_node, restarted=node)
+
+
+def test_align_server_killed_mid_goal_the_client_says_so_and_the_arm_stops(cell, ros_node):
+    from sensor_msgs.msg import JointState
+
+    to_start(cell, ros_node)
+    client = NodeProcess('peg_align_control', 'align_client', dict(os.environ),
+                         args=['--sim-target', '--figures', str(cell.log_dir / 'client')])
+    try:
+        client.wait_for_output('aligning with the feature', timeout=60.0)
+        spin_until(ros_node, lambda: 'sweep' in (cell.log_dir / 'ellipse_fitter.log').read_text(), 60)
+        os.kill(cell.pid('align_server'), signal.SIGKILL)
+        assert client.proc.wait(60.0) == 1, client.output()
+        assert 'align_server' in client.output() and 'the goal has no result' in client.output()
+        assert 'Traceback' not in client.output()
+    finally:
+        client.stop()
+        client.cleanup_log()
+    joints = []
+    ros_node.create_subscription(JointState, '/joint_states', joints.append, 50)
+    spin_until(ros_node, lambda: False, 2.0)  # the move it was on has ended
+    assert spin_until(ros_node, lambda: len(joints) > 10, 10)
+    first = list(joints[-1].position)
+    spin_until(ros_node, lambda: False, 1.0)
+    assert list(joints[-1].position) == first  # the arm is left standing
+    assert_next_goal_aligns(cell, ros_node, restarted='align_server')
+
+
+def test_a_simulator_stalled_for_20_s_times_out_and_the_next_goal_aligns(cell, ros_node):
+    sim = cell.pid('puma_sim_node')
+
+    def stall():
+        os.kill(sim, signal.SIGSTOP)
+        try:
+            time.sleep(20.0)
+        finally:
+            os.kill(sim, signal.SIGCONT)
+
+    result, _ = faulted_goal(cell, ros_node, stall)
+    assert result.outcome == Align.Result.OUTCOME_TIMEOUT, result.message
+    assert 'robot clock stood still' in result.message, result.message
+    assert cell.pids()['puma_sim_node'] == [sim]  # stalled, not replaced
+    assert_next_goal_aligns(cell, ros_node)
+
+
+@pytest.mark.parametrize('fault, words', [
+    (dict(fault_freeze_camera=True), 'the camera froze'),
+    (dict(fault_stop_joint_states=True), 'no joint_6 angle on /joint_states'),
+], ids=['camera frozen', 'joint states stopped'])
+def test_a_stale_sensor_ends_the_goal_stale_input(cell, ros_node, fault, words):
+    try:
+        result, seconds = faulted_goal(cell, ros_node, lambda: set_sim(ros_node, **fault))
+    finally:
+        set_sim(ros_node, **{name: False for name in fault})
+    assert result.outcome == Align.Result.OUTCOME_STALE_INPUT, result.message
+    assert words in result.message, result.message
+    assert seconds < 30.0  # within the goal's own bounds, not at the client's patience
+    assert_next_goal_aligns(cell, ros_node)
+
+
+def test_a_goal_with_30_percent_of_the_frames_dropped_still_aligns(cell, ros_node):
+    try:
+        set_sim(ros_node, fault_drop_frames=0.3)
+        to_start(cell, ros_node)
+        result = result_of(ros_node, start_goal(ros_node))
+        assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
+        truth = sim_truth(ros_node)
+        assert truth.lateral_error <= 0.2e-3 and truth.inserted, truth.verdict
+    finally:
+        set_sim(ros_node, fault_drop_frames=0.0)
+    assert_next_goal_aligns(cell, ros_node)
