@@ -58,3 +58,41 @@ def test_launcher_refuses_an_override_for_no_node(tmp_path):
     config.write_text('{}\n')
     with pytest.raises(ValueError, match="no node 'camera'"):
         load_config(config, ['camera.fov=1'])
+
+
+def test_a_node_that_exits_is_restarted_a_bounded_number_of_times_a_minute(tmp_path, monkeypatch):
+    import subprocess
+
+    from peg_align_bringup.launcher import GRAPH, Graph, NodeRun, Respawn
+
+    spawned, procs = [], []
+
+    def spawn(spec, log, mode='w'):
+        spawned.append((spec.name, mode))
+        procs.append(subprocess.Popen(['sleep', '30']))
+        return procs[-1]
+
+    graph = Graph({}, tmp_path, quiet=True, respawn=Respawn(delay_s=0.0, max_per_minute=2))
+    monkeypatch.setattr(graph, '_spawn', spawn)
+    monkeypatch.setattr(Graph, '_wait_ready', staticmethod(lambda run, timeout_s, offset=0: None))
+    log = tmp_path / 'tracker.log'
+    log.write_text('tracker ready\n')
+    run = NodeRun(GRAPH[1], subprocess.Popen(['true']), log)
+    run.proc.wait()
+    try:
+        graph._restart(run, -9)
+        graph._restart(run, -9)
+        assert spawned == [('tracker', 'a'), ('tracker', 'a')]  # its log goes on, appended
+        with pytest.raises(RuntimeError, match=r'tracker exited \(-9; see .*\) and was restarted 2 time\(s\) '
+                                               r'within a minute already'):
+            graph._restart(run, -9)
+        run.restarts = [t - 61.0 for t in run.restarts]  # a minute later the budget is back
+        graph._restart(run, -9)
+        assert len(spawned) == 3
+        off = Graph({}, tmp_path / 'off', quiet=True, respawn=Respawn(max_per_minute=0))
+        with pytest.raises(RuntimeError, match='respawn is off'):
+            off._restart(NodeRun(GRAPH[1], run.proc, log), 1)
+    finally:
+        for proc in procs:
+            proc.kill()
+            proc.wait()
