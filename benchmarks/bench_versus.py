@@ -279,8 +279,9 @@ def teach_b(cell: Cell, world: SimWorld, target_hole: int, start) -> dict:
                 sim_s=_seconds(after.stamp) - _seconds(before.stamp))
 
 
-def run_taught(cell: Cell, taught_px, click, surface_z: float, theta6: float) -> dict:
-    """Baseline B's goal, from where the arm is: probes, Broyden servo, the insertion."""
+def run_taught(cell: Cell, taught_px, click, surface_z: float, theta6: float, workspace) -> dict:
+    """Baseline B's goal, from where the arm is: probes (the other way where one would leave the
+    robot's workspace, as the product's do), Broyden servo, the insertion."""
     if taught_px is None:
         return dict(outcome='NOT_TAUGHT',
                     message='the hole was not seen with the peg over it: nothing to servo to')
@@ -291,8 +292,11 @@ def run_taught(cell: Cell, taught_px, click, surface_z: float, theta6: float) ->
         return dict(outcome='NOT_DETECTED', message=NOT_DETECTED)
     x, y, z = T_tool[:3, 3]
     h = servo.settings.probe_step_m
+    (x_lo, y_lo, _), (x_hi, y_hi, _) = workspace
+    hx = h if x + h <= x_hi else -h
+    hy = h if y + h <= y_hi else -h
     seen = []
-    for dx, dy in ((h, 0.0), (0.0, h)):
+    for dx, dy in ((hx, 0.0), (0.0, hy)):
         cell.move(x + dx, y + dy, z, theta6, SPEED_M_S)
         frame, _ = cell.still_frame()
         # where the hole went: nearest to the click, the probe is short
@@ -300,7 +304,7 @@ def run_taught(cell: Cell, taught_px, click, surface_z: float, theta6: float) ->
         if seen[-1] is None:
             return dict(outcome='FEATURE_LOST', message='the hole was not found after a probe move')
         cell.move(x, y, z, theta6, SPEED_M_S)
-    servo.probe_jacobian(now, *seen)
+    servo.probe_jacobian(now, *seen, steps_m=(hx, hy))
     steps = 0
     while True:
         try:
@@ -399,6 +403,8 @@ def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
 
 
 def _run_scene(world, config, out, base, surface_z, args, rng, emit) -> None:
+    server = config['align_server']['ros__parameters']
+    workspace = (server['workspace_min_m'], server['workspace_max_m'])  # a fact of the cell
     target = world.params.target_hole
     start = world.start_tip()
     with Graph(config, out / 'logs', quiet=True) as graph:
@@ -442,7 +448,7 @@ def _run_scene(world, config, out, base, surface_z, args, rng, emit) -> None:
                         elif method == 'calibrated':
                             r = run_calibrated(cell, calib, click, surface_z, start[3])
                         else:
-                            r = run_taught(cell, teach['taught_px'], click, surface_z, start[3])
+                            r = run_taught(cell, teach['taught_px'], click, surface_z, start[3], workspace)
                     except RuntimeError as err:  # a move refused (outside the workspace, unreachable)
                         r = dict(outcome='ROBOT_REFUSED', message=str(err), finished=False)
                     except TimeoutError as err:

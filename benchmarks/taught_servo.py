@@ -32,12 +32,13 @@ class BroydenServo:
         self.settings = settings
         self.J: np.ndarray | None = None
 
-    def probe_jacobian(self, at_px, after_x_px, after_y_px) -> np.ndarray:
-        """J from the image positions before and after a probe of probe_step_m along +X and +Y
-        (each probe from the same start)."""
-        h = self.settings.probe_step_m
+    def probe_jacobian(self, at_px, after_x_px, after_y_px, steps_m=None) -> np.ndarray:
+        """J from the image positions before and after a probe along X and along Y (each from
+        the same start), of `steps_m` (signed: a probe at the workspace edge goes the other way;
+        default probe_step_m both)."""
+        hx, hy = steps_m if steps_m is not None else (self.settings.probe_step_m,) * 2
         at = np.asarray(at_px, dtype=float)
-        self.J = np.column_stack([(np.asarray(after_x_px) - at) / h, (np.asarray(after_y_px) - at) / h])
+        self.J = np.column_stack([(np.asarray(after_x_px) - at) / hx, (np.asarray(after_y_px) - at) / hy])
         return self.J
 
     def error_px(self, now_px) -> float:

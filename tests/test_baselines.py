@@ -223,3 +223,16 @@ def test_the_taught_servo_refuses_a_singular_jacobian():
     servo.probe_jacobian((90.0, 90.0), (91.0, 91.0), (92.0, 92.0))  # both probes move the image alike
     with pytest.raises(np.linalg.LinAlgError, match='the image Jacobian is singular'):
         servo.step((90.0, 90.0))
+
+
+def test_the_taught_servo_takes_signed_probes_at_the_workspace_edge():
+    # Probed -X and -Y (a start at the +X, +Y faces of the workspace), J is the same.
+    x = np.array([-0.05, 0.06])
+    h = taught_servo.ServoSettings().probe_step_m
+    now = _pinhole(x)
+    forward = taught_servo.BroydenServo(now).probe_jacobian(now, _pinhole(x + (h, 0)), _pinhole(x + (0, h)))
+    back = taught_servo.BroydenServo(now).probe_jacobian(now, _pinhole(x - (h, 0)), _pinhole(x - (0, h)),
+                                                         steps_m=(-h, -h))
+    assert np.allclose(back, forward, rtol=0.05)
+    assert not np.allclose(taught_servo.BroydenServo(now).probe_jacobian(
+        now, _pinhole(x - (h, 0)), _pinhole(x - (0, h))), forward, rtol=0.5)  # unsigned: the wrong J
