@@ -229,3 +229,56 @@ def test_a_simulator_slower_than_real_time_does_not_time_out_its_moves(graph, ro
     assert not result.done(), result.result().result.message
     wait_future(ros_node, handle.cancel_goal_async(), 10.0)
     assert wait_future(ros_node, result, 30.0).result.outcome == Align.Result.OUTCOME_CANCELED
+
+
+def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays_usable(graph, ros_node):
+    """Action misuse (the answers are the action protocol's, from rcl_action): a cancel for a goal
+    that has finished says ERROR_GOAL_TERMINATED, one for a goal id the server never had
+    ERROR_UNKNOWN_GOAL_ID, a cancel of all goals with none running ERROR_NONE with no goal
+    canceling, and a result asked for an unknown goal STATUS_UNKNOWN. None of them reaches the
+    server's cancel callback (which stops the arm) or moves anything, and the server then takes
+    the next goal, whose cancel still stops the arm."""
+    import uuid
+
+    from harness import call_service
+
+    server = graph()[names.ALIGN_SERVER_NODE]
+    arm = ArmRecord(ros_node)
+    hole = sim_truth(ros_node, 0).holes[0]
+    client = align_action(ros_node)
+    # A goal that ends by itself after one sweep: the paper's rule (no last step) with a tolerance
+    # the first image-ellipse meets, no insertion.
+    quick = dict(feature_u=hole.u, feature_v=hole.v, size_tolerance_px2=1e9, max_positions=1, insert=False,
+                 stop_rule=Align.Goal.STOP_RULE_PAPER)
+    first = send_goal(ros_node, client, **quick)
+    assert first.accepted, rejections(server)
+    finished = wait_future(ros_node, first.get_result_async(), 90.0)
+    assert finished.status == GoalStatus.STATUS_SUCCEEDED, finished.result.message
+    assert finished.result.outcome == Align.Result.OUTCOME_ALIGNED, finished.result.message
+    tip = sim_truth(ros_node, 0).peg_tip
+
+    late = wait_future(ros_node, first.cancel_goal_async(), 10.0)
+    assert late.return_code == CancelGoal.Response.ERROR_GOAL_TERMINATED and not late.goals_canceling, late
+    cancel = ros_node.create_client(CancelGoal, names.ALIGN_ACTION + '/_action/cancel_goal')
+    stranger = CancelGoal.Request()
+    stranger.goal_info.goal_id.uuid = list(uuid.uuid4().bytes)
+    unknown = call_service(ros_node, cancel, stranger)
+    assert unknown.return_code == CancelGoal.Response.ERROR_UNKNOWN_GOAL_ID and not unknown.goals_canceling
+    everything = call_service(ros_node, cancel, CancelGoal.Request())  # zero id and stamp: all goals
+    assert everything.return_code == CancelGoal.Response.ERROR_NONE and not everything.goals_canceling
+    result_service = ros_node.create_client(Align.Impl.GetResultService,
+                                            names.ALIGN_ACTION + '/_action/get_result')
+    asked = Align.Impl.GetResultService.Request()
+    asked.goal_id.uuid = list(uuid.uuid4().bytes)
+    assert call_service(ros_node, result_service, asked).status == GoalStatus.STATUS_UNKNOWN
+    spin_until(ros_node, lambda: False, 0.5)
+    assert 'cancel requested' not in server.output()  # no cancel reached a goal: the arm was not stopped
+    now = sim_truth(ros_node, 0)
+    assert now.peg_tip == tip  # nothing moved
+
+    phases = []  # the sweep turned the camera: the hole is clicked where it is now
+    quick.update(feature_u=now.holes[0].u, feature_v=now.holes[0].v)
+    again = send_goal(ros_node, client, lambda msg: phases.append(msg.feedback.phase), **quick)
+    assert again.accepted, rejections(server)  # not left busy
+    assert spin_until(ros_node, lambda: phases and arm.tip, 30.0)  # running
+    cancel_and_check(ros_node, again, arm.tip, 1e-5)

@@ -206,6 +206,7 @@ def test_bad_parameters_refused(sim, ros_node):
         ({'real_time_factor': -1.0}, 'out of range'),                                  # outside its range
         ({'workspace_min': [0.8, -0.15, 0.09]}, 'workspace_min must be below workspace_max'),  # X above max
         ({'camera_fov_rad': 1.0}, 'read-only'),                                        # meaningless live
+        ({'camera_fov_deg': 80.0}, 'undeclared parameter'),                            # no such parameter
     ]
     for values, reason in refused:
         (result,) = _set_params(ros_node, values)

@@ -96,3 +96,21 @@ def test_a_node_that_exits_is_restarted_a_bounded_number_of_times_a_minute(tmp_p
         for proc in procs:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.parametrize('argv, line', [
+    (['--preset', 'glossy'], "[launcher] error: no simulator preset 'glossy' (presets: realistic)"),
+    (['-p', 'seed=3'], "[launcher] error: override 'seed=3' is not node.parameter=value"),
+    (['--respawn-delay', '-1'], '[launcher] error: --respawn-delay and --max-respawns must be >= 0'),
+], ids=['unknown preset', 'override without a node', 'negative respawn delay'])
+def test_a_bad_command_line_is_one_error_line_and_exit_1_with_no_node_started(argv, line, tmp_path,
+                                                                             monkeypatch, capsys):
+    from peg_align_bringup import launcher
+
+    monkeypatch.setattr(launcher, 'interrupt_on_signals', lambda: None)  # pytest keeps its own handlers
+    monkeypatch.setattr(launcher.subprocess, 'Popen',
+                        lambda *a, **k: pytest.fail(f'a process was started: {a}'))
+    with pytest.raises(SystemExit) as done:
+        launcher.main([*argv, '--log-dir', str(tmp_path / 'logs')])
+    assert done.value.code == 1
+    assert capsys.readouterr().out.splitlines() == [line, '[launcher] all nodes stopped']
