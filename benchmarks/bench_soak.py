@@ -146,12 +146,13 @@ def main(argv=None):
                 if k == MEMORY_FROM_GOAL:
                     mem[f'goal {k}'] = memory(graph)
             mem['end'] = memory(graph)
+            restarted = {run.spec.name: run.restarted for run in graph.runs}
         finally:
             cell.close()
-    report(rows, redrawn, mem, time.monotonic() - began)
+    report(rows, redrawn, mem, restarted, time.monotonic() - began)
 
 
-def report(rows, redrawn, mem, wall_s):
+def report(rows, redrawn, mem, restarted, wall_s):
     ok = [r for r in rows if r.get('success') and r['inserted']]
     errors = np.array([r['lateral_error_m'] for r in ok]) * 1e3
     print(f'\nsuccess (aligned and inserted): {len(ok)}/{len(rows)} = {100 * len(ok) / len(rows):.0f}%')
@@ -172,6 +173,8 @@ def report(rows, redrawn, mem, wall_s):
     for name in mem['start']:
         growth = mem[last][name] / mem[first][name] - 1
         verdict = 'met' if growth < GROWTH_TARGET else 'NOT met'
+        if restarted[name]:  # the launcher respawned it: another process, not comparable
+            verdict = f'restarted {restarted[name]} time(s): not comparable'
         print(f'  {name:<16} {mem["start"][name] / 1024:7.1f} {mem[first][name] / 1024:7.1f} '
               f'{mem[last][name] / 1024:7.1f}   {growth:+.1%} {verdict}')
     print(f'\n{len(rows)} goals in {wall_s / 60:.1f} min')

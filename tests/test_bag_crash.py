@@ -16,7 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from harness import executable_path, spin_until
-from peg_align_bag_tools import bag_io
+from peg_align_bag_tools import bag_io, bag_recovery
 
 TOPIC = '/joint_states'
 RATE_HZ = 100.0
@@ -48,6 +48,7 @@ def test_sigkill_loses_at_most_the_last_second(launch, ros_node, tmp_path, stora
 
     with pytest.raises(bag_io.BagNotClosed, match='bag_reindex'):
         bag_io.BagReader(out)
+    time.sleep(bag_recovery.STILL_WRITTEN_S)  # recovery leaves a file written to just now alone
     played = tmp_path / 'played'
     shutil.copytree(out, played)
 

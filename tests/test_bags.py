@@ -5,6 +5,7 @@ or the subscribers; the bags are checked by reading them back with bag_io (rosba
 """
 
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -136,18 +137,25 @@ def run_play(bag):
 
 
 @pytest.mark.parametrize('case', ['truncated', 'no metadata'])
-def test_play_of_a_bag_cut_off_recovers_it_and_says_so(launch, tmp_path, case):
+def test_play_of_an_unclosed_bag_it_did_not_record_points_to_bag_reindex(tmp_path, case):
+    # Not bag_record's (no note of who records it): its writer may be another tool, still at work.
     bag = synthetic_bag(tmp_path / 'cut')
     storage = bag / 'cut.mcap'
     if case == 'truncated':  # the summary and the footer gone, every chunk intact
         storage.write_bytes(storage.read_bytes()[: storage.stat().st_size * 2 // 3])
     else:
         (bag / 'metadata.yaml').unlink()
-    play = launch('peg_align_bag_tools', 'bag_play', args=[str(bag), '--rate', '10'])
-    assert play.proc.wait(60) == 0, play.output()
-    output = play.output()
-    assert 'recovered it as bag_reindex does' in output and 'Traceback' not in output, output
-    assert f'{3 * N_FRAMES} messages published' in output, output  # images, joint states, clock
+    size = storage.stat().st_size
+    run = run_play(bag)
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert run.stderr.startswith('bag_play: error: ') and f'bag_reindex {bag}' in run.stderr, run.stderr
+    assert run.stderr.strip().count('\n') == 0 and 'Traceback' not in run.stderr + run.stdout
+    assert storage.stat().st_size == size  # left as it was
+    time.sleep(2.0)  # bag_reindex waits for a file nobody writes any more
+    reindex = subprocess.run([str(executable_path('peg_align_bag_tools', 'bag_reindex')), str(bag)],
+                             capture_output=True, text=True, timeout=60)
+    assert reindex.returncode == 0, reindex.stderr
+    assert f'{3 * N_FRAMES} messages' in reindex.stdout, reindex.stdout  # images, joint states, clock
 
 
 @pytest.mark.parametrize('case', ['missing', 'not a storage file', 'unknown type'])

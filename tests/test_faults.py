@@ -7,6 +7,7 @@ per node, the killed one replaced), and that the next goal aligns and inserts. S
 are the simulator's evaluation-only switches (fault_*); a stall is a SIGSTOP.
 """
 
+import contextlib
 import os
 import re
 import signal
@@ -81,7 +82,8 @@ def cell(ros_domain, tmp_path_factory):
         launcher.stop(sigint_timeout=30.0)
         for pids in the_cell.pids().values():  # nothing may outlive the module, even on failure
             for pid in pids:
-                os.kill(pid, signal.SIGKILL)
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
         launcher.cleanup_log()
 
 
@@ -156,10 +158,17 @@ def faulted_goal(cell, ros_node, inject, timeout_s=GOAL_TIMEOUT_S):
     to_start(cell, ros_node)
     feedback = []
     handle = start_goal(ros_node, lambda m: feedback.append(m.feedback))
-    when_sweeping(ros_node, feedback)
-    began = time.monotonic()
-    inject()
-    result = result_of(ros_node, handle, timeout_s)
+    finished = False
+    try:
+        when_sweeping(ros_node, feedback)
+        began = time.monotonic()
+        inject()
+        result = result_of(ros_node, handle, timeout_s)
+        finished = True
+    finally:
+        if not finished:  # a failed check must not leave a goal running into the next test
+            with contextlib.suppress(Exception):
+                wait_future(ros_node, handle.cancel_goal_async(), 10.0)
     return result, time.monotonic() - began
 
 
@@ -170,9 +179,10 @@ def test_a_vision_node_killed_mid_sweep_is_respawned(cell, ros_node, node):
     if node == 'tracker':  # its features stop: the server does not fit what it has
         assert result.outcome == Align.Result.OUTCOME_STALE_INPUT, result.message
         assert 'no tracked feature' in result.message and 'tracker' in result.message, result.message
-    else:  # the new fitter has no sweep open: the server notices
-        assert result.outcome == Align.Result.OUTCOME_FIT_FAILED, result.message
-        assert 'restarted' in result.message, result.message
+    else:  # the new fitter has no sweep open (or the dead one never answers): the server notices
+        ends = (Align.Result.OUTCOME_FIT_FAILED, Align.Result.OUTCOME_TIMEOUT)
+        assert result.outcome in ends, result.message
+        assert 'sweep' in result.message, result.message
     assert re.search(rf'{node} exited \(-9\): restarting it', cell.launcher.output())
     assert victim not in cell.pids()[node]
     assert_next_goal_aligns(cell, ros_node, restarted=node)
@@ -182,12 +192,14 @@ def test_align_server_killed_mid_goal_the_client_says_so_and_the_arm_stops(cell,
     from sensor_msgs.msg import JointState
 
     to_start(cell, ros_node)
+    fitter_log = cell.log_dir / 'ellipse_fitter.log'
+    sweeps_before = fitter_log.read_text().count(' started')
     client = NodeProcess('peg_align_control', 'align_client', dict(os.environ),
                          args=['--sim-target', '--figures', str(cell.log_dir / 'client')])
     try:
         client.wait_for_output('aligning with the feature', timeout=60.0)
-        spin_until(ros_node, lambda: 'sweep' in (cell.log_dir / 'ellipse_fitter.log').read_text(), 60)
-        os.kill(cell.pid('align_server'), signal.SIGKILL)
+        assert spin_until(ros_node, lambda: fitter_log.read_text().count(' started') > sweeps_before, 60)
+        os.kill(cell.pid('align_server'), signal.SIGKILL)  # mid-sweep
         assert client.proc.wait(60.0) == 1, client.output()
         assert 'align_server' in client.output() and 'the goal has no result' in client.output()
         assert 'Traceback' not in client.output()

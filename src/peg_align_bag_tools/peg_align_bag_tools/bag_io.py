@@ -360,6 +360,7 @@ class BagWriter:
         self.connections: dict[str, Connection] = {}
         self.counts: dict[str, int] = {}
         self._first_ns, self._last_ns = None, None
+        self._checkpointed = None  # (messages, topics) at the last checkpoint
         self.checkpoint()  # metadata.yaml from the start: an unclosed bag says who records it
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = ()) -> Connection:
@@ -382,6 +383,10 @@ class BagWriter:
         """Put everything written so far on disk, readable after a crash (bag_recovery), and say
         so in metadata.yaml: the MCAP chunk being filled is closed (rosbags closes one per MiB
         otherwise), or the sqlite3 transaction committed; the file is fsynced."""
+        state = (sum(self.counts.values()), len(self.connections))
+        if state == self._checkpointed:
+            return  # nothing new: no fsync for nothing
+        self._checkpointed = state
         store = self._writer.storage  # rosbags' storage writer (pinned version: test_bag_recovery)
         if self.storage == 'mcap':
             if store.chunk.msgs:

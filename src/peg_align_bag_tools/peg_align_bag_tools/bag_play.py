@@ -27,6 +27,7 @@ import contextlib
 import sys
 import threading
 import time
+from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -166,11 +167,14 @@ class BagPlayer(Node):
 
 
 def open_bag(path: str) -> bag_io.BagReader:
-    """The bag, verified; one whose recording was cut off is first recovered as bag_reindex
-    does, and that is said on stdout."""
+    """The bag, verified. One bag_record was writing when it was killed (its metadata says so,
+    and that process is gone) is first recovered as bag_reindex does, and that is said on
+    stdout; any other unclosed bag is refused with the hint (its writer may be another tool)."""
     try:
         reader = bag_io.BagReader(path)
     except bag_io.BagNotClosed as err:
+        if bag_io.recording_state(Path(path)) is None:
+            raise
         print(f'bag_play: {err}', flush=True)
         recovery = bag_recovery.recover(path)  # refuses a bag still being recorded
         print(f'bag_play: recovered it as bag_reindex does: {recovery.describe()}', flush=True)

@@ -20,6 +20,7 @@ import os
 import socket
 import sqlite3
 import struct
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +31,8 @@ from rosbags.typesys.base import TypesysError
 from peg_align_bag_tools import bag_io
 
 OP_DATA_END, OP_FOOTER = 0x0F, 0x02
+OP_LAST = 0x0F  # MCAP's highest opcode: 0x00 and above this are no record (a zero-filled tail)
+STILL_WRITTEN_S = 2.0  # a storage file modified this recently may have a writer we cannot see
 RECORD_HEAD = struct.Struct('<BQ')  # opcode, content length
 ZSTD_MAGIC = b'\x28\xb5\x2f\xfd'
 
@@ -53,8 +56,8 @@ def scan_mcap(path: Path) -> McapScan:
             if len(head) < RECORD_HEAD.size:
                 return McapScan(size, offset, False)
             opcode, length = RECORD_HEAD.unpack(head)
-            if offset + RECORD_HEAD.size + length > size:
-                return McapScan(size, offset, False)  # cut inside this record
+            if not 0 < opcode <= OP_LAST or offset + RECORD_HEAD.size + length > size:
+                return McapScan(size, offset, False)  # cut inside this record, or garbage after it
             if opcode == OP_DATA_END:
                 handle.seek(size - len(bag_io.MCAP_MAGIC))
                 return McapScan(size, offset, handle.read() == bag_io.MCAP_MAGIC)
@@ -122,8 +125,9 @@ def recorder_alive(bag: Path) -> int | None:
     return recording.pid if b'bag_record' in cmdline else None
 
 
-def recover(bag: str | Path) -> Recovery:
-    """Make an unclosed bag readable and give it metadata.yaml rebuilt from its storage."""
+def recover(bag: str | Path, quiet_s: float = STILL_WRITTEN_S) -> Recovery:
+    """Make an unclosed bag readable and give it metadata.yaml rebuilt from its storage. A
+    storage file modified less than `quiet_s` ago is refused: its writer may still be at work."""
     bag = Path(bag)
     if not bag.is_dir():
         raise bag_io.BagNotFound(f'no bag folder at {bag}')
@@ -131,20 +135,35 @@ def recover(bag: str | Path) -> Recovery:
     if pid is not None:
         raise bag_io.BagError(f'{bag} is still being recorded (bag_record, pid {pid}): stop it first')
     path, storage = storage_file(bag)
+    age = time.time() - path.stat().st_mtime
+    if age < quiet_s:
+        raise bag_io.BagError(f'{path} was written {age:.1f} s ago: if a recorder still writes it, stop '
+                              f'that first; else try again in a few seconds')
     cut, repaired = 0, False
-    if storage == 'mcap':
-        scan = scan_mcap(path)
-        if not scan.closed:
-            cut, repaired = close_mcap(path, scan), True
-    else:
+    try:
+        if storage == 'mcap':
+            scan = scan_mcap(path)
+            if not scan.closed:
+                cut, repaired = close_mcap(path, scan), True
+        document, messages, duration_ns = _metadata(path, storage)
+        bag_io.write_metadata(bag, document)
+    except OSError as err:
+        raise bag_io.BagError(f'cannot repair {bag}: {err} (recover a writable copy)') from None
+    return Recovery(bag, storage, messages, duration_ns * 1e-9, cut, repaired)
+
+
+def _metadata(path: Path, storage: str) -> tuple[dict, int, int]:
+    if storage == 'sqlite3':
+        db = None
         try:  # a hot journal is rolled back by the first read-write connection
-            with sqlite3.connect(path) as db:
-                db.execute('SELECT count(*) FROM messages').fetchone()
+            db = sqlite3.connect(path)
+            db.execute('SELECT count(*) FROM messages').fetchone()
         except sqlite3.Error as err:
             raise bag_io.BagCorrupt(f'{path} is not a readable sqlite3 bag: {err}') from None
-    document, messages, duration_ns = _metadata_from_storage(path, storage)
-    bag_io.write_metadata(bag, document)
-    return Recovery(bag, storage, messages, duration_ns * 1e-9, cut, repaired)
+        finally:
+            if db is not None:
+                db.close()
+    return _metadata_from_storage(path, storage)
 
 
 def _metadata_from_storage(path: Path, storage: str) -> tuple[dict, int, int]:

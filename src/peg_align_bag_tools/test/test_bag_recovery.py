@@ -55,7 +55,7 @@ def test_a_killed_recording_keeps_every_message_up_to_its_last_checkpoint(tmp_pa
     killed = record(tmp_path / 'run', typestore, storage, compression, checkpointed=250, after=40)
     with pytest.raises(bag_io.BagNotClosed, match='cut off before it was closed'):
         bag_io.BagReader(killed)
-    recovery = bag_recovery.recover(killed)
+    recovery = bag_recovery.recover(killed, quiet_s=0)
     assert recovery.messages >= 250 and 'rebuilt metadata.yaml' in recovery.describe()
     with bag_io.BagReader(killed) as reader:
         reader.verify()  # the rebuilt metadata's counts are the storage's
@@ -90,7 +90,7 @@ def test_an_mcap_cut_at_any_byte_recovers_whole_chunks(tmp_path, typestore):
         shutil.copytree(whole, cut)
         with (cut / 'run.mcap').open('r+b') as handle:
             handle.truncate(int(size * fraction))
-        recovery = bag_recovery.recover(cut)
+        recovery = bag_recovery.recover(cut, quiet_s=0)
         assert recovery.repaired and recovery.cut_bytes > 0
         with bag_io.BagReader(cut) as reader:
             got = positions(reader)
@@ -104,7 +104,7 @@ def test_an_mcap_cut_at_any_byte_recovers_whole_chunks(tmp_path, typestore):
 def test_a_checkpoint_puts_everything_before_it_on_disk(tmp_path, typestore):
     # Three checkpoints, killed after the third: nothing of the 3 x 50 is lost.
     killed = checkpointed_every(tmp_path / 'run', typestore, 50, 150)
-    bag_recovery.recover(killed)
+    bag_recovery.recover(killed, quiet_s=0)
     with bag_io.BagReader(killed) as reader:
         assert positions(reader) == list(range(150))
 
@@ -113,7 +113,7 @@ def test_recover_refuses_a_bag_its_recorder_still_writes(tmp_path, typestore, mo
     killed = record(tmp_path / 'run', typestore, 'mcap', 'zstd', checkpointed=10, after=0)
     monkeypatch.setattr(bag_recovery, 'recorder_alive', lambda bag: 4242)
     with pytest.raises(bag_io.BagError, match='still being recorded .*4242'):
-        bag_recovery.recover(killed)
+        bag_recovery.recover(killed, quiet_s=0)
 
 
 def test_a_closed_bag_says_nothing_about_recording(tmp_path, typestore):
@@ -127,14 +127,35 @@ def test_a_closed_bag_says_nothing_about_recording(tmp_path, typestore):
 def test_recover_reports_what_cannot_be_recovered(tmp_path):
     (tmp_path / 'empty').mkdir()
     with pytest.raises(bag_io.BagCorrupt, match='no .mcap or .db3'):
-        bag_recovery.recover(tmp_path / 'empty')
+        bag_recovery.recover(tmp_path / 'empty', quiet_s=0)
     (tmp_path / 'header').mkdir()
     (tmp_path / 'header' / 'header.mcap').write_bytes(bag_io.MCAP_MAGIC + b'\x01\x05')
     with pytest.raises(bag_io.BagCorrupt, match='nothing was recorded'):
-        bag_recovery.recover(tmp_path / 'header')
+        bag_recovery.recover(tmp_path / 'header', quiet_s=0)
     (tmp_path / 'junk').mkdir()
     (tmp_path / 'junk' / 'junk.mcap').write_bytes(b'not an mcap file at all')
     with pytest.raises(bag_io.BagCorrupt, match='bad magic'):
-        bag_recovery.recover(tmp_path / 'junk')
+        bag_recovery.recover(tmp_path / 'junk', quiet_s=0)
     with pytest.raises(bag_io.BagNotFound, match='no bag folder at .*missing'):
         bag_recovery.recover(tmp_path / 'missing')
+
+
+def test_a_storage_file_still_being_written_is_not_touched(tmp_path, typestore):
+    killed = record(tmp_path / 'run', typestore, 'mcap', 'zstd', checkpointed=10, after=0)
+    (killed / 'metadata.yaml').unlink()  # as `ros2 bag record` leaves a bag it is writing
+    (killed / 'run.mcap').touch()
+    size = (killed / 'run.mcap').stat().st_size
+    with pytest.raises(bag_io.BagError, match=r'was written [0-9.]+ s ago: if a recorder still writes it'):
+        bag_recovery.recover(killed)
+    assert (killed / 'run.mcap').stat().st_size == size and not (killed / 'metadata.yaml').exists()
+
+
+def test_a_zero_filled_tail_is_cut_as_no_record(tmp_path, typestore):
+    # A power loss can leave the file's last blocks allocated but never written: zeros.
+    killed = checkpointed_every(tmp_path / 'run', typestore, 50, 100)
+    with (killed / 'run.mcap').open('ab') as handle:
+        handle.write(bytes(4096))
+    recovery = bag_recovery.recover(killed, quiet_s=0)
+    assert recovery.cut_bytes >= 4096
+    with bag_io.BagReader(killed) as reader:
+        assert positions(reader) == list(range(100))

@@ -145,7 +145,8 @@ class NodeRun:
     spec: NodeSpec
     proc: subprocess.Popen
     log: Path
-    restarts: list[float] = field(default_factory=list)  # monotonic times of its restarts
+    restarts: list[float] = field(default_factory=list)  # monotonic times of its restarts (last minute)
+    restarted: int = 0  # restarts in all
 
 
 class Graph:
@@ -195,10 +196,9 @@ class Graph:
         self._supervisor = threading.Thread(target=self._supervise, name='launcher-respawn', daemon=True)
         self._supervisor.start()
 
-    @staticmethod
-    def _wait_ready(run: NodeRun, timeout_s: float, offset: int = 0):
+    def _wait_ready(self, run: NodeRun, timeout_s: float, offset: int = 0):
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not self._stopping.is_set():
             text = run.log.read_text(errors='replace')[offset:]
             if run.spec.ready in text:
                 return
@@ -206,8 +206,9 @@ class Graph:
                 raise RuntimeError(f'{run.spec.name} exited ({run.proc.returncode}) before it was ready:\n'
                                    + text[-3000:])
             time.sleep(0.1)
-        raise TimeoutError(f"{run.spec.name} did not log '{run.spec.ready}' within {timeout_s:g} s "
-                           f'(see {run.log})')
+        if not self._stopping.is_set():
+            raise TimeoutError(f"{run.spec.name} did not log '{run.spec.ready}' within {timeout_s:g} s "
+                               f'(see {run.log})')
 
     def _supervise(self):
         while not self._stopping.wait(0.2):
@@ -218,6 +219,8 @@ class Graph:
                 try:
                     self._restart(run, code)
                 except (RuntimeError, TimeoutError, OSError) as err:
+                    if self._stopping.is_set():
+                        return  # the graph is being stopped: the restart's failure is moot
                     self.failure = str(err)
                     say(f'error: {err}: stopping the graph')
                     os.kill(os.getpid(), signal.SIGTERM)  # the main thread stops everything
@@ -235,25 +238,47 @@ class Graph:
             f'(restart {len(run.restarts) + 1} of at most {self.respawn.max_per_minute} a minute)')
         if self._stopping.wait(self.respawn.delay_s):
             return
-        offset = run.log.stat().st_size
+        offset = len(run.log.read_text(errors='replace'))
         run.restarts.append(time.monotonic())
+        run.restarted += 1
         with self._lock:
             if self._stopping.is_set():
                 return
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(run.proc.pid, signal.SIGKILL)  # what the dead node left in its group
             run.proc = self._spawn(run.spec, run.log, mode='a')
-        self._wait_ready(run, self._ready_timeout_s, offset)
-        say(f'{run.spec.name} ready again (pid {run.proc.pid})')
+        try:
+            self._wait_ready(run, self._ready_timeout_s, offset)
+        except RuntimeError as err:  # it died again before it was ready: the budget decides
+            say(f'{run.spec.name} did not come up: {str(err).splitlines()[0]}')
+            return
+        except TimeoutError as err:
+            say(f'{err}: stopping it to try again')
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(run.proc.pid, signal.SIGKILL)
+            return
+        if not self._stopping.is_set():
+            say(f'{run.spec.name} ready again (pid {run.proc.pid})')
 
     def check_alive(self):
         if self.failure is not None:
             raise RuntimeError(self.failure)
 
     def stop(self):
+        """Stop every node, newest first. A second Ctrl-C or SIGTERM meanwhile does not cut this
+        short: a node left running in its own session would outlive the launcher."""
         self._stopping.set()
+        try:
+            self._stop_all()
+        except KeyboardInterrupt:
+            self._stop_all()
+            raise
+
+    def _stop_all(self):
         if self._supervisor is not None and self._supervisor is not threading.current_thread():
             self._supervisor.join(10.0)
         with self._lock:
-            runs, self.runs = list(self.runs), []
+            runs = list(self.runs)
         for run in reversed(runs):
             proc = run.proc
             for sig, wait_s in ((signal.SIGINT, 5.0), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
@@ -265,6 +290,8 @@ class Graph:
                     proc.wait(wait_s)
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(proc.pid, signal.SIGKILL)  # anything the node left in its group
+        with self._lock:
+            self.runs = []
 
 
 def say(text):

@@ -41,11 +41,12 @@ class InputWatch:
                 self._faults[stream] = reason
 
     def arm(self, stream: str, now_s: float) -> None:
-        """Watch a stream from now on: its age counts from now if nothing newer came yet, and a
+        """Watch a stream from now on: its age counts from now until something comes, and a
         fault its sender reported before does not count until it says so again."""
         with self._lock:
             self._armed[stream] = now_s
             self._faults.pop(stream, None)
+            self._newest.pop(stream, None)  # a restarted robot clock may have run further before
 
     def disarm(self) -> None:
         with self._lock:
@@ -55,10 +56,11 @@ class InputWatch:
         with self._lock:
             return now_s - max(self._newest.get(stream, -math.inf), self._armed.get(stream, -math.inf))
 
-    def check(self, now_s: float) -> None:
-        """StaleInput for the first armed stream older than max_age_s on the robot's clock."""
+    def check(self, now_s: float, streams=None) -> None:
+        """StaleInput for the first armed stream (of `streams`, default all) with a fault, or
+        older than max_age_s on the robot's clock."""
         with self._lock:
-            armed = list(self._armed)
+            armed = [s for s in self._armed if streams is None or s in streams]
             faults = [self._faults[s] for s in armed if s in self._faults]
         if faults:
             raise StaleInput(f'stale input: {faults[0]}')

@@ -49,13 +49,15 @@ from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
 
-JOINTS_STREAM, FEATURES_STREAM = 'joints', 'features'
+JOINTS_STREAM, TOOL_STREAM, FEATURES_STREAM = 'joints', 'tool', 'features'
 
 
 def stream_descriptions(joint_name: str) -> dict[str, str]:
     """What each watched stream's silence tells the user (InputWatch's `describe`)."""
     return {JOINTS_STREAM: f'no {joint_name} angle on {contract.JOINT_STATES_TOPIC} (the robot driver '
                            f'stopped publishing its joint states?)',
+            TOOL_STREAM: f'no tool pose on {contract.TOOL_POSE_TOPIC} (the robot driver stopped '
+                         f'publishing it?)',
             FEATURES_STREAM: f'no tracked feature on {vision_names.FEATURE_TOPIC} (the camera stopped, '
                              f'or the tracker: see its log)'}
 
@@ -147,6 +149,7 @@ class RosRobot:
         self._time_base.check(msg.header.stamp, contract.TOOL_POSE_TOPIC)
         with self._lock:
             self._tool = msg
+        self._watch.note(TOOL_STREAM, stamp_s(msg.header.stamp))
 
     def _on_joints(self, msg: JointState):
         names = list(msg.name)
@@ -163,7 +166,9 @@ class RosRobot:
         self._watch.check(clock_s(self._node))
 
     def pose(self) -> Pose:
-        self.check_inputs()
+        """Where the driver says the tool is: StaleInput if its own streams are stale (not for a
+        frozen camera, so that a goal ended by one still reports where the arm is)."""
+        self._watch.check(clock_s(self._node), (JOINTS_STREAM, TOOL_STREAM))
         deadline = time.monotonic() + self._timeout_s
         while True:
             with self._lock:
@@ -190,7 +195,9 @@ class RosRobot:
     def begin(self):
         """A new goal: forget an earlier cancel; watch the joint states from now on."""
         self._canceled = False
-        self._watch.arm(JOINTS_STREAM, clock_s(self._node))
+        now = clock_s(self._node)
+        self._watch.arm(JOINTS_STREAM, now)
+        self._watch.arm(TOOL_STREAM, now)
 
     def move_to(self, x, y, z, theta6, linear_speed: float | None = None) -> Pose:
         if self._canceled:
@@ -199,6 +206,7 @@ class RosRobot:
             raise WaitTimeout(f'timeout: action {contract.MOVE_TO_ACTION} is not available after '
                               f'{self._timeout_s:g} s: is the robot driver running?')
         speed = linear_speed or self._linear_speed
+        here = self.pose()  # before the goal goes out: a stale stream stops nothing half-sent
         goal = MoveTo.Goal(x=x, y=y, z=z, theta6=theta6, max_linear_speed=speed,
                            max_turn_rate=self._turn_rate)
         handle = wait_for(self._client.send_goal_async(goal), self._timeout_s, 'move_to goal')
@@ -211,7 +219,6 @@ class RosRobot:
             self.stop()
         # Bounded by the motion's own duration at the commanded speeds, plus slack, on the
         # robot's clock (a simulator may run slower than real time).
-        here = self.pose()
         duration = (math.dist((here.x, here.y, here.z), (x, y, z)) / speed
                     + abs(theta6 - here.theta6) / self._turn_rate)
         limit = 2.0 * duration + self._timeout_s

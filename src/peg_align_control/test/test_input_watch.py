@@ -50,3 +50,24 @@ def test_a_fault_reported_by_the_sender_is_stale_at_once_until_cleared_or_rearme
     watch.fault('features', 'frozen')
     watch.arm('features', 1.0)  # a new goal: an old fault does not carry over
     watch.check(1.1)
+
+
+def test_arming_forgets_a_newest_stamp_from_before_a_clock_restart():
+    # A restarted simulator's clock starts again at 0: the old run's stamps must not hide a
+    # stream that stopped in the new one.
+    watch = InputWatch(1.0, DESCRIBE)
+    watch.note('joints', 500.0)
+    watch.arm('joints', 3.0)
+    with pytest.raises(StaleInput, match='no joint_6'):
+        watch.check(4.5)
+
+
+def test_a_check_of_some_streams_ignores_the_others():
+    watch = InputWatch(1.0, DESCRIBE)
+    watch.arm('joints', 0.0)
+    watch.arm('features', 0.0)
+    watch.note('joints', 0.9)
+    watch.fault('features', 'frozen')
+    watch.check(1.5, ('joints',))  # the robot's own streams are fine
+    with pytest.raises(StaleInput, match='frozen'):
+        watch.check(1.5)

@@ -31,6 +31,11 @@ def wrap_angle(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
+# A sample this much older than the newest is not late: the robot's clock started again (a
+# restarted simulator), and what came before it belongs to another time line.
+CLOCK_JUMP_BACK_S = 5.0
+
+
 class JointAngleBuffer:
     """Time-ordered joint angles over a bounded horizon, linearly interpolated (the shorter way
     round; with wrap=False, any scalar: a tool coordinate in metres)."""
@@ -49,6 +54,9 @@ class JointAngleBuffer:
         """Store one angle (rad) at time t (s). Non-finite values raise ValueError."""
         if not (math.isfinite(t) and math.isfinite(theta)):
             raise ValueError(f'non-finite joint sample (t={t}, theta={theta})')
+        if self._t and t < self._t[-1] - CLOCK_JUMP_BACK_S:  # a restarted robot clock (simulator)
+            self._t.clear()
+            self._theta.clear()
         i = bisect.bisect_right(self._t, t)
         if i > 0 and self._t[i - 1] == t:
             self._theta[i - 1] = theta

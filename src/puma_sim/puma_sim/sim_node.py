@@ -105,7 +105,7 @@ class PumaSimNode(Node):
         self._moves = 0  # move_to goals started (evaluation: robot moves per goal)
         # Sensor faults (evaluation only): the last frame (frozen camera), frames on their way
         # (latency), and the draw of dropped frames, seeded for repeatable runs.
-        self._last_frame: bytes | None = None
+        self._last_frame: tuple[tuple, bytes] | None = None  # ((width, height, encoding), data)
         self._delayed: deque[tuple[float, Image]] = deque()
         self._drop_rng = np.random.default_rng(max(p.seed, 0))
         self._dt = 1.0 / p.sim_rate_hz
@@ -249,8 +249,8 @@ class PumaSimNode(Node):
             self.motion.advance(now)
             q = self.motion.q.copy()
             self.world.set_joints(q, now)  # timed: the camera's exposure integrates the motion
+            p = self.params  # the set the world has: a frame and its header agree
         t = stamp(now)
-        p = self.params
         self._clock_pub.publish(Clock(clock=t))
         if self._step % self._js_every == 0:
             # frame_id empty: joint positions are in no frame (as robot_state_publisher expects).
@@ -272,20 +272,21 @@ class PumaSimNode(Node):
         """Render and publish one frame, through the sensor faults that are switched on."""
         w, h = p.image_width, p.image_height
         channels = 3 if p.image_encoding == 'rgb8' else 1
-        size = w * h * channels
-        if p.fault_freeze_camera and self._last_frame is not None and len(self._last_frame) == size:
-            data = self._last_frame  # the hung driver's last buffer, under a new stamp
+        mode = (w, h, p.image_encoding)
+        if p.fault_freeze_camera and self._last_frame is not None and self._last_frame[0] == mode:
+            data = self._last_frame[1]  # the hung driver's last buffer, under a new stamp
         else:
             image = self.world.render()
             if channels == 3:
                 image = np.repeat(image[:, :, None], 3, axis=2)
-            data = self._last_frame = np.ascontiguousarray(image).tobytes()  # rows packed
+            data = np.ascontiguousarray(image).tobytes()  # rows packed
+            self._last_frame = (mode, data)
         if p.fault_drop_frames > 0 and self._drop_rng.random() < p.fault_drop_frames:
             return
         msg = Image(header=self._header(t, names.CAMERA_OPTICAL_FRAME), height=h, width=w,
                     encoding=p.image_encoding, is_bigendian=0, step=w * channels)
         msg.data = data
-        if p.fault_image_latency_s > 0:
+        if p.fault_image_latency_s > 0 or self._delayed:  # in order, also when the latency drops
             self._delayed.append((now + p.fault_image_latency_s, msg))
         else:
             self._image_pub.publish(msg)
