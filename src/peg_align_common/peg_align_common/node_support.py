@@ -212,19 +212,28 @@ def run_node(make_node, args=None, threads: int = 1) -> int:
         return BAD_PARAMETERS_EXIT
     node = None
     try:
+        # The executor first: a SIGTERM right after the node's ready line must not land in its
+        # construction (rclpy's handler invalidates the context a half-made executor needs).
+        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
         try:
             node = make_node()
         except (ParameterException, ValueError) as err:
             print(f'ERROR: bad parameter: {err}', file=sys.stderr)
             return BAD_PARAMETERS_EXIT
         except RuntimeError as err:  # rcl refused the node (e.g. an rmw without DDS-Security)
+            if not rclpy.ok():
+                return 0  # a SIGTERM during start-up
             print(f'ERROR: the node could not be created: {" ".join(str(err).split())}', file=sys.stderr)
             return 1
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGTERM: rclpy's handler shuts the context down under a running spin, which can end in
+        # an RCLError ('the given context is not valid') rather than ExternalShutdownException.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

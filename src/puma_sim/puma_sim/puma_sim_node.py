@@ -28,8 +28,10 @@ def main(args=None):
         sys.exit(BAD_PARAMETERS_EXIT)
     node, code = None, 0
     try:
-        node = PumaSimNode()
+        # The executor first: a SIGTERM right after the node's ready line must not land in its
+        # construction (rclpy's handler invalidates the context a half-made executor needs).
         executor = MultiThreadedExecutor(num_threads=3)
+        node = PumaSimNode()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -37,9 +39,11 @@ def main(args=None):
     except (ValueError, ParameterException) as err:  # bad parameters: say which, no traceback
         print(f'[puma_sim_node] ERROR: {err}', file=sys.stderr)
         code = 2
-    except RuntimeError as err:  # rcl refused the node (e.g. an rmw without DDS-Security)
-        print(f'[puma_sim_node] ERROR: the node could not be created: {err}', file=sys.stderr)
-        code = 1
+    except RuntimeError as err:
+        if rclpy.ok():  # rcl refused the node (e.g. an rmw without DDS-Security)
+            print(f'[puma_sim_node] ERROR: {err}', file=sys.stderr)
+            code = 1
+        # else: SIGTERM shut the context down under the spin (an RCLError): a clean exit
     finally:
         if node is not None:
             node.shutdown()
