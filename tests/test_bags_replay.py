@@ -283,7 +283,7 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
             if what in ('pause', 'stop'):  # the run's last frame has been tracked and delivered
                 spin_until(ros_node, lambda s=stamp - EDGE_NS: s in features, timeout=5)
             clock.publish(stamp_msg(stamp))
-            spin_until(ros_node, lambda: False, timeout=0.3)  # the fitter takes the clock first
+            spin_until(ros_node, lambda: False, timeout=1.0)  # the fitter takes the clock first (also loaded)
             # Not resent: a second START would skip a sweep id, a second resume (below) a pause.
             answer = call_service(ros_node, sweep, SweepControl.Request(command=commands[what]), timeout=10,
                                   resend=False)

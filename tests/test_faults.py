@@ -125,7 +125,17 @@ def to_start(cell, ros_node, offset=RECOVERY_OFFSET_M):
 
 
 def start_goal(ros_node, feedback=None):
-    """Click the target hole where the simulator shows it and send the default goal."""
+    """Click the target hole where the simulator shows it and send the default goal, once the
+    tracker has camera images (a restarted one has none for a moment, and the server rejects
+    every goal until then, saying so)."""
+    from peg_align_common import vision_names
+    from peg_align_interfaces.srv import DetectFeatures
+
+    detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
+    def has_images():
+        return call_service(ros_node, detect, DetectFeatures.Request(), 10.0).success
+
+    assert spin_until(ros_node, has_images, timeout=30.0), 'no camera images at the tracker'
     truth = sim_truth(ros_node)
     hole = truth.holes[truth.target_hole]
     assert hole.in_view

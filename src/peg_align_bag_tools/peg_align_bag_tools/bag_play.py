@@ -231,14 +231,22 @@ def main(args=None):
             print(f'bag_play done: {node.published} messages published in {time.monotonic() - began:.2f} s '
                   f'(bag {reader.duration_s:.2f} s, rate {options.rate:g}, {loops} pass(es))', flush=True)
         stop.set()
-        if services is not None:
-            services.join(2.0)
-        executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        reader.close()
-        rclpy.try_shutdown()
+        try:
+            _close(services, executor, node, reader)
+        except KeyboardInterrupt:  # a Ctrl-C while closing: finish closing, quietly
+            with contextlib.suppress(Exception):
+                _close(None, executor, node, reader)
     return code
+
+
+def _close(services, executor, node, reader) -> None:
+    if services is not None:
+        services.join(2.0)
+    executor.shutdown(timeout_sec=1.0)
+    if node is not None:
+        node.destroy_node()
+    reader.close()
+    rclpy.try_shutdown()
 
 
 if __name__ == '__main__':
