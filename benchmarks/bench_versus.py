@@ -403,8 +403,7 @@ def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
 
 
 def _run_scene(world, config, out, base, surface_z, args, rng, emit) -> None:
-    server = config['align_server']['ros__parameters']
-    workspace = (server['workspace_min_m'], server['workspace_max_m'])  # a fact of the cell
+    workspace = (world.params.workspace_min, world.params.workspace_max)  # the driver's box, a cell fact
     target = world.params.target_hole
     start = world.start_tip()
     with Graph(config, out / 'logs', quiet=True) as graph:
