@@ -12,18 +12,26 @@ point under the peg) may lie outside the image. For each scene the simulator's g
 tells which of those a user meets in it; that is printed with the scene, so that failures can
 be related to causes.
 
-Each scene runs under two loops, with the product's launcher (simulator, tracker, fitter,
+Each scene runs under three loops, with the product's launcher (simulator, tracker, fitter,
 align server as processes over DDS) and `align_client --sim-target --sim-truth`:
 
-    product  the defaults
-    paper    the paper's loop: `--stop-rule paper`, and align_server.projective_centre=false,
-             align_server.max_step_corrections=0, align_server.planned_sweeps=false
+    product   the defaults: J probed once and kept up to date, adaptive sweeps (issue 14)
+    envelope  the default before issue 14 (issue 9's operating envelope): J probed at every
+              position, every sweep the goal's full angle: align_server.kept_jacobian=false,
+              align_server.adaptive_sweeps=false
+    paper     the paper's loop: `--stop-rule paper`, and align_server.projective_centre=false,
+              align_server.max_step_corrections=0, align_server.planned_sweeps=false
+
+Per loop: success, final error, positions, probe moves, joint-6 turn swept and the goal's
+duration on the robot's clock (Align.Result.swept_angle and duration).
 
 Targets (issue 9), product loop over 50 trials: success (aligned and inserted) >= 98%, final
 lateral error median <= 0.05 mm and max <= 0.2 mm, every failure listed with its cause.
+Targets (issue 14), product loop, the same 50 scenes: median probe moves <= 2, median swept
+angle <= pi rad, median duration <= 12 s simulated, with success and accuracy as above.
 
-    python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops both] [--rtf 2] [--only N,M]
-                                     [--preset realistic]
+    python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops product,envelope,paper]
+                                     [--rtf 2] [--only N,M] [--preset realistic]
 """
 
 from __future__ import annotations
@@ -69,6 +77,7 @@ NO_IMAGE_RETRIES = 5
 
 LOOPS = {  # name: (align_client options, parameter overrides)
     'product': ((), ()),
+    'envelope': ((), ('align_server.kept_jacobian=false', 'align_server.adaptive_sweeps=false')),
     'paper': (('--stop-rule', 'paper'), ('align_server.projective_centre=false',
                                          'align_server.max_step_corrections=0',
                                          'align_server.planned_sweeps=false')),
@@ -291,7 +300,11 @@ def summary(rows: list[dict], loop: str) -> list[str]:
              + _stats([r['lateral_error_m'] * 1e3 for r in ok], '{:.3f} mm'),
              f'  positions: {_stats([r["positions"] for r in mine])}; '
              f'probe moves: {_stats([r["probe_moves"] for r in mine])}',
-             f'  time per goal: simulated {_stats([r.get("sim_s", math.nan) for r in mine], "{:.1f} s")}; '
+             f'  joint 6 swept: {_stats([r.get("swept_angle_rad", math.nan) for r in mine], "{:.2f} rad")}; '
+             f'goal duration (robot clock, accepted to result): '
+             f'{_stats([r.get("duration_s", math.nan) for r in mine], "{:.1f} s")}',
+             f'  time per goal at the client: simulated '
+             f'{_stats([r.get("sim_s", math.nan) for r in mine], "{:.1f} s")}; '
              f'wall {_stats([r.get("wall_s", math.nan) for r in mine], "{:.1f} s")} (with the graph\'s '
              f'start and stop: {sum(r["total_wall_s"] for r in mine) / 60:.1f} min in all)']
     by_hazard: dict[str, list[bool]] = {}
@@ -353,11 +366,21 @@ def plot(rows, loops, path):
     return save_figure(fig, path)
 
 
+def _loops(text: str) -> tuple[str, ...]:
+    names = tuple(t.strip() for t in text.split(',') if t.strip())
+    unknown = [n for n in names if n not in LOOPS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f'unknown loop(s) {unknown or text!r}: choose from '
+                                         f'{", ".join(LOOPS)}')
+    return names
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--trials', type=int, default=50)
     ap.add_argument('--seed', type=int, default=1, help='seed of the scene draws')
-    ap.add_argument('--loops', choices=('both', *LOOPS), default='both')
+    ap.add_argument('--loops', type=_loops, default=tuple(LOOPS), metavar=','.join(LOOPS),
+                    help='the loops to run, comma-separated (default: all)')
     ap.add_argument('--rtf', type=float, default=2.0, help='simulator real-time factor')
     ap.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_align')
     ap.add_argument('--preset', help="a simulator preset over the scenes, e.g. 'realistic'")
@@ -368,7 +391,7 @@ def main(argv=None):
     os.environ.setdefault('ROS_DOMAIN_ID', '126')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
-    loops = tuple(LOOPS) if args.loops == 'both' else (args.loops,)
+    loops = args.loops
     rng = np.random.default_rng(args.seed)
     preset = presets.preset_parameters(args.preset) if args.preset else {}
     started = time.monotonic()
@@ -384,9 +407,9 @@ def main(argv=None):
           f'>= {PEG_CLEAR_PX:g} px outside the peg\'s image, with the start in the workspace\n')
     redrawn: dict[str, int] = {}
     rows = []
-    print(f'{"trial":>5} {"loop":<7} {"mount":>5} {"fov":>4} {"start":>6} {"hole":>4} {"noise":>5} '
-          f'{"meets":>5} {"outcome":<18} {"pos":>3} {"probes":>6} {"error":>8} {"ins":>3} {"sim s":>6} '
-          f'{"wall s":>6}')
+    print(f'{"trial":>5} {"loop":<8} {"mount":>5} {"fov":>4} {"start":>6} {"hole":>4} {"noise":>5} '
+          f'{"meets":>5} {"outcome":<18} {"pos":>3} {"probes":>6} {"swept":>6} {"error":>8} {"ins":>3} '
+          f'{"goal s":>6} {"wall s":>6}')
     for trial in range(args.trials):
         while True:
             scene = draw_scene(rng)
@@ -404,12 +427,15 @@ def main(argv=None):
                      view=view.__dict__)
             rows.append(r)
             err = r.get('lateral_error_m', math.nan) * 1e3
-            print(f'{trial:5d} {loop:<7} {scene["seed"]:5d} {math.degrees(scene["camera_fov_rad"]):4.0f} '
+            print(f'{trial:5d} {loop:<8} {scene["seed"]:5d} {math.degrees(scene["camera_fov_rad"]):4.0f} '
                   f'{math.hypot(*scene["start_offset_xy"]) * 1e3:5.0f}m {scene["target_hole"]:4d} '
                   f'{scene["noise_sigma"]:5.1f} {r["tags"]:>5} {r["outcome"]:<18} {r["positions"]:3d} '
-                  f'{r["probe_moves"]:6d} {err:7.3f}m {"yes" if r.get("inserted") else "no":>3} '
-                  f'{r.get("sim_s", math.nan):6.1f} {r.get("wall_s", math.nan):6.1f}', flush=True)
-    print('\n(start: mm from the target hole; error: mm, simulator ground truth; noise: grey levels;')
+                  f'{r["probe_moves"]:6d} {r.get("swept_angle_rad", math.nan):6.2f} {err:7.3f}m '
+                  f'{"yes" if r.get("inserted") else "no":>3} {r.get("duration_s", math.nan):6.1f} '
+                  f'{r.get("wall_s", math.nan):6.1f}', flush=True)
+    print('\n(start: mm from the target hole; swept: rad of joint 6; goal s: the goal\'s duration on the '
+          'robot\'s clock;')
+    print(' error: mm, simulator ground truth; noise: grey levels;')
     print(' meets, from ground truth, with today\'s first sweep (+theta6, 90 deg): P the hole passes behind '
           f'the peg (p: within {NEAR_PX:g} px of it),')
     print(f' B it leaves the image (b: within {NEAR_PX:g} px of the border), A the axis image is outside the '

@@ -40,9 +40,15 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole, encoding):
     hole = start.holes[target_hole]
     assert start.lateral_error == pytest.approx(0.1, abs=0.002)  # the paper's ~100 mm start
     client = align_action(ros_node)
+    arm = ArmRecord(ros_node)
+    assert spin_until(ros_node, lambda: arm.theta6, timeout=10.0)
+    sent_s = arm.theta6[-1][0]  # the robot's clock, at most a frame before the goal went out
     handle = send_goal(ros_node, client, feature_u=hole.u, feature_v=hole.v)
     assert handle.accepted
     result = wait_future(ros_node, handle.get_result_async(), 240.0).result
+    seen = len(arm.theta6)
+    assert spin_until(ros_node, lambda: len(arm.theta6) > seen, timeout=5.0)
+    answered_s = arm.theta6[-1][0]
     published = []  # subscribed after the fact: the result topic is latched
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     ros_node.create_subscription(AlignResult, names.RESULT_TOPIC, published.append, latched)
@@ -56,6 +62,12 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole, encoding):
     assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
     assert 1 <= len(result.positions) <= 6
     assert result.positions[0].size_px2 > 1e4 and result.final_size_px2 <= 1.0
+    # Motion economy (issue 14): J probed once and kept (before it, two probes at every
+    # position and more for the step corrections: 6 or more), each sweep as long as it needs.
+    assert result.probe_moves <= 4, result.probe_moves  # a re-probe at most
+    swept = [p.swept_angle for p in result.positions]
+    assert result.swept_angle == pytest.approx(sum(swept)) and all(0 < a <= math.pi / 2 + 1e-6 for a in swept)
+    assert 0 < result.duration <= answered_s - sent_s
     end = sim_truth(ros_node, target_hole)
     assert end.lateral_error <= 0.5e-3, end.verdict
     assert end.inserted and not end.collided, end.verdict
@@ -168,7 +180,9 @@ def test_bad_goals_are_rejected_and_one_goal_runs_at_a_time_and_cancel_stops(gra
 def test_launcher_and_align_client_run_the_papers_loop(launch, ros_node, tmp_path):
     """The installed `launcher` and `align_client`, started where `ros2 run` finds them, end to end
     on the default scene, with the paper's loop: each step aims at the ellipse centre (C, F)
-    (`projective_centre` false) and is never corrected (`max_step_corrections` 0)."""
+    (`projective_centre` false) and is never corrected (`max_step_corrections` 0), J is probed
+    at every position and every sweep is a quarter turn (`kept_jacobian`, `adaptive_sweeps`
+    false)."""
     published = []  # the full result, positions and Jacobians, as bag_record would see it
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     ros_node.create_subscription(AlignResult, names.RESULT_TOPIC, published.append, latched)
@@ -181,7 +195,8 @@ def test_launcher_and_align_client_run_the_papers_loop(launch, ros_node, tmp_pat
     run = launch(None, 'launcher', command=[
         str(executable_path('peg_align_bringup', 'launcher')), '--log-dir', str(tmp_path / 'logs'),
         '-p', 'puma_sim_node.real_time_factor=2.0', '-p', 'align_server.projective_centre=false',
-        '-p', 'align_server.max_step_corrections=0', '--', *client])
+        '-p', 'align_server.max_step_corrections=0', '-p', 'align_server.kept_jacobian=false',
+        '-p', 'align_server.adaptive_sweeps=false', '--', *client])
     assert spin_until(ros_node, lambda: run.returncode is not None, 300.0), run.output()
     assert run.returncode == 0, run.output()
     report = json.loads(summary.read_text())

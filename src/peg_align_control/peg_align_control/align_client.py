@@ -277,10 +277,13 @@ def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int
     print(f'\noutcome: {outcome.get(result.outcome, result.outcome)}: {result.message}')
     print(f'final position: X {result.final_x * 1e3:.3f} mm, Y {result.final_y * 1e3:.3f} mm; '
           f'{len(result.positions)} positions, {result.probe_moves} probe moves, '
-          f'{sim_s:.1f} s {"simulated" if args.simulated_clock else "on the wall clock"}, '
-          f'{wall_s:.1f} s wall')
+          f'{result.swept_angle:.2f} rad ({math.degrees(result.swept_angle):.0f} deg) swept; '
+          f'the goal took {result.duration:.1f} s of the robot\'s clock '
+          f'({sim_s:.1f} s {"simulated" if args.simulated_clock else "on the wall clock"}, '
+          f'{wall_s:.1f} s wall, here)')
     summary = dict(outcome=outcome.get(result.outcome, result.outcome), success=result.success,
                    message=result.message, positions=len(result.positions), probe_moves=result.probe_moves,
+                   swept_angle_rad=result.swept_angle, duration_s=result.duration,
                    sizes_px2=[r.size_px2 for r in result.positions], final_x=result.final_x,
                    final_y=result.final_y, sim_s=sim_s, wall_s=wall_s)
     hole_xy = None

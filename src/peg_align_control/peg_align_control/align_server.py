@@ -32,7 +32,7 @@ from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feed
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
 from peg_align_control.input_watch import InputWatch
 from peg_align_control.protocols import AlignmentFailure, Outcome
-from peg_align_control.ros_adapters import RosRobot, RosVision, stream_descriptions
+from peg_align_control.ros_adapters import RosRobot, RosVision, clock_s, stream_descriptions
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import AlignResult, PositionRecord
 
@@ -62,6 +62,14 @@ PARAMS = (
     Spec('planned_sweeps', AlignmentSettings.planned_sweeps,
          'probe at the sweep start, plan sweeps to keep the hole in view and clear of the peg, check '
          'that the axis image is in view (false = the paper\'s mid-sweep probes and fixed sweeps)'),
+    Spec('kept_jacobian', AlignmentSettings.kept_jacobian,
+         'with planned sweeps: probe J once and keep it up to date from every step, re-probing only '
+         'when a step lands far from where it predicted (false = probe at every position)'),
+    Spec('kept_step_tolerance_px', AlignmentSettings.kept_step_tolerance_px,
+         'px, with the kept J: a step that lands further than this from its target is corrected', 0.05, 50.0),
+    Spec('adaptive_sweeps', AlignmentSettings.adaptive_sweeps,
+         'with planned sweeps: end a sweep as soon as its running fit has what the step needs '
+         '(false = always the goal\'s sweep angle)'),
     Spec('workspace_min_m', list(DEMO_WORKSPACE_MIN_M),
          'm, peg-tip box lower corner X, Y, Z (base_link) that probes and steps stay inside: the '
          'robot\'s workspace, a fact of the cell'),
@@ -75,7 +83,8 @@ PARAMS = (
 
 
 LOOP_PARAMS = ('projective_centre', 'max_step_corrections', 'step_tolerance_px',
-               'planned_sweeps')  # -> AlignmentSettings
+               'planned_sweeps', 'kept_jacobian', 'kept_step_tolerance_px',
+               'adaptive_sweeps')  # -> AlignmentSettings
 
 
 def workspace_box(low, high) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -90,21 +99,37 @@ def workspace_box(low, high) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return low, high
 
 
+class PhaseTimes:
+    """Where a goal's time went, phase by phase, on the robot's clock (for the log)."""
+
+    def __init__(self, start_s: float):
+        self._phase, self._since = 'accepting', start_s
+        self._spent: dict[str, float] = {}
+
+    def enter(self, phase: str, now_s: float):
+        self._spent[self._phase] = self._spent.get(self._phase, 0.0) + now_s - self._since
+        self._phase, self._since = phase, now_s
+
+    def summary(self, now_s: float) -> str:
+        self.enter(self._phase, now_s)
+        return ', '.join(f'{phase} {spent:.1f} s' for phase, spent in self._spent.items() if spent > 0.05)
+
+
 def position_record(row) -> PositionRecord:
     return PositionRecord(
         position=row.position, x=row.x, y=row.y, size_px2=row.size_px2, area_px2=row.area_px2,
         rms_px=row.rms_px, center_u=row.center_u, center_v=row.center_v, feature_u=row.feature_u,
         feature_v=row.feature_v, jacobian=list(row.jacobian), step_x=row.step_x, step_y=row.step_y,
-        sweep_id=row.sweep_id)
+        sweep_id=row.sweep_id, swept_angle=row.swept_rad)
 
 
-def result_message(result: AlignmentResult) -> Align.Result:
+def result_message(result: AlignmentResult, duration_s: float) -> Align.Result:
     pose = result.final_pose
     return Align.Result(
         success=result.success, outcome=int(result.outcome), message=result.message,
         final_x=pose.x if pose else math.nan, final_y=pose.y if pose else math.nan,
         final_size_px2=result.final_size_px2, positions=[position_record(r) for r in result.positions],
-        probe_moves=result.probe_moves)
+        probe_moves=result.probe_moves, swept_angle=result.swept_rad, duration=duration_s)
 
 
 def published_result(result: Align.Result) -> AlignResult:
@@ -131,6 +156,8 @@ class AlignServer(Node):
         self._result_pub = self.create_publisher(AlignResult, relative(names.RESULT_TOPIC), latched)
         self._busy_lock = threading.Lock()
         self._busy = False
+        self._accepted_s = math.nan  # robot clock when the running goal was accepted
+        self._phase_times = PhaseTimes(math.nan)
         self._server = ActionServer(self, Align, relative(names.ALIGN_ACTION), execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel,
                                     callback_group=group)
@@ -151,6 +178,8 @@ class AlignServer(Node):
             self.get_logger().warning(f'{names.GOAL_REJECTED_LOG}: ' + '; '.join(problems))
             return GoalResponse.REJECT
         self.get_logger().info(f'goal accepted: feature at ({goal.feature_u:.1f}, {goal.feature_v:.1f}) px')
+        self._accepted_s = clock_s(self)
+        self._phase_times = PhaseTimes(self._accepted_s)
         return GoalResponse.ACCEPT
 
     def _claim(self) -> bool:
@@ -187,8 +216,11 @@ class AlignServer(Node):
             self.get_logger().info(f'position {row.position}: ({row.x * 1e3:.2f}, {row.y * 1e3:.2f}) mm, '
                                    f'size {row.size_px2:.3f} px^2, step ({row.step_x * 1e3:.3f}, '
                                    f'{row.step_y * 1e3:.3f}) mm')
-        self.get_logger().info(f'{result.outcome.name}: {result.message}')
-        message = result_message(result)
+        now = clock_s(self)
+        message = result_message(result, now - self._accepted_s)
+        self.get_logger().info(f'{result.outcome.name}: {result.message} ({result.probe_moves} probe moves, '
+                               f'{message.swept_angle:.2f} rad swept, {message.duration:.1f} s: '
+                               f'{self._phase_times.summary(now)})')
         # before the terminal status, which clients react to
         self._result_pub.publish(published_result(message))
         if result.outcome == Outcome.ALIGNED:
@@ -211,6 +243,7 @@ class AlignServer(Node):
                                    f'below the insertion target', start, [], 0)
 
         def feedback(fb: Feedback):
+            self._phase_times.enter(fb.phase.name.lower(), clock_s(self))
             goal_handle.publish_feedback(Align.Feedback(
                 position=fb.position, phase=int(fb.phase), phase_name=fb.phase.name.lower(), x=fb.x, y=fb.y,
                 last_size_px2=fb.last_size_px2, message=fb.message))

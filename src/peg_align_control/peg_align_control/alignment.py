@@ -19,6 +19,12 @@ Departures from the paper, on by default:
   sweep the image border cuts to less than a third of the sweep angle judges nothing: the
   step then only brings the hole further inside the image, and the next position sweeps
   again (the first long enough sweep is the one judged).
+- `kept_jacobian`: J is probed once and kept for the goal (image_jacobian.KeptJacobian): carried
+  to other angles of joint 6 by the turn the first sweep shows, and corrected by Broyden's rule
+  from every step and correction the robot makes. A move that lands further from where J
+  predicted than `REPROBE_SHARE` of its predicted motion has J probed afresh where it landed.
+- `adaptive_sweeps`: a sweep ends as soon as the running fit shows what its step needs
+  (adaptive_sweep.py), at most at the goal's sweep angle.
 - Always: a probe whose target lies outside the robot's workspace (known from the settings, or
   from the robot's refusal) is made in the opposite direction, and a step that would leave the
   workspace is clipped to it; the feedback says so.
@@ -40,9 +46,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from peg_align_control import adaptive_sweep
 from peg_align_control.alignment_condition import AlignmentCondition, StopRule
 from peg_align_control.axis_image import AxisImage, axis_image
-from peg_align_control.image_jacobian import ImageJacobian, JacobianSingularError
+from peg_align_control.image_jacobian import ImageJacobian, JacobianSingularError, KeptJacobian, turn_sense
 from peg_align_control.protocols import (
     AlignmentFailure,
     AxisNotVisible,
@@ -71,6 +78,9 @@ BACK_OFF_FRACTIONS = (0.1, 0.2, 0.35, 0.5)  # of a step that ended with the hole
 LOCATING_ARC_SHARE = 1 / 3
 RECENTRE_MARGIN_SHARE = 0.25
 MAX_RECENTRES = 2  # then the sweep is judged as it is (the workspace may keep the hole at the border)
+# A step or correction that lands further than this share of its predicted image motion from
+# where the kept J predicted shows J wrong (a knocked camera, a far start's perspective): probe.
+REPROBE_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -92,9 +102,17 @@ class AlignmentSettings:
     # step_tolerance_px from the axis image, at most max_step_corrections times (0 = the paper).
     max_step_corrections: int = 2
     step_tolerance_px: float = 3.0
+    # ... and with a kept J, where a correction costs one small move and no probes, while it is
+    # more than this from it (the next sweep is then the last, see adaptive_sweep.REACH_SHARE).
+    kept_step_tolerance_px: float = 0.3
     # Probes at the sweep's start, sweeps planned to stay in view, the axis image checked
     # (module docstring); False = the paper's mid-sweep probes and fixed quarter turns.
     planned_sweeps: bool = True
+    # With planned sweeps: J probed once and kept up to date, and sweeps that end when their
+    # step has what it needs (module docstring); False = probes at every position / the full
+    # sweep angle, as before issue 14.
+    kept_jacobian: bool = True
+    adaptive_sweeps: bool = True
     view_margin_px: float = 10.0  # the hole stays this far inside the image during planned sweeps
     mask_margin_px: float = 6.0  # ... and this far from the peg's self-mask
     axis_margin_px: float = 8.0  # the axis image must be this far inside: the tracker's half window
@@ -173,6 +191,11 @@ class AlignmentResult:
     probe_moves: int
 
     @property
+    def swept_rad(self) -> float:
+        """Total joint-6 turn over all sweeps (rad)."""
+        return float(sum(row.swept_rad for row in self.positions))
+
+    @property
     def success(self) -> bool:
         return self.outcome == Outcome.ALIGNED
 
@@ -202,6 +225,9 @@ class _Procedure:
         self.probe_moves = 0
         self.pose: Pose | None = None
         self.position = 0
+        self.kept: KeptJacobian | None = None  # with settings.kept_jacobian
+        self._reprobe = False  # the kept J failed its check: probe at the next chance
+        self._last_move: tuple[Pose, np.ndarray] | None = None  # pose and feature before a step
 
     # --- small helpers: every robot/vision call goes through the cancel check -----------------
     def _check_cancel(self):
@@ -259,9 +285,9 @@ class _Procedure:
             row = PositionRow(self.position, base.x, base.y)
             self.positions.append(row)
             if s.planned_sweeps:
-                jacobian, p = self._probe_at(row, base)
+                jacobian, p = self._jacobian_here(row, base)
                 try:
-                    direction = self._planned_sweep(row, base, direction)
+                    direction = self._planned_sweep(row, base, direction, jacobian)
                 except FitFailed as refused:
                     # The border cut the sweep to a few degrees, too few for any fit.
                     recentre = None if axis_checked else self._recentre_target(row, p, recentres)
@@ -276,6 +302,9 @@ class _Procedure:
                 jacobian, p = self._sweep_and_probe(row, base, theta_a, theta_b)
             theta_b = self.pose.theta6
             fit = row.sweep.fit
+            learning = self.kept is not None and self.kept.sense == 0
+            if learning and not isinstance(jacobian, JacobianSingularError):  # the mount's turn sense, once
+                self.kept.sense = turn_sense((fit.a, fit.b, fit.d, fit.e), jacobian)
             projective = axis_image(row.sweep)
             target = projective if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
             if not axis_checked:
@@ -309,6 +338,8 @@ class _Procedure:
         row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
         step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
         self._phase(Phase.STEPPING)
+        if self.kept is not None and not last_step:
+            self._last_move = (self.pose, self._measure())  # the step teaches J where it lands
         self._move(base.x + step[0], base.y + step[1], base.z, self.pose.theta6)
         if self.settings.planned_sweeps and not last_step:
             self._back_off_until_seen(base, step)
@@ -350,6 +381,53 @@ class _Procedure:
         row.size_px2, row.area_px2, row.rms_px = fit.size_px2, fit.area_px2, fit.rms_px
         row.center_u, row.center_v = fit.c, fit.f
 
+    # --- the kept Jacobian (settings.kept_jacobian) ------------------------------------------------
+    def _keep(self, jacobian: ImageJacobian, theta6: float):
+        """Keep a freshly probed J (and the turn sense already learned: the mount's, not J's)."""
+        if self.settings.kept_jacobian and self.settings.planned_sweeps:
+            self.kept = KeptJacobian(jacobian, theta6, self.kept.sense if self.kept else 0)
+            self._reprobe = False
+
+    def _kept_here(self) -> ImageJacobian | None:
+        """The kept J at the arm's angle of joint 6, or None: probe (none kept, or it failed)."""
+        if self.kept is None or self._reprobe:
+            return None
+        return self.kept.at(self.pose.theta6)
+
+    def _measure(self) -> np.ndarray:
+        """The feature here; with a kept J, also what the last translation teaches it."""
+        p = self._feature()
+        last, self._last_move = self._last_move, None
+        if self.kept is None or last is None:
+            return p
+        before, p0 = last
+        if abs(before.theta6 - self.pose.theta6) > 1e-9 or abs(before.z - self.pose.z) > 1e-9:
+            return p  # joint 6 turned (or Z changed) since: the motion is not a translation's
+        step = np.array([self.pose.x - before.x, self.pose.y - before.y])
+        here = self.kept.at(self.pose.theta6)
+        predicted = float(np.hypot(*(here.matrix @ step))) if here is not None else 0.0
+        miss = self.kept.learn(self.pose.theta6, step, p - p0)
+        if miss is not None and miss > REPROBE_SHARE * predicted:
+            self._reprobe = True
+            self._note(Phase.STEPPING, f'the feature landed {miss:.1f} px from where J predicted '
+                                       f'(of {predicted:.1f} px): probing J afresh')
+        return p
+
+    def _jacobian_here(self, row: PositionRow, base: Pose):
+        """J and p at the start of a planned sweep: the kept J if there is one that holds here,
+        else probed (and kept)."""
+        if self._kept_here() is not None:
+            p = self._measure()  # also learns from the last correction
+            jacobian = self._kept_here()
+            if jacobian is not None:
+                row.feature_u, row.feature_v = float(p[0]), float(p[1])
+                row.jacobian = jacobian.row_major()
+                return jacobian, p
+        jacobian, p = self._probe_at(row, base)
+        if not isinstance(jacobian, JacobianSingularError):
+            self._keep(jacobian, base.theta6)
+        return jacobian, p
+
     def _probe_at(self, row: PositionRow, base: Pose):
         """Probe at `base` (J or the JacobianSingularError, p), recorded in the row."""
         self._phase(Phase.PROBING)
@@ -359,10 +437,12 @@ class _Procedure:
             row.jacobian = jacobian.row_major()
         return jacobian, p
 
-    def _planned_sweep(self, row: PositionRow, base: Pose, direction: int) -> int:
+    def _planned_sweep(self, row: PositionRow, base: Pose, direction: int, jacobian=None) -> int:
         """A sweep of up to the sweep angle from the base pose's theta6, planned chunk by chunk
         (sweep_plan.py): first in `direction`, then, if that side was cut short, on the other side
-        of the start angle. Returns the direction of the last side turned."""
+        of the start angle. With adaptive sweeps it ends as soon as the running fit has what its
+        step needs (adaptive_sweep.py; `jacobian`, if known, scales the last step's need).
+        Returns the direction of the last side turned."""
         s = self.settings
         width, height = self.vision.image_size()
         limits = SweepLimits(width, height, border_margin_px=s.view_margin_px,
@@ -371,7 +451,10 @@ class _Procedure:
         self._phase(Phase.SWEEPING)
         row.sweep_id = self.vision.start_sweep()
         start = self._look()
-        turned, last_direction = 0.0, direction
+        turned, last_direction, enough = 0.0, direction, ''
+        gain = (float(np.linalg.svd(jacobian.matrix, compute_uv=False)[-1])
+                if isinstance(jacobian, ImageJacobian) else None)
+        judge = adaptive_sweep.SweepJudge(self.condition, LOCATING_ARC_SHARE * s.sweep_angle_rad, gain)
         for side in (direction, -direction):
             if turned >= s.sweep_angle_rad - math.radians(0.1):
                 break
@@ -392,6 +475,10 @@ class _Procedure:
                 self._move(base.x, base.y, base.z, theta)
                 arc += chunk.turn_rad
                 looks.append(self._look())
+                if s.adaptive_sweeps:
+                    enough = self._sweep_enough(judge, turned + arc)
+                    if enough:
+                        break
             clear = [look for look in looks if in_view(look, limits)] or looks[:1]
             if clear[-1] is not looks[-1]:  # back to where the hole was last clear: steps start there
                 self._move(base.x, base.y, base.z, clear[-1].theta)
@@ -402,9 +489,21 @@ class _Procedure:
                 sign = '+' if side > 0 else '-'
                 self._note(Phase.SWEEPING, f'sweep side {sign}theta6 stopped after '
                                            f'{math.degrees(arc):.0f} deg: {reason}')
+            if enough:
+                self._note(Phase.SWEEPING, f'sweep ended after {math.degrees(turned):.0f} deg: {enough}')
+                break
         row.swept_rad = turned
         self._finish_sweep(row)
         return last_direction
+
+    def _sweep_enough(self, judge: adaptive_sweep.SweepJudge, arc: float) -> str:
+        """Why the sweep so far suffices for its step ('' while not)."""
+        if not judge.wants_fit(arc):
+            return ''
+        try:
+            return judge.enough(self.vision.fit_so_far(), arc)
+        except FitFailed:
+            return ''
 
     def _look(self) -> Look:
         view = self.vision.peek()
@@ -449,6 +548,7 @@ class _Procedure:
         (behind the peg's tip, next to which the aligned hole sits) is tried the other way,
         then at half and a quarter of the step (J is linear; 1 px of motion is enough)."""
         d = self.settings.probe_step_m
+        self._last_move = None  # the probes measure J afresh
         at_base = [self._feature()]
         probed, signed = [], []
         for axis in (0, 1):
@@ -537,15 +637,21 @@ class _Procedure:
         remove most of that, with no extra sweep. (The paper steps once and relies on the next
         position.)"""
         for _ in range(self.settings.max_step_corrections):
-            landed = self._feature()
-            if np.hypot(*(target - landed)) <= self.settings.step_tolerance_px:
+            landed = self._measure()
+            tolerance = self.settings.kept_step_tolerance_px if self.kept else self.settings.step_tolerance_px
+            if np.hypot(*(target - landed)) <= tolerance:
                 return
-            self._phase(Phase.PROBING)
-            jacobian, p = self._probe(self.pose)
-            if isinstance(jacobian, JacobianSingularError):
-                raise jacobian
+            jacobian, p = self._kept_here(), landed
+            if jacobian is None:
+                self._phase(Phase.PROBING)
+                jacobian, p = self._probe(self.pose)
+                if isinstance(jacobian, JacobianSingularError):
+                    raise jacobian
+                self._keep(jacobian, self.pose.theta6)
             step, clipped = self._inside_workspace(self.pose, jacobian.step_to(target, p))
             self._phase(Phase.STEPPING)
+            if self.kept is not None:
+                self._last_move = (self.pose, p)
             self._move(self.pose.x + step[0], self.pose.y + step[1], self.pose.z, self.pose.theta6)
             row.corrections += 1
             if clipped:

@@ -16,6 +16,7 @@ J is measured afresh at every position (the paper's choice). No ROS here.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,3 +89,79 @@ class ImageJacobian:
         """[dX, dY] (m) = J^-1 ((C, F) - p): the translation bringing the feature under the axis."""
         axis = np.asarray(axis_image_px, dtype=float).reshape(2)
         return np.linalg.solve(self.matrix, axis - np.asarray(feature_px, dtype=float).reshape(2))
+
+
+# --- one J for the whole goal (issue 14) ------------------------------------------------------------
+#
+# With the tool pointing down, joint 6 turns the camera's view of the table about the rotation
+# axis: if the image of the table is p = c + M R(s theta6) r (r: the hole from the axis, in the
+# base frame; s = +1 or -1, which way theta6 turns the view; M: the camera's fixed view of the
+# table near the axis), then
+#
+#     J(theta6) = -M R(s theta6)            so   J(theta2) = J(theta1) R(s (theta2 - theta1))
+#     [[A, B], [D, E]] = M [[rx, -s ry], [ry, s rx]]   so   s = sign(det[[A, B], [D, E]] det J)
+#
+# and J, once probed, can be carried to any angle of joint 6 once a sweep has shown s. Every
+# translation the robot makes then shows J along its own direction: Broyden's rank-one rule
+# corrects J by the part of the feature's displacement it did not predict.
+
+# A translation whose predicted image motion is below this teaches J nothing against tracking
+# noise of a few tenths of a pixel (and a sub-pixel last step is no test of J either).
+MIN_LEARNING_MOTION_PX = 1.0
+# An ellipse this far from a circle traced either way (|det| / ((A^2+B^2+D^2+E^2)/2), 1 for a
+# circle) still tells which way it turns.
+MIN_TURN_DETERMINANT_SHARE = 0.05
+
+
+def rotation(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def turn_sense(ellipse_abde, jacobian: ImageJacobian) -> int:
+    """+1 or -1: which way theta6 turns the camera's view (s above), from a sweep's image-ellipse
+    coefficients (A, B, D, E) and J probed at the sweep's start; 0 when the ellipse is too thin
+    or too small to tell."""
+    a, b, d, e = (float(x) for x in ellipse_abde)
+    scale = (a * a + b * b + d * d + e * e) / 2
+    det = a * e - b * d
+    if not (math.isfinite(det) and scale > 0 and abs(det) >= MIN_TURN_DETERMINANT_SHARE * scale):
+        return 0
+    return 1 if det * np.linalg.det(jacobian.matrix) > 0 else -1
+
+
+@dataclass
+class KeptJacobian:
+    """J for the whole goal: probed once, carried to other angles of joint 6 by the turn of the
+    camera's view, and corrected by every translation the robot makes (Broyden's rule)."""
+
+    jacobian: ImageJacobian
+    theta6: float  # rad, where `jacobian` holds
+    sense: int = 0  # s above; 0 until a sweep has shown it (J then holds only at theta6)
+
+    def at(self, theta6: float) -> ImageJacobian | None:
+        """J at this angle of joint 6, or None when it cannot be carried there (s not known)."""
+        turn = theta6 - self.theta6
+        if abs(turn) < 1e-9:
+            return self.jacobian
+        if self.sense == 0:
+            return None
+        return ImageJacobian(self.jacobian.matrix @ rotation(self.sense * turn))
+
+    def learn(self, theta6: float, step_m, moved_px) -> float | None:
+        """Correct J by a translation `step_m` (m, base frame) at `theta6` that moved the feature
+        by `moved_px`. Returns how far (px) the feature landed from where J predicted, or None
+        when nothing was learned (J not known at this angle, or too small a motion)."""
+        here = self.at(theta6)
+        step = np.asarray(step_m, dtype=float).reshape(2)
+        moved = np.asarray(moved_px, dtype=float).reshape(2)
+        if here is None or not np.isfinite(moved).all():
+            return None
+        predicted = here.matrix @ step
+        if np.hypot(*predicted) < MIN_LEARNING_MOTION_PX:
+            return None
+        miss = moved - predicted
+        updated = here.matrix + np.outer(miss, step) / float(step @ step)
+        if np.linalg.cond(updated) <= MAX_CONDITION:  # never learn a J that cannot be inverted
+            self.jacobian, self.theta6 = ImageJacobian(updated), theta6
+        return float(np.hypot(*miss))

@@ -166,5 +166,9 @@ class Vision(Protocol):
     def resume_sweep(self) -> None:
         """Collect again."""
 
+    def fit_so_far(self) -> Sweep:
+        """Fit the open sweep's samples so far and keep collecting (the running fit an adaptive
+        sweep ends on). Raises FitFailed with the fitter's reason (too few samples yet)."""
+
     def stop_sweep(self) -> Sweep:
         """Close the sweep and fit it. Raises FitFailed with the fitter's reason."""

@@ -1,6 +1,7 @@
 """What an alignment run shows a person: the positions table and the figures. No ROS here.
 
-- `positions_table`: the paper's Table I (position, X and Y in mm, size, enclosed area).
+- `positions_table`: the paper's Table I (position, X and Y in mm, size, enclosed area), with
+  each position's sweep and step.
 - `plot_image_ellipses`: all image-ellipses overlaid, with their samples and centres (Fig. 8).
 - `plot_positions`: the robot's XY positions, position by position (Fig. 9).
 - `plot_first_frame`: the first camera frame with the detected candidates and the tracked path.
@@ -19,13 +20,14 @@ import numpy as np  # noqa: E402
 
 
 def positions_table(rows) -> str:
-    """rows: anything with position, x, y (m), size_px2, area_px2, step_x, step_y (m)."""
-    lines = [' position    X (mm)    Y (mm)   size (px^2)   area (px^2)   step (mm)',
-             ' --------  --------  --------  ------------  ------------  ----------']
+    """rows: anything with position, x, y (m), size_px2, area_px2, swept_angle (rad), step_x,
+    step_y (m): PositionRecord messages."""
+    lines = [' position    X (mm)    Y (mm)   size (px^2)   area (px^2)   swept (deg)   step (mm)',
+             ' --------  --------  --------  ------------  ------------  ------------  ----------']
     for r in rows:
         step = math.hypot(r.step_x, r.step_y) * 1e3
         lines.append(f' {r.position:8d}  {r.x * 1e3:8.2f}  {r.y * 1e3:8.2f}  {r.size_px2:12.3f}  '
-                     f'{r.area_px2:12.3f}  {step:10.3f}')
+                     f'{r.area_px2:12.3f}  {math.degrees(r.swept_angle):12.1f}  {step:10.3f}')
     return '\n'.join(lines)
 
 

@@ -351,9 +351,9 @@ class RosVision:
         return FeatureView(state, latest.u, latest.v, latest.mask_clearance_px, latest.message)
 
     def _command(self, command: int) -> SweepControl.Response:
-        names = {0: 'START', 1: 'PAUSE', 2: 'RESUME', 3: 'STOP'}
+        names = {0: 'START', 1: 'PAUSE', 2: 'RESUME', 3: 'STOP', 4: 'FIT'}
         request = SweepControl.Request(command=command, sweep_id=self._sweep_id)
-        # STOP waits for frames still in flight on the fitter's side: give it extra time. Never
+        # STOP and FIT wait for frames still in flight on the fitter's side: extra time. Never
         # resent: a second START would open another sweep than the one whose id is taken.
         response = call_service(self._sweep, request, self._timeout_s + 2.0, f'sweep {names[command]}',
                                 resend=False)
@@ -375,7 +375,13 @@ class RosVision:
         self._command(SweepControl.Request.RESUME)
 
     def stop_sweep(self) -> Sweep:
-        ellipse = self._command(SweepControl.Request.STOP).ellipse
+        return self._fitted(self._command(SweepControl.Request.STOP).ellipse)
+
+    def fit_so_far(self) -> Sweep:
+        return self._fitted(self._command(SweepControl.Request.FIT).ellipse)
+
+    @staticmethod
+    def _fitted(ellipse) -> Sweep:
         if not ellipse.valid:
             raise FitFailed(f'sweep {ellipse.sweep_id}: {ellipse.message}')
         # The fitter's message carries every field the loop reads: no re-fit here.

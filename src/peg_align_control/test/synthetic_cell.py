@@ -52,6 +52,9 @@ class SweepSamples:
 
     def stop_sweep(self) -> Sweep:
         self._collecting = False
+        return self.fit_so_far()
+
+    def fit_so_far(self) -> Sweep:
         theta, u, v = (tuple(c) for c in zip(*self._samples)) if self._samples else ((), (), ())
         try:
             result = fit(theta, u, v)

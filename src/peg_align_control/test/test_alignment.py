@@ -35,7 +35,7 @@ def test_converges_from_100_mm_to_under_0_2_mm(seed):
     sizes = [row.size_px2 for row in result.positions]
     assert sizes[0] > 1e3 and sizes[-1] <= 1.0
     assert result.final_pose == cell.state
-    assert result.probe_moves == 2 * sum(1 + row.corrections for row in result.positions)
+    assert result.probe_moves == 2  # probed once: the kept J served every later position and step
 
 
 def test_noisier_tracking_still_converges_within_the_centre_noise():
@@ -114,7 +114,7 @@ def test_feature_lost_mid_alignment():
     cell = random_cell(4, noise_px=0.05)
 
     def occlude_at_position_2(fb):
-        if fb.position == 2 and fb.phase == Phase.PROBING:
+        if fb.position == 2 and fb.phase == Phase.SWEEPING:
             cell.occluded = True
 
     result = align(cell, on_feedback=occlude_at_position_2)
@@ -144,19 +144,24 @@ def test_cancel_ends_the_goal_at_once():
     assert len(cell.moves) == moves_at_request[0]  # nothing moved after the request
 
 
-@pytest.mark.parametrize('planned', [False, True], ids=['paper', 'planned'])
-def test_feedback_reports_every_phase_in_order(planned):
+@pytest.mark.parametrize('loop', ['paper', 'planned', 'kept'])
+def test_feedback_reports_every_phase_in_order(loop):
     cell = random_cell(6, noise_px=0.05)
     seen = []
-    result = align(cell, AlignmentSettings(insert=True, insertion_drop_m=0.02, planned_sweeps=planned),
-                   on_feedback=seen.append)
+    settings = AlignmentSettings(insert=True, insertion_drop_m=0.02, planned_sweeps=loop != 'paper',
+                                 kept_jacobian=loop == 'kept', adaptive_sweeps=loop == 'kept')
+    result = align(cell, settings, on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED
-    per_position = ([Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING] if planned else
-                    [Phase.SWEEPING, Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING])
-    expected = [Phase.SELECTING]
-    for row in result.positions:  # a step correction is one more probe and step
-        expected += per_position + [Phase.PROBING, Phase.STEPPING] * row.corrections
-    assert [fb.phase for fb in seen] == expected + [Phase.INSERTING]
+    per_position = {'paper': [Phase.SWEEPING, Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING],
+                    'planned': [Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING],
+                    'kept': [Phase.SWEEPING, Phase.FITTING, Phase.STEPPING]}[loop]
+    # A step correction is one more probe and step; with the kept J, only a step.
+    correction = [Phase.STEPPING] if loop == 'kept' else [Phase.PROBING, Phase.STEPPING]
+    expected = [Phase.SELECTING] + ([Phase.PROBING] if loop == 'kept' else [])
+    for row in result.positions:
+        expected += per_position + correction * row.corrections
+    # (the adaptive sweeps' notes, each saying why a sweep ended, come as messages)
+    assert [fb.phase for fb in seen if not fb.message] == expected + [Phase.INSERTING]
     assert math.isnan(seen[0].last_size_px2) and seen[-1].last_size_px2 == result.final_size_px2
 
 

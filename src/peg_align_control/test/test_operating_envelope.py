@@ -5,6 +5,7 @@ and each test also runs the paper's loop there to show what the envelope adds.
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -42,7 +43,7 @@ def test_sweep_turns_the_other_way_before_the_hole_reaches_the_border():
     paper = align(border_cell(), PAPER)
     assert paper.outcome == Outcome.FEATURE_LOST
     cell, seen = border_cell(), []
-    result = align(cell, PLANNED, on_feedback=seen.append)
+    result = align(cell, replace(PLANNED, adaptive_sweeps=False), on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED, result.message
     assert cell.lateral_error_m() < 0.2e-3
     assert any('image border' in fb.message for fb in seen if fb.position == 1)

@@ -11,17 +11,19 @@ T = np.linspace(0, np.pi / 2, 40)
 
 
 def rows():
-    return [SimpleNamespace(position=1, x=0.49, y=0.08, size_px2=17880.0, area_px2=15000.0, step_x=0.05,
-                            step_y=-0.07),
-            SimpleNamespace(position=2, x=0.54, y=0.01, size_px2=0.78, area_px2=0.5, step_x=1e-4, step_y=0.0)]
+    return [SimpleNamespace(position=1, x=0.49, y=0.08, size_px2=17880.0, area_px2=15000.0, swept_angle=0.75,
+                            step_x=0.05, step_y=-0.07),
+            SimpleNamespace(position=2, x=0.54, y=0.01, size_px2=0.78, area_px2=0.5, swept_angle=np.pi / 2,
+                            step_x=1e-4, step_y=0.0)]
 
 
 def test_table_is_the_papers_table_one_in_mm():
     text = report.positions_table(rows())
     lines = text.splitlines()
     assert 'X (mm)' in lines[0] and 'size (px^2)' in lines[0] and 'area (px^2)' in lines[0]
-    assert lines[2].split()[:5] == ['1', '490.00', '80.00', '17880.000', '15000.000']
-    assert lines[3].split()[3] == '0.780'
+    assert 'swept (deg)' in lines[0] and 'step (mm)' in lines[0]
+    assert lines[2].split() == ['1', '490.00', '80.00', '17880.000', '15000.000', '43.0', '86.023']
+    assert lines[3].split()[3] == '0.780' and lines[3].split()[5] == '90.0'
 
 
 ELLIPSE = SimpleNamespace(a=30.0, b=5.0, c=120.0, d=-4.0, e=25.0, f=110.0, size_px2=2500.0,

@@ -11,3 +11,5 @@ float64 final_y                        # m
 float64 final_size_px2                 # px^2
 peg_align_interfaces/PositionRecord[] positions   # the paper's Table I
 uint32 probe_moves                     # number of probe moves made
+float64 swept_angle                    # rad, total joint-6 turn over all sweeps
+float64 duration                       # s of the robot's clock, goal accepted to result

@@ -14,3 +14,4 @@ float64[4] jacobian        # px/m, row-major [du/dX du/dY; dv/dX dv/dY] measured
 float64 step_x             # m, commanded step after this position (0 when aligned here)
 float64 step_y             # m
 uint32 sweep_id            # the fitter's sweep id of this position's image-ellipse
+float64 swept_angle        # rad, joint-6 turn covered by this position's sweep

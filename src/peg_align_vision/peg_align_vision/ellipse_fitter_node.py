@@ -177,15 +177,23 @@ class EllipseFitterNode(Node):
                     sweep = self._collector.stop(request.sweep_id, now)
                     response.ellipse = ellipse_message(sweep, final=True, frame_id=self._frame_id)
                 self._publisher.publish(response.ellipse)
+            elif request.command == SweepControl.Request.FIT:
+                self._wait_for_frames_in_flight(now)
+                with self._lock:
+                    sweep = self._collector.open_sweep(request.sweep_id)
+                    response.ellipse = ellipse_message(sweep, final=False, frame_id=self._frame_id)
             else:
-                raise SweepError(f'unknown command {request.command} (START=0, PAUSE=1, RESUME=2, STOP=3)')
+                raise SweepError(f'unknown command {request.command} (START=0, PAUSE=1, RESUME=2, STOP=3, '
+                                 f'FIT=4)')
         except SweepError as err:
             response.success, response.message = False, str(err)
             self.get_logger().warning(f'sweep command refused: {err}')
             return response
         response.success, response.sweep_id = True, sweep.sweep_id
-        response.message = response.ellipse.message if request.command == SweepControl.Request.STOP else ''
-        self.get_logger().info(self._describe(request.command, sweep, response.ellipse))
+        fitted = request.command in (SweepControl.Request.STOP, SweepControl.Request.FIT)
+        response.message = response.ellipse.message if fitted else ''
+        if request.command != SweepControl.Request.FIT:  # a running fit per sweep chunk: not worth a log line
+            self.get_logger().info(self._describe(request.command, sweep, response.ellipse))
         return response
 
     def _wait_for_frames_in_flight(self, stop_s: float) -> None:

@@ -163,6 +163,11 @@ class SweepCollector:
         sweep.intervals.append([t, math.inf])
         return sweep
 
+    def open_sweep(self, sweep_id: int) -> Sweep:
+        """The open sweep (for a running fit); SweepError when `sweep_id` is not it."""
+        self.resolve()
+        return self._open(sweep_id)
+
     def stop(self, sweep_id: int, t: float) -> Sweep:
         """Close the sweep at t; features still waiting for joint states are dropped."""
         sweep = self._open(sweep_id)

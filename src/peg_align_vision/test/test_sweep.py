@@ -98,3 +98,15 @@ def test_commands_refused_with_reasons():
     with pytest.raises(SweepError, match='already paused'):
         collector.pause(0, 2.5)
 
+
+
+def test_a_running_fit_leaves_the_sweep_open_and_collecting():
+    collector = SweepCollector(JointAngleBuffer())
+    sweep = collector.start(0.0)
+    sweep_samples(collector, np.arange(0.0, 2.0, 0.1), lambda t: 0.2 * t)
+    running = collector.open_sweep(sweep.sweep_id).fit()
+    assert running.center == pytest.approx((50, 60)) and running.n_samples == 20
+    sweep_samples(collector, np.arange(2.0, 4.0, 0.1), lambda t: 0.2 * t)
+    assert collector.sweep is sweep and len(collector.stop(0, 4.0).theta) == 40
+    with pytest.raises(SweepError, match='START first'):
+        collector.open_sweep(0)

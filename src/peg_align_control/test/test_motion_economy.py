@@ -1,0 +1,63 @@
+"""Fewer moves for the same accuracy (issue 14), on the synthetic pinhole cell: the kept J and
+the adaptive sweeps against the paper's loop and against the loop before them, on 40 mounts."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from test_alignment import align, random_cell
+
+from peg_align_control.alignment import AlignmentSettings
+from peg_align_control.alignment_condition import StopRule
+from peg_align_control.protocols import Outcome
+
+PRODUCT = AlignmentSettings(insert=False)
+BEFORE = replace(PRODUCT, kept_jacobian=False, adaptive_sweeps=False)  # the default until issue 14
+PAPER = replace(PRODUCT, stop_rule=StopRule.PAPER, projective_centre=False, max_step_corrections=0,
+                planned_sweeps=False)
+MOUNTS = 40
+
+
+def run(settings):
+    out = []
+    for seed in range(MOUNTS):
+        cell = random_cell(seed, noise_px=0.05)
+        result = align(cell, settings)
+        out.append((result.outcome, cell.lateral_error_m(), result.probe_moves, result.swept_rad))
+    return out
+
+
+@pytest.fixture(scope='module')
+def loops():
+    return {name: run(settings) for name, settings in
+            (('product', PRODUCT), ('before', BEFORE), ('paper', PAPER))}
+
+
+def median(rows, k):
+    return float(np.median([row[k] for row in rows]))
+
+
+def test_every_loop_aligns_every_mount(loops):
+    for name, rows in loops.items():
+        assert [row[0] for row in rows] == [Outcome.ALIGNED] * MOUNTS, name
+
+
+def test_the_kept_jacobian_probes_once_where_the_paper_probes_at_every_position(loops):
+    product, paper = loops['product'], loops['paper']
+    assert median(product, 2) <= 2 < median(paper, 2)
+    assert max(row[2] for row in product) <= 4  # a re-probe at most once
+    assert sum(row[2] for row in product) <= sum(row[2] for row in paper) / 2
+
+
+def test_adaptive_sweeps_turn_joint_6_less(loops):
+    product, paper, before = loops['product'], loops['paper'], loops['before']
+    assert median(product, 3) <= math.pi < median(paper, 3)
+    assert sum(row[3] for row in product) < 0.9 * sum(row[3] for row in before)
+
+
+def test_as_accurate_as_the_loop_before(loops):
+    product, before = loops['product'], loops['before']
+    assert max(row[1] for row in product) < 0.2e-3
+    # 0.05 px of tracking noise is ~0.06 mm of centre noise here: the same within it
+    assert median(product, 1) < median(before, 1) + 0.03e-3
