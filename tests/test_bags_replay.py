@@ -83,6 +83,7 @@ class Recording:
     tools: list  # (stamp ns, PoseStamped)
     features: list  # (bag ns, stamp ns, FeaturePoint), in stamp order
     finals: list  # final, valid ImageEllipse messages
+    result_ns: int  # bag ns of the goal's result: the peg is in the hole after it
 
 
 def load(path=BAG) -> Recording:
@@ -94,8 +95,9 @@ def load(path=BAG) -> Recording:
                   for t, s, m in stamped(sim_names.JOINT_STATES_TOPIC)]
         tools = [(s, m) for _, s, m in stamped(contract.TOOL_POSE_TOPIC)]
         finals = [m for _, m in reader.decoded(vision_names.ELLIPSE_TOPIC) if m.final and m.valid]
+        result_ns = min(m.timestamp_ns for m in reader.messages([control_names.RESULT_TOPIC]))
         return Recording(stamped(sim_names.IMAGE_TOPIC), joints, tools, stamped(vision_names.FEATURE_TOPIC),
-                         finals)
+                         finals, result_ns)
 
 
 def seconds(ns: int) -> float:
@@ -248,9 +250,13 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
     fitter.wait_for_output(vision_names.ELLIPSE_FITTER_READY)
     features, ellipses, lost = [], [], []
 
+    # Until the goal's result: the inserted peg then hides the hole, for longer than the tracker
+    # waits (4 s) if the recording runs on that long after it.
+    goal_over = max(s for t, s, _ in rec.features if t <= rec.result_ns)
+
     def on_feature(m):
         features.append(bag_io.stamp_ns(m.header.stamp))
-        if m.state == FeaturePoint.STATE_LOST:
+        if m.state == FeaturePoint.STATE_LOST and features[-1] <= goal_over:
             lost.append(m.message)
 
     ros_node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, on_feature, 1000)

@@ -75,6 +75,11 @@ class UnknownType(BagError):
     """A message type that is neither in Jazzy's store, the project's, nor the bag's definitions."""
 
 
+class ChangedType(BagError):
+    """A topic recorded with another definition of its type than the one installed (the project's
+    interfaces changed since): its messages cannot be decoded or republished as the new type."""
+
+
 # --- types ----------------------------------------------------------------------------------
 
 def interfaces_share(package: str = INTERFACES_PACKAGE) -> Path:
@@ -470,6 +475,7 @@ class BagReader:
             raise BagNotClosed(f'{self.path} is still being recorded, or {NOT_CLOSED}; '
                                + RECOVER_HINT.format(self.path))
         self.typestore = typestore or make_typestore()
+        self._changed: dict[str, str] | None = None  # changed_types(), once asked
         self._reader = Reader(self.path)
         try:
             self._reader.open()
@@ -521,6 +527,22 @@ class BagReader:
                 raise UnknownType(f'topic {conn.topic}: type {conn.msgtype!r} cannot be resolved from '
                                   f'the bag: {_one_line(err)}') from None
 
+    def changed_types(self, topics: Iterable[str] | None = None) -> dict[str, str]:
+        """{topic: why} for the (selected) topics whose recorded type hash is not the installed
+        type's: recorded before a change to that interface."""
+        wanted = set(self.topics) if topics is None else set(topics)
+        out = {}
+        for conn in self.connections:
+            if (conn.topic in wanted and conn.msgtype in self.typestore.fielddefs
+                    and str(conn.digest).startswith('RIHS01_')):
+                installed = self.typestore.hash_rihs01(conn.msgtype)
+                if installed != conn.digest:
+                    out[conn.topic] = (f'topic {conn.topic} was recorded with another definition of '
+                                       f'{conn.msgtype} than the installed one (type hash '
+                                       f'{conn.digest[:15]}... in the bag, {installed[:15]}... here): read '
+                                       f'it with the version that recorded it, or record it again')
+        return out
+
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
         """Raw messages in bag-time order; BagCorrupt if the storage is damaged midway."""
         chosen = self.connections if topics is None else [c for c in self.connections
@@ -540,6 +562,11 @@ class BagReader:
                              f'storage holds {counted}: the bag is damaged')
 
     def deserialize(self, message: BagMessage) -> object:
+        """The message as the installed type; ChangedType when the bag's definition of it differs."""
+        if self._changed is None:
+            self._changed = self.changed_types()
+        if message.topic in self._changed:
+            raise ChangedType(self._changed[message.topic])
         return self.typestore.deserialize_cdr(message.data, message.msgtype)
 
     def decoded(self, topic: str) -> list[tuple[int, object]]:

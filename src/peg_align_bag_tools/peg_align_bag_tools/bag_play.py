@@ -77,6 +77,12 @@ class BagPlayer(Node):
             raise bag_io.BagError(f'not in the bag: {", ".join(unknown)} (it has '
                                   f'{", ".join(sorted(reader.topics))})')
         reader.resolve_types(topics)
+        changed = reader.changed_types(topics)
+        if changed and options.topics:
+            raise bag_io.ChangedType('; '.join(changed.values()))
+        for why in changed.values():  # all topics asked: play the rest
+            self.get_logger().warning(f'not replayed: {why}')
+        topics = [t for t in topics if t not in changed]
         self._topics = topics
         self._outputs = {t: self.create_publisher(message_class(reader.topics[t]), t, self._qos(t))
                          for t in topics}

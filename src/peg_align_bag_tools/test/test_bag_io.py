@@ -182,3 +182,17 @@ def test_playback_qos_follows_the_recorded_publishers():
     assert bag_io.playback_qos([reliable_latched]) == bag_io.PlaybackQos(False, True, 1)
     assert bag_io.playback_qos([reliable_latched, SENSOR_QOS]).best_effort
     assert bag_io.playback_qos([]) == bag_io.PlaybackQos(False, False, 10)
+
+
+def test_a_topic_recorded_before_its_interface_changed_is_named_not_misread(tmp_path):
+    # A bag recorded by an older version: its ImageEllipse lacked the last field.
+    old = get_typestore(Stores.ROS2_JAZZY)
+    text = (bag_io.interfaces_share() / 'msg' / 'ImageEllipse.msg').read_text()
+    old.register(get_types_from_msg(text.replace('float64[] sample_v', ''), ELLIPSE))
+    with bag_io.BagWriter(tmp_path / 'b', typestore=old) as writer:
+        writer.add_topic('/e', ELLIPSE)
+        writer.write('/e', 5, b'\x00\x01\x00\x00')  # never decoded: the definitions differ
+    with bag_io.BagReader(tmp_path / 'b') as reader:
+        assert list(reader.changed_types()) == ['/e']
+        with pytest.raises(bag_io.ChangedType, match='recorded with another definition of .*ImageEllipse'):
+            reader.decoded('/e')

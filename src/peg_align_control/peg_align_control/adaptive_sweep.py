@@ -7,10 +7,10 @@ needs differs:
 - An ellipse that is clearly not aligned (its size, less K sigma, above the tolerance and the
   noise bound) feeds a step whose landing the next sweep judges. That step should land within
   `REACH_SHARE` of the tolerance's radius, so that the next sweep is the last.
-- An ellipse that the alignment condition will pass (its size, plus K sigma, at or below the
-  tolerance) feeds the last step, which sets the final accuracy: its target must be known to
-  `FINAL_CENTRE_SIGMA_M` on the table (through J's weakest gain).
-- Anything between runs to the goal's sweep angle, as the paper's does.
+- Every other sweep runs the goal's sweep angle, as the paper's does: above all the last one,
+  whose centre the last step aims at and which so sets the final accuracy. On the simulator a
+  last sweep ended at 62 or 77 degrees, when its centre had seemed to settle, left the peg
+  0.19 and 0.07-0.1 mm off where full quarter turns leave a median 0.04 mm.
 
 The fit's own sigma is necessary, not sufficient. On the simulator the centre of a short arc
 is off by several of its sigmas: the tracker's small errors are not white but follow the
@@ -34,7 +34,6 @@ from peg_align_control.axis_image import AxisImage, axis_image
 
 REACH_SHARE = 0.5  # of the tolerance's radius (0.56 px for 1 px^2): where a step should land
 CONVERGENCE_ARC_RAD = math.radians(20.0)
-FINAL_CENTRE_SIGMA_M = 0.03e-3  # the last step's target, 1 sigma radial (the median error is ~0.8 of it)
 
 
 def radius_px(size_px2: float) -> float:
@@ -48,7 +47,6 @@ class SweepJudge:
 
     condition: AlignmentCondition
     min_arc_rad: float
-    px_per_m: float | None = None  # J's weakest gain; None: the last step's need is not known
     _targets: list[tuple[float, AxisImage]] = field(default_factory=list)
 
     def wants_fit(self, arc_rad: float) -> bool:
@@ -69,22 +67,19 @@ class SweepJudge:
         self._targets.append((arc_rad, target))
         if arc_rad < self.min_arc_rad:
             return ''
-        k, tol = self.condition.k_sigma, self.condition.size_tolerance_px2
-        bound = max(tol, self.condition.noise_bound_px2(fit.size_noise_px2, sigma_size))
-        if size - k * sigma_size > bound:
-            need, what = self.reach_px(), 'for the next step'
-        elif size + k * sigma_size <= tol and self.px_per_m:
-            need = FINAL_CENTRE_SIGMA_M * self.px_per_m
-            what = f'{FINAL_CENTRE_SIGMA_M * 1e3:g} mm, for the last step'
-        else:
-            return ''
+        bound = max(self.condition.size_tolerance_px2,
+                    self.condition.noise_bound_px2(fit.size_noise_px2, sigma_size))
+        if size - self.condition.k_sigma * sigma_size <= bound:
+            return ''  # it may be the last sweep: the whole angle
+        need = self.reach_px()
         if target.model != 'projective' and sigma_centre > need:
             return ''
         moved = self._moved_px(arc_rad, target)
         if moved is None or moved > need:
             return ''
-        return (f'size {size:.3g} px^2; the {target.model} axis image moved {moved:.2g} px over the last '
-                f'{math.degrees(CONVERGENCE_ARC_RAD):.0f} deg (need <= {need:.2g} px, {what})')
+        return (f'size {size:.3g} px^2, clearly not aligned; the {target.model} axis image moved {moved:.2g} '
+                f'px over the last {math.degrees(CONVERGENCE_ARC_RAD):.0f} deg (<= {need:.2g} px, enough for '
+                f'the next step)')
 
     def _moved_px(self, arc_rad: float, target: AxisImage) -> float | None:
         """How far the estimates over the last CONVERGENCE_ARC_RAD lie from the newest (None

@@ -214,7 +214,11 @@ class AlignServer(Node):
             self._release()
         for row in result.positions:
             self.get_logger().info(f'position {row.position}: ({row.x * 1e3:.2f}, {row.y * 1e3:.2f}) mm, '
-                                   f'size {row.size_px2:.3f} px^2, step ({row.step_x * 1e3:.3f}, '
+                                   f'size {row.size_px2:.3f} px^2 over {math.degrees(row.swept_rad):.0f} '
+                                   f'deg, centre ({row.center_u:.2f}, {row.center_v:.2f}) px, step aimed at '
+                                   f'({row.target_u:.2f}, {row.target_v:.2f}) px '
+                                   f'({row.target_model or "none"}), {row.corrections} corrections, step '
+                                   f'({row.step_x * 1e3:.3f}, '
                                    f'{row.step_y * 1e3:.3f}) mm')
         now = clock_s(self)
         message = result_message(result, now - self._accepted_s)

@@ -81,6 +81,7 @@ MAX_RECENTRES = 2  # then the sweep is judged as it is (the workspace may keep t
 # A step or correction that lands further than this share of its predicted image motion from
 # where the kept J predicted shows J wrong (a knocked camera, a far start's perspective): probe.
 REPROBE_SHARE = 0.5
+LAST_STEP_TOLERANCE_M = 0.02e-3  # with a kept J the last step is corrected to this, on the table
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,7 @@ class AlignmentSettings:
     # ... and with a kept J, where a correction costs one small move and no probes, while it is
     # more than this from it (the next sweep is then the last, see adaptive_sweep.REACH_SHARE).
     kept_step_tolerance_px: float = 0.3
+    kept_max_corrections: int = 5  # ... at most this many times (each one small move; 0 = none)
     # Probes at the sweep's start, sweeps planned to stay in view, the axis image checked
     # (module docstring); False = the paper's mid-sweep probes and fixed quarter turns.
     planned_sweeps: bool = True
@@ -287,7 +289,7 @@ class _Procedure:
             if s.planned_sweeps:
                 jacobian, p = self._jacobian_here(row, base)
                 try:
-                    direction = self._planned_sweep(row, base, direction, jacobian)
+                    direction = self._planned_sweep(row, base, direction)
                 except FitFailed as refused:
                     # The border cut the sweep to a few degrees, too few for any fit.
                     recentre = None if axis_checked else self._recentre_target(row, p, recentres)
@@ -338,15 +340,27 @@ class _Procedure:
         row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
         step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
         self._phase(Phase.STEPPING)
-        if self.kept is not None and not last_step:
+        if self.kept is not None:
             self._last_move = (self.pose, self._measure())  # the step teaches J where it lands
         self._move(base.x + step[0], base.y + step[1], base.z, self.pose.theta6)
         if self.settings.planned_sweeps and not last_step:
             self._back_off_until_seen(base, step)
-        if not last_step and not clipped:
+        if not clipped and not last_step:
             self._correct_step(row, np.array([target.u, target.v]))
+        elif not clipped and self.kept is not None:
+            # The last step too: the hole should now image at the axis image, known to the last
+            # sweep's accuracy; J's error over the step (~10% of it) would add to that.
+            self._correct_step(row, np.array([target.u, target.v]), self._last_step_tolerance_px(row))
         row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
         return step
+
+    def _last_step_tolerance_px(self, row: PositionRow) -> float:
+        """How near the axis image the last step must put the feature: the last sweep's need
+        on the table (through J), or the tracking noise when that is larger."""
+        here = self._kept_here()
+        gain = float(np.linalg.svd(here.matrix, compute_uv=False)[-1]) if here is not None else 0.0
+        noise = row.rms_px if math.isfinite(row.rms_px) else 0.0
+        return max(LAST_STEP_TOLERANCE_M * gain, noise)
 
     def _recentre(self, row: PositionRow, base: Pose, jacobian: ImageJacobian, p: np.ndarray,
                   target: AxisImage, why: str) -> None:
@@ -437,11 +451,11 @@ class _Procedure:
             row.jacobian = jacobian.row_major()
         return jacobian, p
 
-    def _planned_sweep(self, row: PositionRow, base: Pose, direction: int, jacobian=None) -> int:
+    def _planned_sweep(self, row: PositionRow, base: Pose, direction: int) -> int:
         """A sweep of up to the sweep angle from the base pose's theta6, planned chunk by chunk
         (sweep_plan.py): first in `direction`, then, if that side was cut short, on the other side
         of the start angle. With adaptive sweeps it ends as soon as the running fit has what its
-        step needs (adaptive_sweep.py; `jacobian`, if known, scales the last step's need).
+        step needs (adaptive_sweep.py).
         Returns the direction of the last side turned."""
         s = self.settings
         width, height = self.vision.image_size()
@@ -452,9 +466,7 @@ class _Procedure:
         row.sweep_id = self.vision.start_sweep()
         start = self._look()
         turned, last_direction, enough = 0.0, direction, ''
-        gain = (float(np.linalg.svd(jacobian.matrix, compute_uv=False)[-1])
-                if isinstance(jacobian, ImageJacobian) else None)
-        judge = adaptive_sweep.SweepJudge(self.condition, LOCATING_ARC_SHARE * s.sweep_angle_rad, gain)
+        judge = adaptive_sweep.SweepJudge(self.condition, LOCATING_ARC_SHARE * s.sweep_angle_rad)
         for side in (direction, -direction):
             if turned >= s.sweep_angle_rad - math.radians(0.1):
                 break
@@ -629,17 +641,21 @@ class _Procedure:
                                            f'backing off {back * 100:.0f}% of the step')
             self._move(base.x + (1 - back) * step[0], base.y + (1 - back) * step[1], base.z, self.pose.theta6)
 
-    def _correct_step(self, row: PositionRow, target: np.ndarray):
+    def _correct_step(self, row: PositionRow, target: np.ndarray, tolerance_px: float | None = None):
         """Close the loop on a step at the frozen end angle: the axis image does not move with
         theta6 or with translations, so where the feature lands after the step shows the step's
         error directly. Over a ~100 mm first step the perspective makes J, measured at the
         start, wrong by tens of percent; a fresh J where the feature landed and a second step
         remove most of that, with no extra sweep. (The paper steps once and relies on the next
-        position.)"""
-        for _ in range(self.settings.max_step_corrections):
+        position.) With a kept J a correction is one small move: the budget and the tolerance are
+        the kept ones, or `tolerance_px` (the last step's)."""
+        s = self.settings
+        budget = s.kept_max_corrections if self.kept else s.max_step_corrections
+        if tolerance_px is None:
+            tolerance_px = s.kept_step_tolerance_px if self.kept else s.step_tolerance_px
+        for _ in range(budget):
             landed = self._measure()
-            tolerance = self.settings.kept_step_tolerance_px if self.kept else self.settings.step_tolerance_px
-            if np.hypot(*(target - landed)) <= tolerance:
+            if np.hypot(*(target - landed)) <= tolerance_px:
                 return
             jacobian, p = self._kept_here(), landed
             if jacobian is None:

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from peg_align_control.adaptive_sweep import CONVERGENCE_ARC_RAD, FINAL_CENTRE_SIGMA_M, SweepJudge
+from peg_align_control.adaptive_sweep import CONVERGENCE_ARC_RAD, SweepJudge
 from peg_align_control.alignment_condition import AlignmentCondition
 from peg_align_control.protocols import Sweep
 
@@ -20,8 +20,8 @@ def running(size, centre_sigma, size_sigma=0.01, centre=(100.0, 100.0), theta=()
     return Sweep(1, fit, tuple(theta), tuple(u), tuple(v))
 
 
-def judge(px_per_m=1000.0):
-    return SweepJudge(AlignmentCondition(), MIN_ARC, px_per_m)
+def judge():
+    return SweepJudge(AlignmentCondition(), MIN_ARC)
 
 
 def first_end(judge, fits):
@@ -37,16 +37,14 @@ def first_end(judge, fits):
 
 
 def test_a_steady_estimate_ends_the_sweep_at_the_arc_that_locates_the_axis_image():
-    assert first_end(judge(), lambda arc: running(0.01, 0.001))[0] == 30
-    assert judge().enough(running(0.01, 0.001), math.radians(29)) == ''  # never before it
+    assert first_end(judge(), lambda arc: running(20.0, 0.01))[0] == 30
+    assert judge().enough(running(20.0, 0.01), math.radians(29)) == ''  # never before it
 
 
-def test_the_last_sweep_runs_until_its_centre_is_known_to_the_accuracy_in_metres():
-    need_px = FINAL_CENTRE_SIGMA_M * 1000.0
-    assert first_end(judge(), lambda arc: running(0.01, 1.5 * need_px)) == (None, '')
-    arc, why = first_end(judge(), lambda arc: running(0.01, 0.9 * need_px))
-    assert arc == 30 and 'for the last step' in why
-    assert first_end(judge(None), lambda arc: running(0.01, 0.001)) == (None, '')  # no J: need unknown
+def test_a_sweep_that_may_be_the_last_runs_the_whole_sweep_angle():
+    # the last step aims at its centre: the final accuracy is that sweep's
+    assert first_end(judge(), lambda arc: running(0.01, 0.001)) == (None, '')
+    assert first_end(judge(), lambda arc: running(1.2, 0.001, size_sigma=0.2)) == (None, '')
 
 
 def test_a_centre_that_still_drifts_does_not_end_the_sweep_whatever_its_sigma():
@@ -55,10 +53,6 @@ def test_a_centre_that_still_drifts_does_not_end_the_sweep_whatever_its_sigma():
         return running(20.0, 0.05, centre=(100.0 + 0.02 * (90 - math.degrees(arc)), 100.0))
     arc, why = first_end(judge(), drifting)
     assert arc == 90 or arc is None
-
-
-def test_a_size_neither_clearly_aligned_nor_clearly_not_runs_to_the_sweep_angle():
-    assert first_end(judge(), lambda arc: running(1.2, 0.001, size_sigma=0.2)) == (None, '')
 
 
 def test_a_small_ellipse_that_is_clearly_not_aligned_ends_when_its_centre_reaches_the_step():
