@@ -341,7 +341,7 @@ class _Procedure:
         step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
         self._phase(Phase.STEPPING)
         if self.kept is not None:
-            self._last_move = (self.pose, self._measure())  # the step teaches J where it lands
+            self._last_move = self._before_move()  # the step teaches J where it lands
         self._move(base.x + step[0], base.y + step[1], base.z, self.pose.theta6)
         if self.settings.planned_sweeps and not last_step:
             self._back_off_until_seen(base, step)
@@ -349,8 +349,12 @@ class _Procedure:
             self._correct_step(row, np.array([target.u, target.v]))
         elif not clipped and self.kept is not None:
             # The last step too: the hole should now image at the axis image, known to the last
-            # sweep's accuracy; J's error over the step (~10% of it) would add to that.
-            self._correct_step(row, np.array([target.u, target.v]), self._last_step_tolerance_px(row))
+            # sweep's accuracy; J's error over the step (~10% of it) would add to that. Where the
+            # aligned hole sits against the peg's tip it may show hidden: the step stands then.
+            try:
+                self._correct_step(row, np.array([target.u, target.v]), self._last_step_tolerance_px(row))
+            except FeatureOccluded as hidden:
+                self._note(Phase.STEPPING, f'the last step is not corrected: {hidden}')
         row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
         return step
 
@@ -407,6 +411,14 @@ class _Procedure:
         if self.kept is None or self._reprobe:
             return None
         return self.kept.at(self.pose.theta6)
+
+    def _before_move(self) -> tuple[Pose, np.ndarray] | None:
+        """(pose, feature) before a translation, for J to learn from; None when the feature is
+        hidden just now (nothing learned, the goal goes on)."""
+        try:
+            return self.pose, self._measure()
+        except FeatureOccluded:
+            return None
 
     def _measure(self) -> np.ndarray:
         """The feature here; with a kept J, also what the last translation teaches it."""

@@ -10,7 +10,7 @@ from test_alignment import align, random_cell
 
 from peg_align_control.alignment import AlignmentSettings
 from peg_align_control.alignment_condition import StopRule
-from peg_align_control.protocols import Outcome
+from peg_align_control.protocols import Outcome, Phase
 
 PRODUCT = AlignmentSettings(insert=False)
 BEFORE = replace(PRODUCT, kept_jacobian=False, adaptive_sweeps=False)  # the default until issue 14
@@ -61,3 +61,20 @@ def test_as_accurate_as_the_loop_before(loops):
     assert max(row[1] for row in product) < 0.2e-3
     # 0.05 px of tracking noise is ~0.06 mm of centre noise here: the same within it
     assert median(product, 1) < median(before, 1) + 0.03e-3
+
+
+def test_a_last_step_whose_hole_then_shows_hidden_stands_uncorrected():
+    cell, notes = random_cell(3, noise_px=0.05), []
+    s = cell.state
+
+    def hide_the_aligned_hole(fb):
+        notes.append(fb.message)
+        if fb.phase == Phase.STEPPING and fb.last_size_px2 <= 1.0 and cell.peg_image is None:
+            # the peg's tip over the axis image: where the last step puts the hole
+            axis = cell.mount.project(cell.hole[0], cell.hole[1], s.z, cell.state.theta6, cell.hole)
+            cell.peg_image = (tuple(axis - 1.0), tuple(axis + 1.0), 3.0)
+
+    result = align(cell, PRODUCT, on_feedback=hide_the_aligned_hole)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert any('the last step is not corrected' in n for n in notes)
+    assert cell.lateral_error_m() < 0.3e-3
