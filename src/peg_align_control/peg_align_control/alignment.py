@@ -328,8 +328,10 @@ class _Procedure:
                 raise jacobian
             step = self._step(row, base, jacobian, p, target, last_step=verdict.aligned)
             if verdict.aligned:
+                closed = f', then {row.corrections} correction(s) onto its target' if row.corrections else ''
                 return Outcome.ALIGNED, (f'aligned at position {self.position}: {verdict.reason}; '
-                                         f'last step ({step[0] * 1e3:.3f}, {step[1] * 1e3:.3f}) mm applied')
+                                         f'last step ({step[0] * 1e3:.3f}, {step[1] * 1e3:.3f}) mm applied'
+                                         f'{closed}')
             theta_a, direction = theta_b, -direction
         return Outcome.NOT_CONVERGED, f'not aligned within {s.max_positions} positions: last {last}'
 
