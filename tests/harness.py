@@ -172,6 +172,17 @@ def sim_truth(node, hole=-1):
     return call_service(node, client, GetSimTruth.Request(target_hole=hole), 10.0)
 
 
+def set_sim_parameters(node, values: dict, node_name: str = '/puma_sim_node'):
+    """Set the simulator's parameters in one SetParameters call; its results, in order."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    client = node.create_client(SetParameters, f'{node_name}/set_parameters')
+    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
+                                                for k, v in values.items()])
+    return call_service(node, client, request).results
+
+
 def align_action(node):
     """An ActionClient on /align, its server found."""
     from rclpy.action import ActionClient

@@ -16,16 +16,25 @@ from pathlib import Path
 
 import pytest
 
-from harness import NodeProcess, align_action, call_service, send_goal, sim_truth, spin_until, wait_future
+from harness import (
+    NodeProcess,
+    align_action,
+    call_service,
+    send_goal,
+    set_sim_parameters,
+    sim_truth,
+    spin_until,
+    wait_future,
+)
+from peg_align_bringup.launcher import GRAPH
 from peg_align_interfaces.action import Align
 
 RTF = 2.0
 RESPAWN_DELAY_S = 1.0
 RECOVERY_OFFSET_M = (-0.03, 0.04)  # the next goal starts 50 mm from the target hole
 GOAL_TIMEOUT_S = 240.0
-NODES = ('puma_sim_node', 'tracker', 'ellipse_fitter', 'align_server')
-EXECUTABLES = {'puma_sim_node': 'puma_sim_node', 'tracker_node': 'tracker',
-               'ellipse_fitter_node': 'ellipse_fitter', 'align_server': 'align_server'}
+NODES = tuple(spec.name for spec in GRAPH)
+EXECUTABLES = {spec.executable: spec.name for spec in GRAPH}  # what a process runs -> its node
 
 
 class Cell:
@@ -88,13 +97,7 @@ def cell(ros_domain, tmp_path_factory):
 
 
 def set_sim(ros_node, **values):
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    client = ros_node.create_client(SetParameters, '/puma_sim_node/set_parameters')
-    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
-                                                for k, v in values.items()])
-    results = call_service(ros_node, client, request).results
+    results = set_sim_parameters(ros_node, values)
     assert all(r.successful for r in results), [r.reason for r in results]
 
 

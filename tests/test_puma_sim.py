@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from harness import call_service, get_parameters, spin_until, wait_future
+from harness import call_service, get_parameters, set_sim_parameters, spin_until, wait_future
 from puma_sim import names
 from puma_sim.params import SimParams
 
@@ -182,13 +182,7 @@ def test_cancel_stops_where_it_is(sim, ros_node):
 
 
 def _set_params(ros_node, values):
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    client = ros_node.create_client(SetParameters, f'{SIM_NODE}/set_parameters')
-    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg()
-                                                for k, v in values.items()])
-    return call_service(ros_node, client, request).results
+    return set_sim_parameters(ros_node, values, SIM_NODE)
 
 
 def test_bad_parameters_refused(sim, ros_node):

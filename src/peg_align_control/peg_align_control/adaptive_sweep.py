@@ -48,11 +48,13 @@ class SweepJudge:
     condition: AlignmentCondition
     min_arc_rad: float
     _targets: list[tuple[float, AxisImage]] = field(default_factory=list)
+    _last: bool = False  # a fit showed this sweep will pass the alignment condition: no more fits
 
     def wants_fit(self, arc_rad: float) -> bool:
         """Whether a running fit at this arc can matter: estimates start a convergence arc
         before the shortest sweep allowed, and a fit needs 10 deg."""
-        return arc_rad >= max(self.min_arc_rad - CONVERGENCE_ARC_RAD, math.radians(10.0)) - 1e-9
+        first = max(self.min_arc_rad - CONVERGENCE_ARC_RAD, math.radians(10.0))
+        return not self._last and arc_rad >= first - 1e-9
 
     def reach_px(self) -> float:
         return REACH_SHARE * radius_px(self.condition.size_tolerance_px2)
@@ -69,7 +71,9 @@ class SweepJudge:
             return ''
         bound = max(self.condition.size_tolerance_px2,
                     self.condition.noise_bound_px2(fit.size_noise_px2, sigma_size))
-        if size - self.condition.k_sigma * sigma_size <= bound:
+        k = self.condition.k_sigma
+        self._last = size + k * sigma_size <= self.condition.size_tolerance_px2
+        if size - k * sigma_size <= bound:
             return ''  # it may be the last sweep: the whole angle
         need = self.reach_px()
         if target.model != 'projective' and sigma_centre > need:

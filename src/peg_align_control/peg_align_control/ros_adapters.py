@@ -25,7 +25,6 @@ from collections.abc import Callable
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
-from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from peg_align_common import contract, vision_names
@@ -193,7 +192,7 @@ class RosRobot:
         return Pose(float(p.x), float(p.y), float(p.z), theta)
 
     def begin(self):
-        """A new goal: forget an earlier cancel; watch the joint states from now on."""
+        """A new goal: forget an earlier cancel; watch the joint states and the tool pose from now on."""
         self._canceled = False
         now = clock_s(self._node)
         self._watch.arm(JOINTS_STREAM, now)
@@ -304,7 +303,7 @@ class RosVision:
     def _fresh(self, enough) -> list[FeaturePoint]:
         """Features from frames captured after this call began, until `enough(fresh)` or one is
         LOST (bounded wait)."""
-        since = Time.from_msg(self._node.get_clock().now().to_msg()).nanoseconds * 1e-9
+        since = clock_s(self._node)
         deadline = time.monotonic() + self._timeout_s
         with self._arrived:
             while True:

@@ -79,3 +79,9 @@ def test_a_large_ellipse_ends_when_its_projective_axis_image_has_converged():
 @pytest.mark.parametrize('size_sigma', [0.0, 1e3])
 def test_non_finite_fits_never_end_a_sweep(size_sigma):
     assert first_end(judge(), lambda arc: running(math.nan, 0.001, size_sigma)) == (None, '')
+
+
+def test_a_sweep_shown_to_be_the_last_asks_for_no_more_running_fits():
+    sweeps = judge()
+    assert sweeps.wants_fit(MIN_ARC) and sweeps.enough(running(0.01, 0.001), MIN_ARC) == ''
+    assert not sweeps.wants_fit(MIN_ARC + STEP)  # it runs the whole angle: a fit would only cost time
