@@ -476,6 +476,7 @@ class BagReader:
                                + RECOVER_HINT.format(self.path))
         self.typestore = typestore or make_typestore()
         self._changed: dict[str, str] | None = None  # changed_types(), once asked
+        self._installed = set(self.typestore.fielddefs)  # before any type taken from the bag
         self._reader = Reader(self.path)
         try:
             self._reader.open()
@@ -533,7 +534,7 @@ class BagReader:
         wanted = set(self.topics) if topics is None else set(topics)
         out = {}
         for conn in self.connections:
-            if (conn.topic in wanted and conn.msgtype in self.typestore.fielddefs
+            if (conn.topic in wanted and conn.msgtype in self._installed
                     and str(conn.digest).startswith('RIHS01_')):
                 installed = self.typestore.hash_rihs01(conn.msgtype)
                 if installed != conn.digest:

@@ -67,6 +67,9 @@ PARAMS = (
          'when a step lands far from where it predicted (false = probe at every position)'),
     Spec('kept_step_tolerance_px', AlignmentSettings.kept_step_tolerance_px,
          'px, with the kept J: a step that lands further than this from its target is corrected', 0.05, 50.0),
+    Spec('kept_max_corrections', AlignmentSettings.kept_max_corrections,
+         'with the kept J: at most this many corrections of a step (each one small move; '
+         'max_step_corrections 0 turns them off too)', 0, 20),
     Spec('adaptive_sweeps', AlignmentSettings.adaptive_sweeps,
          'with planned sweeps: end a sweep as soon as its running fit has what the step needs '
          '(false = always the goal\'s sweep angle)'),
@@ -83,7 +86,7 @@ PARAMS = (
 
 
 LOOP_PARAMS = ('projective_centre', 'max_step_corrections', 'step_tolerance_px',
-               'planned_sweeps', 'kept_jacobian', 'kept_step_tolerance_px',
+               'planned_sweeps', 'kept_jacobian', 'kept_step_tolerance_px', 'kept_max_corrections',
                'adaptive_sweeps')  # -> AlignmentSettings
 
 

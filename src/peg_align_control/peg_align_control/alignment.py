@@ -10,7 +10,8 @@ Per position, at the base point (X, Y) and fixed Z, the paper's loop (`planned_s
 Departures from the paper, on by default:
 - `projective_centre`: for a large ellipse the step aims at the projective estimate of the
   axis image instead of (C, F) (axis_image.py), which removes the perspective bias of the
-  first, ~100 mm steps; `max_step_corrections` closes the loop on a step that missed.
+  first, ~100 mm steps; `max_step_corrections` closes the loop on a step that missed (with a
+  kept J, `kept_max_corrections` small moves to `kept_step_tolerance_px`, the last step too).
 - `planned_sweeps`: the operating envelope. The probes are made at the sweep's start angle,
   where the feature is known to be in view; the sweep is planned chunk by chunk to keep the
   hole inside the image and clear of the peg's image (sweep_plan.py), turning the other way
@@ -22,9 +23,12 @@ Departures from the paper, on by default:
 - `kept_jacobian`: J is probed once and kept for the goal (image_jacobian.KeptJacobian): carried
   to other angles of joint 6 by the turn the first sweep shows, and corrected by Broyden's rule
   from every step and correction the robot makes. A move that lands further from where J
-  predicted than `REPROBE_SHARE` of its predicted motion has J probed afresh where it landed.
-- `adaptive_sweeps`: a sweep ends as soon as the running fit shows what its step needs
-  (adaptive_sweep.py), at most at the goal's sweep angle.
+  predicted than `REPROBE_SHARE` of its predicted motion (plus the tracking noise) has J probed
+  afresh where it landed; so does a position whose angle J cannot be carried to (the sense not
+  yet shown). Positions after the first then start their sweep without probes.
+- `adaptive_sweeps`: a sweep whose ellipse is clearly not aligned ends as soon as its step's
+  target has converged (adaptive_sweep.py); every other sweep, the last above all, runs the
+  goal's sweep angle.
 - Always: a probe whose target lies outside the robot's workspace (known from the settings, or
   from the robot's refusal) is made in the opposite direction, and a step that would leave the
   workspace is clipped to it; the feedback says so.
@@ -49,7 +53,14 @@ import numpy as np
 from peg_align_control import adaptive_sweep
 from peg_align_control.alignment_condition import AlignmentCondition, StopRule
 from peg_align_control.axis_image import AxisImage, axis_image
-from peg_align_control.image_jacobian import ImageJacobian, JacobianSingularError, KeptJacobian, turn_sense
+from peg_align_control.image_jacobian import (
+    MIN_LEARNING_MOTION_PX,
+    SAME_ANGLE_RAD,
+    ImageJacobian,
+    JacobianSingularError,
+    KeptJacobian,
+    turn_sense,
+)
 from peg_align_control.protocols import (
     AlignmentFailure,
     AxisNotVisible,
@@ -81,6 +92,15 @@ MAX_RECENTRES = 2  # then the sweep is judged as it is (the workspace may keep t
 # A step or correction that lands further than this share of its predicted image motion from
 # where the kept J predicted shows J wrong (a knocked camera, a far start's perspective): probe.
 REPROBE_SHARE = 0.5
+# ... beyond this many times the tracking noise (the last fit's rms), which J cannot predict;
+# and J learns only from a motion of this many times that noise or more.
+REPROBE_NOISE_FACTOR = 3.0
+LEARNING_NOISE_FACTOR = 10.0
+# The turn sense is learned from a sweep that locates the axis image, whose ellipse is this many
+# times the tracking noise (and this many px) in radius: a noise-sized ellipse turns at random.
+SENSE_NOISE_FACTOR = 20.0
+SENSE_MIN_RADIUS_PX = 5.0
+SAME_Z_M = 1e-5
 LAST_STEP_TOLERANCE_M = 0.02e-3  # with a kept J the last step is corrected to this, on the table
 
 
@@ -230,6 +250,8 @@ class _Procedure:
         self.kept: KeptJacobian | None = None  # with settings.kept_jacobian
         self._reprobe = False  # the kept J failed its check: probe at the next chance
         self._last_move: tuple[Pose, np.ndarray] | None = None  # pose and feature before a step
+        self._noise_px = 0.0  # the last fit's rms: the tracking noise, once a sweep has shown it
+        self._running_fits = True  # the fitter answers FIT (adaptive sweeps)
 
     # --- small helpers: every robot/vision call goes through the cancel check -----------------
     def _check_cancel(self):
@@ -304,9 +326,9 @@ class _Procedure:
                 jacobian, p = self._sweep_and_probe(row, base, theta_a, theta_b)
             theta_b = self.pose.theta6
             fit = row.sweep.fit
-            learning = self.kept is not None and self.kept.sense == 0
-            if learning and not isinstance(jacobian, JacobianSingularError):  # the mount's turn sense, once
-                self.kept.sense = turn_sense((fit.a, fit.b, fit.d, fit.e), jacobian)
+            if math.isfinite(fit.rms_px):
+                self._noise_px = float(fit.rms_px)
+            self._learn_turn_sense(row, jacobian)
             projective = axis_image(row.sweep)
             target = projective if s.projective_centre else AxisImage(fit.c, fit.f, 'affine')
             if not axis_checked:
@@ -336,7 +358,7 @@ class _Procedure:
         return Outcome.NOT_CONVERGED, f'not aligned within {s.max_positions} positions: last {last}'
 
     def _step(self, row: PositionRow, base: Pose, jacobian: ImageJacobian, p: np.ndarray, target: AxisImage,
-              last_step: bool = False) -> np.ndarray:
+              last_step: bool = False, recentre: bool = False) -> np.ndarray:
         """Step the feature from p to the target (shortened to stay in the workspace); unless it
         is the last step, back off if the hole ends hidden, then close the loop on the target."""
         row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
@@ -347,16 +369,19 @@ class _Procedure:
         self._move(base.x + step[0], base.y + step[1], base.z, self.pose.theta6)
         if self.settings.planned_sweeps and not last_step:
             self._back_off_until_seen(base, step)
+        goal = np.array([target.u, target.v])
         if not clipped and not last_step:
-            self._correct_step(row, np.array([target.u, target.v]))
+            # a recentred hole need only be further inside: the looser tolerance
+            self._correct_step(row, goal, self.settings.step_tolerance_px if recentre else None)
         elif not clipped and self.kept is not None:
             # The last step too: the hole should now image at the axis image, known to the last
-            # sweep's accuracy; J's error over the step (~10% of it) would add to that. Where the
-            # aligned hole sits against the peg's tip it may show hidden: the step stands then.
+            # sweep's accuracy; J's error over the step (~10% of it) would add to that. With the
+            # kept J only (no probe at the aligned pose). Where the aligned hole sits against the
+            # peg's tip it may show hidden, or a correction be refused: the step stands then.
             try:
-                self._correct_step(row, np.array([target.u, target.v]), self._last_step_tolerance_px(row))
-            except FeatureOccluded as hidden:
-                self._note(Phase.STEPPING, f'the last step is not corrected: {hidden}')
+                self._correct_step(row, goal, self._last_step_tolerance_px(row), probe=False)
+            except (FeatureLost, RobotRefused) as failed:
+                self._note(Phase.STEPPING, f'the last step is not corrected: {failed}')
         row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
         return step
 
@@ -373,7 +398,7 @@ class _Procedure:
         self._note(Phase.STEPPING, f'the sweep turned only {math.degrees(row.swept_rad):.0f} deg ({why}): '
                                    f'stepping the hole to ({target.u:.0f}, {target.v:.0f}) px, further '
                                    f'inside the image, to sweep again there')
-        self._step(row, base, jacobian, p, target)
+        self._step(row, base, jacobian, p, target, recentre=True)
 
     def _sweep_and_probe(self, row: PositionRow, base: Pose, theta_a: float, theta_b: float):
         """The paper's position: one sweep from theta_a to theta_b, frozen mid-way for the probes.
@@ -403,10 +428,22 @@ class _Procedure:
 
     # --- the kept Jacobian (settings.kept_jacobian) ------------------------------------------------
     def _keep(self, jacobian: ImageJacobian, theta6: float):
-        """Keep a freshly probed J (and the turn sense already learned: the mount's, not J's)."""
+        """Keep a freshly probed J (with the turn sense already learned, if the probe bears it out)."""
         if self.settings.kept_jacobian and self.settings.planned_sweeps:
-            self.kept = KeptJacobian(jacobian, theta6, self.kept.sense if self.kept else 0)
+            self.kept = (self.kept.reprobed(jacobian, theta6) if self.kept is not None
+                         else KeptJacobian(jacobian, theta6))
             self._reprobe = False
+
+    def _learn_turn_sense(self, row: PositionRow, jacobian):
+        """The mount's turn sense from this position's sweep, once, if it can show it: long
+        enough to locate the axis image, and large against the tracking noise."""
+        if self.kept is None or self.kept.sense != 0 or isinstance(jacobian, JacobianSingularError):
+            return
+        fit = row.sweep.fit
+        radius = math.sqrt(max(fit.size_px2, 0.0) / math.pi)
+        if (row.swept_rad >= LOCATING_ARC_SHARE * self.settings.sweep_angle_rad
+                and radius >= max(SENSE_MIN_RADIUS_PX, SENSE_NOISE_FACTOR * self._noise_px)):
+            self.kept.sense = turn_sense((fit.a, fit.b, fit.d, fit.e), jacobian)
 
     def _kept_here(self) -> ImageJacobian | None:
         """The kept J at the arm's angle of joint 6, or None: probe (none kept, or it failed)."""
@@ -429,13 +466,14 @@ class _Procedure:
         if self.kept is None or last is None:
             return p
         before, p0 = last
-        if abs(before.theta6 - self.pose.theta6) > 1e-9 or abs(before.z - self.pose.z) > 1e-9:
+        if abs(before.theta6 - self.pose.theta6) > SAME_ANGLE_RAD or abs(before.z - self.pose.z) > SAME_Z_M:
             return p  # joint 6 turned (or Z changed) since: the motion is not a translation's
         step = np.array([self.pose.x - before.x, self.pose.y - before.y])
         here = self.kept.at(self.pose.theta6)
         predicted = float(np.hypot(*(here.matrix @ step))) if here is not None else 0.0
-        miss = self.kept.learn(self.pose.theta6, step, p - p0)
-        if miss is not None and miss > REPROBE_SHARE * predicted:
+        miss = self.kept.learn(self.pose.theta6, step, p - p0,
+                               max(MIN_LEARNING_MOTION_PX, LEARNING_NOISE_FACTOR * self._noise_px))
+        if miss is not None and miss > REPROBE_SHARE * predicted + REPROBE_NOISE_FACTOR * self._noise_px:
             self._reprobe = True
             self._note(Phase.STEPPING, f'the feature landed {miss:.1f} px from where J predicted '
                                        f'(of {predicted:.1f} px): probing J afresh')
@@ -523,13 +561,18 @@ class _Procedure:
         return last_direction
 
     def _sweep_enough(self, judge: adaptive_sweep.SweepJudge, arc: float) -> str:
-        """Why the sweep so far suffices for its step ('' while not)."""
-        if not judge.wants_fit(arc):
+        """Why the sweep so far suffices for its step ('' while not). A fitter that refuses
+        running fits (one older than them, or restarted) leaves the sweeps whole, and says so."""
+        if not (self._running_fits and judge.wants_fit(arc)):
             return ''
+        self._check_cancel()
         try:
             return judge.enough(self.vision.fit_so_far(), arc)
-        except FitFailed:
-            return ''
+        except FitFailed as failed:
+            if 'refused' in str(failed):
+                self._running_fits = False
+                self._note(Phase.SWEEPING, f'sweeps run their whole angle in this goal: {failed}')
+            return ''  # (else too few samples yet)
 
     def _look(self) -> Look:
         view = self.vision.peek()
@@ -655,23 +698,36 @@ class _Procedure:
                                            f'backing off {back * 100:.0f}% of the step')
             self._move(base.x + (1 - back) * step[0], base.y + (1 - back) * step[1], base.z, self.pose.theta6)
 
-    def _correct_step(self, row: PositionRow, target: np.ndarray, tolerance_px: float | None = None):
+    def _correct_step(self, row: PositionRow, target: np.ndarray, tolerance_px: float | None = None,
+                      probe: bool = True):
         """Close the loop on a step at the frozen end angle: the axis image does not move with
         theta6 or with translations, so where the feature lands after the step shows the step's
         error directly. Over a ~100 mm first step the perspective makes J, measured at the
         start, wrong by tens of percent; a fresh J where the feature landed and a second step
         remove most of that, with no extra sweep. (The paper steps once and relies on the next
         position.) With a kept J a correction is one small move: the budget and the tolerance are
-        the kept ones, or `tolerance_px` (the last step's)."""
+        the kept ones (max_step_corrections 0 turns both off), or `tolerance_px`. A correction
+        that hides the hole is backed off as a step is. `probe` False: no probe (the kept J or
+        nothing)."""
         s = self.settings
-        budget = s.kept_max_corrections if self.kept else s.max_step_corrections
+        kept = self.kept is not None and s.max_step_corrections > 0
+        budget = s.kept_max_corrections if kept else s.max_step_corrections
         if tolerance_px is None:
             tolerance_px = s.kept_step_tolerance_px if self.kept else s.step_tolerance_px
+        last = None  # (pose before, step) of the last correction
         for _ in range(budget):
-            landed = self._measure()
+            try:
+                landed = self._measure()
+            except FeatureOccluded:
+                if last is None or not s.planned_sweeps:
+                    raise
+                self._back_off_until_seen(*last)
+                landed = self._measure()
             if np.hypot(*(target - landed)) <= tolerance_px:
                 return
             jacobian, p = self._kept_here(), landed
+            if jacobian is None and not probe:
+                return
             if jacobian is None:
                 self._phase(Phase.PROBING)
                 jacobian, p = self._probe(self.pose)
@@ -682,6 +738,7 @@ class _Procedure:
             self._phase(Phase.STEPPING)
             if self.kept is not None:
                 self._last_move = (self.pose, p)
+            last = (self.pose, step)
             self._move(self.pose.x + step[0], self.pose.y + step[1], self.pose.z, self.pose.theta6)
             row.corrections += 1
             if clipped:

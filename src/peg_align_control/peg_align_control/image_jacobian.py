@@ -11,7 +11,8 @@ image position where J was measured, the translation that brings the feature und
 
     [dX, dY] = J^-1 ((C, F) - p)
 
-J is measured afresh at every position (the paper's choice). No ROS here.
+The paper measures J afresh at every position; `KeptJacobian` (below) probes it once per goal
+and keeps it up to date. No ROS here.
 """
 
 from __future__ import annotations
@@ -108,6 +109,7 @@ class ImageJacobian:
 # A translation whose predicted image motion is below this teaches J nothing against tracking
 # noise of a few tenths of a pixel (and a sub-pixel last step is no test of J either).
 MIN_LEARNING_MOTION_PX = 1.0
+SAME_ANGLE_RAD = 1e-4  # a driver's reported joint angle wobbles by less than this at rest
 # An ellipse this far from a circle traced either way (|det| / ((A^2+B^2+D^2+E^2)/2), 1 for a
 # circle) still tells which way it turns.
 MIN_TURN_DETERMINANT_SHARE = 0.05
@@ -121,7 +123,7 @@ def rotation(angle: float) -> np.ndarray:
 def turn_sense(ellipse_abde, jacobian: ImageJacobian) -> int:
     """+1 or -1: which way theta6 turns the camera's view (s above), from a sweep's image-ellipse
     coefficients (A, B, D, E) and J probed at the sweep's start; 0 when the ellipse is too thin
-    or too small to tell."""
+    to tell (the caller judges whether it is large enough against the tracking noise)."""
     a, b, d, e = (float(x) for x in ellipse_abde)
     scale = (a * a + b * b + d * d + e * e) / 2
     det = a * e - b * d
@@ -142,26 +144,43 @@ class KeptJacobian:
     def at(self, theta6: float) -> ImageJacobian | None:
         """J at this angle of joint 6, or None when it cannot be carried there (s not known)."""
         turn = theta6 - self.theta6
-        if abs(turn) < 1e-9:
+        if abs(turn) < SAME_ANGLE_RAD:
             return self.jacobian
         if self.sense == 0:
             return None
         return ImageJacobian(self.jacobian.matrix @ rotation(self.sense * turn))
 
-    def learn(self, theta6: float, step_m, moved_px) -> float | None:
+    def learn(self, theta6: float, step_m, moved_px, min_motion_px: float = MIN_LEARNING_MOTION_PX
+              ) -> float | None:
         """Correct J by a translation `step_m` (m, base frame) at `theta6` that moved the feature
         by `moved_px`. Returns how far (px) the feature landed from where J predicted, or None
-        when nothing was learned (J not known at this angle, or too small a motion)."""
+        when nothing was learned (J not known at this angle, or a predicted motion under
+        `min_motion_px`, which the tracking noise would swamp)."""
         here = self.at(theta6)
         step = np.asarray(step_m, dtype=float).reshape(2)
         moved = np.asarray(moved_px, dtype=float).reshape(2)
         if here is None or not np.isfinite(moved).all():
             return None
         predicted = here.matrix @ step
-        if np.hypot(*predicted) < MIN_LEARNING_MOTION_PX:
+        if np.hypot(*predicted) < min_motion_px:
             return None
         miss = moved - predicted
         updated = here.matrix + np.outer(miss, step) / float(step @ step)
         if np.linalg.cond(updated) <= MAX_CONDITION:  # never learn a J that cannot be inverted
             self.jacobian, self.theta6 = ImageJacobian(updated), theta6
         return float(np.hypot(*miss))
+
+    def reprobed(self, jacobian: ImageJacobian, theta6: float) -> KeptJacobian:
+        """The kept J after a fresh probe at `theta6`. The sense stays if carrying the old J
+        there by it matches the probe better than the other way does (and within half of J);
+        otherwise it is not known any more."""
+        sense = 0
+        if self.sense != 0 and abs(theta6 - self.theta6) >= SAME_ANGLE_RAD:
+            errors = {s: np.linalg.norm(self.jacobian.matrix @ rotation(s * (theta6 - self.theta6))
+                                        - jacobian.matrix) for s in (1, -1)}
+            best = min(errors, key=errors.get)
+            if errors[best] < 0.5 * np.linalg.norm(jacobian.matrix) and errors[best] < errors[-best]:
+                sense = best
+        elif self.sense != 0:
+            sense = self.sense
+        return KeptJacobian(jacobian, theta6, sense)

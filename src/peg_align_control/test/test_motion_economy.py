@@ -6,9 +6,10 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from synthetic_cell import CameraMount, default_cell
 from test_alignment import align, random_cell
 
-from peg_align_control.alignment import AlignmentSettings
+from peg_align_control.alignment import AlignmentSettings, run_alignment
 from peg_align_control.alignment_condition import StopRule
 from peg_align_control.protocols import Outcome, Phase
 
@@ -78,3 +79,31 @@ def test_a_last_step_whose_hole_then_shows_hidden_stands_uncorrected():
     assert result.outcome == Outcome.ALIGNED, result.message
     assert any('the last step is not corrected' in n for n in notes)
     assert cell.lateral_error_m() < 0.3e-3
+
+
+def test_a_camera_knocked_after_the_first_sweep_has_its_jacobian_probed_afresh():
+    # Turned 40 deg about its optical axis after the first sweep: the kept J is then wrong, the
+    # step lands far from where it predicted, and J is probed where it landed.
+    cell, notes = random_cell(2, noise_px=0.05), []
+
+    def knock(fb):
+        notes.append(fb.message)
+        if fb.position == 1 and fb.phase == Phase.FITTING and not hasattr(cell, 'knocked'):
+            cell.knocked = True
+            cell.mount = replace(cell.mount, roll_rad=cell.mount.roll_rad + math.radians(40))
+
+    result = align(cell, PRODUCT, on_feedback=knock)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert any('probing J afresh' in n for n in notes), notes
+    assert result.probe_moves >= 4 and cell.lateral_error_m() < 0.2e-3
+
+
+def test_a_noise_sized_first_ellipse_teaches_no_turn_sense():
+    # 1 px of tracking noise, 1 mm from the hole: the first ellipse is noise; the sense stays
+    # unknown (J is then probed where needed) rather than learned at random.
+    rng = np.random.default_rng(5)
+    cell = default_cell(1.0, 5, CameraMount.random(rng), start_offset_m=0.001)
+    u, v = cell.project(cell.state)
+    result = run_alignment(cell, cell, u, v, PRODUCT)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 3e-3  # the noise's own limit here (~1.16 mm/px)

@@ -10,7 +10,7 @@ float64 center_u           # px, ellipse centre
 float64 center_v           # px
 float64 feature_u          # px, feature position p where the Jacobian was measured
 float64 feature_v          # px
-float64[4] jacobian        # px/m, row-major [du/dX du/dY; dv/dX dv/dY] measured at this position
+float64[4] jacobian        # px/m, row-major [du/dX du/dY; dv/dX dv/dY] used at this position (probed, or kept)
 float64 step_x             # m, commanded step after this position (0 when aligned here)
 float64 step_y             # m
 uint32 sweep_id            # the fitter's sweep id of this position's image-ellipse

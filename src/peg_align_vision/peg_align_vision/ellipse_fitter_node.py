@@ -47,7 +47,7 @@ PARAMS = (
          0.001, 10.0),
     Spec('running_fit_period_s', 0.5, 'wall-clock period of running fits (final=false); 0 = none',
          0.0, 60.0, read_only=True),
-    Spec('stop_wait_s', 1.0, 'STOP waits up to this long (wall clock) for frames still in flight, s',
+    Spec('stop_wait_s', 1.0, 'STOP and FIT wait up to this long (wall clock) for frames still in flight, s',
          0.0, 10.0),
 )
 

@@ -312,6 +312,7 @@ class PumaSimNode(Node):
                                  (p.workspace_min, p.workspace_max), self.world.tool_down_joints)
                 my_id = self.motion.start(move, self._step * self._dt)
                 self._moves += 1
+                self._move_ended.notify_all()  # a move this one preempts answers now
             except KinematicsError as err:
                 refusal = err
         if refusal is not None:
