@@ -32,7 +32,7 @@ from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feed
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
 from peg_align_control.input_watch import InputWatch
 from peg_align_control.protocols import AlignmentFailure, Outcome
-from peg_align_control.ros_adapters import RosRobot, RosVision, clock_s, stream_descriptions
+from peg_align_control.ros_adapters import RosRobot, RosVision, stream_descriptions
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import AlignResult, PositionRecord
 
@@ -181,7 +181,7 @@ class AlignServer(Node):
             self.get_logger().warning(f'{names.GOAL_REJECTED_LOG}: ' + '; '.join(problems))
             return GoalResponse.REJECT
         self.get_logger().info(f'goal accepted: feature at ({goal.feature_u:.1f}, {goal.feature_v:.1f}) px')
-        self._accepted_s = clock_s(self)
+        self._accepted_s = self.robot.now_s()
         self._phase_times = PhaseTimes(self._accepted_s)
         return GoalResponse.ACCEPT
 
@@ -223,7 +223,7 @@ class AlignServer(Node):
                                    f'({row.target_model or "none"}), {row.corrections} corrections, step '
                                    f'({row.step_x * 1e3:.3f}, '
                                    f'{row.step_y * 1e3:.3f}) mm')
-        now = clock_s(self)
+        now = self.robot.now_s()
         message = result_message(result, now - self._accepted_s)
         self.get_logger().info(f'{result.outcome.name}: {result.message} ({result.probe_moves} probe moves, '
                                f'{message.swept_angle:.2f} rad swept, {message.duration:.1f} s: '
@@ -250,7 +250,7 @@ class AlignServer(Node):
                                    f'below the insertion target', start, [], 0)
 
         def feedback(fb: Feedback):
-            self._phase_times.enter(fb.phase.name.lower(), clock_s(self))
+            self._phase_times.enter(fb.phase.name.lower(), self.robot.now_s())
             goal_handle.publish_feedback(Align.Feedback(
                 position=fb.position, phase=int(fb.phase), phase_name=fb.phase.name.lower(), x=fb.x, y=fb.y,
                 last_size_px2=fb.last_size_px2, message=fb.message))

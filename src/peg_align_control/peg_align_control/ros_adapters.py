@@ -110,6 +110,9 @@ def call_service(client, request, timeout_s: float, what: str, resend: bool = Tr
         raise WaitTimeout(f'timeout: {what} did not answer: {err}') from err
 
 
+CLOCK_JUMP_BACK_S = 5.0  # a stamp this much older than the newest: the robot's clock restarted
+
+
 def clock_s(node) -> float:
     return node.get_clock().now().nanoseconds * 1e-9
 
@@ -135,6 +138,7 @@ class RosRobot:
         self._lock = threading.Lock()
         self._tool: PoseStamped | None = None
         self._theta: float | None = None
+        self._newest_s = -math.inf  # the newest tool-pose stamp (robot clock)
         self._frame_warned = False
         self._goal_handle = None
         self._canceled = False
@@ -148,6 +152,9 @@ class RosRobot:
         self._time_base.check(msg.header.stamp, contract.TOOL_POSE_TOPIC)
         with self._lock:
             self._tool = msg
+            stamp = stamp_s(msg.header.stamp)  # (a restarted robot clock starts afresh)
+            restarted = stamp < self._newest_s - CLOCK_JUMP_BACK_S
+            self._newest_s = stamp if restarted else max(self._newest_s, stamp)
         self._watch.note(TOOL_STREAM, stamp_s(msg.header.stamp))
 
     def _on_joints(self, msg: JointState):
@@ -159,6 +166,14 @@ class RosRobot:
                 with self._lock:
                     self._theta = theta
                 self._watch.note(JOINTS_STREAM, stamp_s(msg.header.stamp))
+
+    def now_s(self) -> float:
+        """The robot's clock now: this node's, or the newest stamp the driver sent if that is
+        later (a node whose first /clock has not arrived yet, as under load just after start-up,
+        reads 0)."""
+        with self._lock:
+            newest = self._newest_s
+        return max(clock_s(self._node), newest)
 
     def check_inputs(self) -> None:
         """StaleInput when a watched stream stopped or froze (input_watch)."""
@@ -208,7 +223,14 @@ class RosRobot:
         here = self.pose()  # before the goal goes out: a stale stream stops nothing half-sent
         goal = MoveTo.Goal(x=x, y=y, z=z, theta6=theta6, max_linear_speed=speed,
                            max_turn_rate=self._turn_rate)
-        handle = wait_for(self._client.send_goal_async(goal), self._timeout_s, 'move_to goal')
+        sent_ns = self._node.get_clock().now().nanoseconds
+        try:
+            handle = wait_for(self._client.send_goal_async(goal), self._timeout_s, 'move_to goal')
+        except WaitTimeout as unanswered:
+            if self._node.get_clock().now().nanoseconds == sent_ns:  # nothing ran: a stalled driver
+                raise WaitTimeout(f'{unanswered}, and the robot clock stood still for {self._timeout_s:g} s '
+                                  f'(the robot driver or simulator is stalled)') from None
+            raise
         if not handle.accepted:
             raise RobotRefused(f'the robot rejected the move to ({x:.4f}, {y:.4f}, {z:.4f}) m, '
                                f'theta6 {math.degrees(theta6):.1f} deg (see the driver log)')
