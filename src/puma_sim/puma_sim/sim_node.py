@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections import deque
 from dataclasses import fields
 
@@ -47,7 +48,7 @@ from puma_sim.pacing import Pacer
 from puma_sim.params import PARAM_FIELDS, SimParams
 from puma_sim.world import SimWorld
 
-FEEDBACK_PERIOD_S = 0.05  # wall time between feedbacks (a move that ends answers at once)
+FEEDBACK_PERIOD_S = 0.05  # wall time
 APPLY_WAIT_S = 1.0  # wall time a parameter set waits for the simulation thread to take it
 
 
@@ -98,7 +99,6 @@ class PumaSimNode(Node):
         self.world = SimWorld(self.params)
         p = self.params
         self._lock = threading.Lock()
-        self._move_ended = threading.Condition(self._lock)
         self._stop = threading.Event()
         self.motion = MotionState(self.world.q, self._tip_of)
         self._step = 0
@@ -246,10 +246,7 @@ class PumaSimNode(Node):
                 self._applied.set()
             self._step += 1
             now = self._step * self._dt
-            moving = self.motion.move is not None
             self.motion.advance(now)
-            if moving and self.motion.move is None:
-                self._move_ended.notify_all()  # the move's action answers now, not at its next poll
             q = self.motion.q.copy()
             self.world.set_joints(q, now)  # timed: the camera's exposure integrates the motion
             p = self.params  # the set the world has: a frame and its header agree
@@ -312,7 +309,6 @@ class PumaSimNode(Node):
                                  (p.workspace_min, p.workspace_max), self.world.tool_down_joints)
                 my_id = self.motion.start(move, self._step * self._dt)
                 self._moves += 1
-                self._move_ended.notify_all()  # a move this one preempts answers now
             except KinematicsError as err:
                 refusal = err
         if refusal is not None:
@@ -346,9 +342,7 @@ class PumaSimNode(Node):
             feedback.progress, feedback.x, feedback.y, feedback.z, feedback.theta6 = (
                 progress, tip.x, tip.y, tip.z, tip.theta6)
             goal_handle.publish_feedback(feedback)
-            with self._move_ended:
-                self._move_ended.wait_for(lambda: self.motion.move_id != my_id or self.motion.move is None,
-                                          timeout=FEEDBACK_PERIOD_S)
+            time.sleep(FEEDBACK_PERIOD_S)
 
     def _result(self, success: bool, code: int, message: str) -> MoveTo.Result:
         with self._lock:
