@@ -113,6 +113,11 @@ def call_service(client, request, timeout_s: float, what: str, resend: bool = Tr
 CLOCK_JUMP_BACK_S = 5.0  # a stamp this much older than the newest: the robot's clock restarted
 
 
+def stalled(seconds: float) -> str:
+    """What a wait that saw the robot's clock stand still tells the user."""
+    return f'the robot clock stood still for {seconds:g} s (the robot driver or simulator is stalled)'
+
+
 def clock_s(node) -> float:
     return node.get_clock().now().nanoseconds * 1e-9
 
@@ -228,8 +233,7 @@ class RosRobot:
             handle = wait_for(self._client.send_goal_async(goal), self._timeout_s, 'move_to goal')
         except WaitTimeout as unanswered:
             if self._node.get_clock().now().nanoseconds == sent_ns:  # nothing ran: a stalled driver
-                raise WaitTimeout(f'{unanswered}, and the robot clock stood still for {self._timeout_s:g} s '
-                                  f'(the robot driver or simulator is stalled)') from None
+                raise WaitTimeout(f'{unanswered}, and {stalled(self._timeout_s)}') from None
             raise
         if not handle.accepted:
             raise RobotRefused(f'the robot rejected the move to ({x:.4f}, {y:.4f}, {z:.4f}) m, '
@@ -335,8 +339,9 @@ class RosVision:
                     return fresh
                 left = deadline - time.monotonic()
                 if left <= 0:
+                    still = f', and {stalled(self._timeout_s)}' if clock_s(self._node) == since else ''
                     raise WaitTimeout(f'timeout: {len(fresh)} frames, not enough tracked ones, on '
-                                      f'{vision_names.FEATURE_TOPIC} within {self._timeout_s:g} s')
+                                      f'{vision_names.FEATURE_TOPIC} within {self._timeout_s:g} s{still}')
                 self._arrived.wait(min(left, 0.1))
 
     def feature(self):
