@@ -297,3 +297,24 @@ def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays
     assert again.accepted, rejections(server)  # not left busy
     assert spin_until(ros_node, lambda: phases and arm.tip, 30.0)  # running
     cancel_and_check(ros_node, again, arm.tip, 1e-5)
+
+
+def test_align_client_waits_for_a_just_started_trackers_first_image(launch, ros_node):
+    """The graph's ready lines come before the camera's first frame: a client started then asks
+    the tracker again until it has one, instead of failing 'no camera image received yet'."""
+    import time
+
+    from peg_align_bringup.launcher import GRAPH, default_config, load_config
+
+    config = load_config(default_config(), [])
+    sim, tracker = GRAPH[0], GRAPH[1]
+    launch(tracker.package, tracker.executable, config[tracker.name]['ros__parameters'],
+           name=tracker.name).wait_for_output(tracker.ready, timeout=60.0)
+    client = launch(None, 'align_client',
+                    command=[str(executable_path('peg_align_control', 'align_client')), '--list'])
+    time.sleep(2.0)  # the client is asking a tracker with no camera yet
+    assert client.returncode is None, client.output()
+    launch(sim.package, sim.executable, config[sim.name]['ros__parameters'], name=sim.name)
+    assert spin_until(ros_node, lambda: client.returncode is not None, 60.0), client.output()
+    assert client.returncode == 0, client.output()
+    assert 'hole 0:' in client.output() and 'no camera image' not in client.output(), client.output()

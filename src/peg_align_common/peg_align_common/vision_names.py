@@ -13,3 +13,4 @@ SWEEP_SERVICE = '/ellipse_fitter/sweep'
 
 TRACKER_READY = 'tracker ready'
 ELLIPSE_FITTER_READY = 'ellipse_fitter ready'
+NO_IMAGE_YET = 'no camera image received yet'  # the tracker's detect answer before its first frame

@@ -47,6 +47,8 @@ from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
 
 GOAL = Align.Goal()  # the interface's defaults, shown in --help
+FIRST_IMAGE_WAIT_S = 10.0  # s (wall), how long a just-started tracker may take to see its first frame
+NO_IMAGE_YET = vision_names.NO_IMAGE_YET
 SIM_NODE = 'puma_sim_node'
 
 
@@ -130,10 +132,18 @@ class AlignClient:
         """A service's response, spinning this node meanwhile (a lost first answer resent)."""
         return call_with_resend(client, request, timeout_s, lambda f, t: self.spin_until(f.done, t))
 
-    def detect(self):
+    def detect(self, first_image_s: float = FIRST_IMAGE_WAIT_S):
+        """The tracker's candidates; a tracker that has no camera image yet (just started, as
+        the graph's ready lines come before the camera's first frame) is asked again for up to
+        `first_image_s`."""
         if not self.detect_client.wait_for_service(timeout_sec=10.0):
             raise TimeoutError(f'{vision_names.DETECT_SERVICE} is not available: is the tracker running?')
-        response = self.call(self.detect_client, DetectFeatures.Request(), 10.0)
+        deadline = time.monotonic() + first_image_s
+        while True:
+            response = self.call(self.detect_client, DetectFeatures.Request(), 10.0)
+            if response.success or NO_IMAGE_YET not in response.message or time.monotonic() > deadline:
+                break
+            self.spin_until(lambda: False, 0.5)
         if not response.success:
             raise RuntimeError(f'detect failed: {response.message}')
         return response

@@ -226,7 +226,7 @@ class TrackerNode(Node):
 
     def _on_detect(self, request, response):
         if self._frame is None:
-            response.success, response.message = False, 'no camera image received yet'
+            response.success, response.message = False, names.NO_IMAGE_YET
             return response
         found = tracker.detect(self._frame, self._tracker.config, self._mask.mask)
         response.success, response.message = True, f'{len(found)} candidates'
@@ -237,7 +237,7 @@ class TrackerNode(Node):
     def _on_select(self, request, response):
         response.success = False
         if self._frame is None:
-            response.message = 'no camera image received yet'
+            response.message = names.NO_IMAGE_YET
             return response
         height, width = self._frame.shape
         u, v = request.u, request.v
