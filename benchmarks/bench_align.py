@@ -15,7 +15,7 @@ be related to causes.
 Each scene runs under three loops, with the product's launcher (simulator, tracker, fitter,
 align server as processes over DDS) and `align_client --sim-target --sim-truth`:
 
-    product   the defaults: J probed once and kept up to date, adaptive sweeps (issue 14)
+    product   the defaults: J probed once and kept up to date (issue 14; adaptive sweeps stay off)
     envelope  the default before issue 14 (issue 9's operating envelope): J probed at every
               position, every sweep the goal's full angle: align_server.kept_jacobian=false,
               align_server.adaptive_sweeps=false

@@ -71,8 +71,8 @@ PARAMS = (
          'with the kept J: at most this many corrections of a step (each one small move; '
          'max_step_corrections 0 turns them off too)', 0, 20),
     Spec('adaptive_sweeps', AlignmentSettings.adaptive_sweeps,
-         'with planned sweeps: end a sweep as soon as its running fit has what the step needs '
-         '(false = always the goal\'s sweep angle)'),
+         'with planned sweeps: end a sweep clearly not aligned as soon as its running fit has what '
+         'the step needs (false, the default = always the goal\'s sweep angle)'),
     Spec('workspace_min_m', list(DEMO_WORKSPACE_MIN_M),
          'm, peg-tip box lower corner X, Y, Z (base_link) that probes and steps stay inside: the '
          'robot\'s workspace, a fact of the cell'),
@@ -181,7 +181,7 @@ class AlignServer(Node):
             self.get_logger().warning(f'{names.GOAL_REJECTED_LOG}: ' + '; '.join(problems))
             return GoalResponse.REJECT
         self.get_logger().info(f'goal accepted: feature at ({goal.feature_u:.1f}, {goal.feature_v:.1f}) px')
-        self._accepted_s = self.robot.now_s()
+        self._accepted_s = self.robot.now_s()  # <= 0: the robot's clock not heard yet (set at the start)
         self._phase_times = PhaseTimes(self._accepted_s)
         return GoalResponse.ACCEPT
 
@@ -244,6 +244,9 @@ class AlignServer(Node):
             start = self.robot.pose()
         except AlignmentFailure as failure:
             return AlignmentResult(failure.outcome, str(failure), None, [], 0)
+        if not self._accepted_s > 0:  # accepted before this node heard the robot's clock (start-up)
+            self._accepted_s = self.robot.now_s()
+            self._phase_times = PhaseTimes(self._accepted_s)
         drop = start.z - (self.p['hole_top_z_m'] - goal.insertion_depth)
         if goal.insert and drop <= 0:
             return AlignmentResult(Outcome.INVALID_GOAL, f'the peg tip (Z {start.z:.4f} m) is already '

@@ -26,7 +26,7 @@ Departures from the paper, on by default:
   predicted than `REPROBE_SHARE` of its predicted motion (plus the tracking noise) has J probed
   afresh where it landed; so does a position whose angle J cannot be carried to (the sense not
   yet shown). Positions after the first then start their sweep without probes.
-- `adaptive_sweeps`: a sweep whose ellipse is clearly not aligned ends as soon as its step's
+- `adaptive_sweeps` (off by default): a sweep whose ellipse is clearly not aligned ends as soon as its step's
   target has converged (adaptive_sweep.py); every other sweep, the last above all, runs the
   goal's sweep angle.
 - Always: a probe whose target lies outside the robot's workspace (known from the settings, or
@@ -134,7 +134,7 @@ class AlignmentSettings:
     # step has what it needs (module docstring); False = probes at every position / the full
     # sweep angle, as before issue 14.
     kept_jacobian: bool = True
-    adaptive_sweeps: bool = True
+    adaptive_sweeps: bool = False  # off by default: see the README of peg_align_control
     view_margin_px: float = 10.0  # the hole stays this far inside the image during planned sweeps
     mask_margin_px: float = 6.0  # ... and this far from the peg's self-mask
     axis_margin_px: float = 8.0  # the axis image must be this far inside: the tracker's half window

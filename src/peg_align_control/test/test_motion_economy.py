@@ -51,7 +51,7 @@ def test_the_kept_jacobian_probes_once_where_the_paper_probes_at_every_position(
     assert sum(row[2] for row in product) <= sum(row[2] for row in paper) / 2
 
 
-def test_adaptive_sweeps_turn_joint_6_less(loops):
+def test_the_product_loop_turns_joint_6_less(loops):
     product, paper, before = loops['product'], loops['paper'], loops['before']
     assert median(product, 3) <= math.pi < median(paper, 3)
     assert sum(row[3] for row in product) < 0.9 * sum(row[3] for row in before)

@@ -52,11 +52,11 @@ def test_sweep_turns_the_other_way_before_the_hole_reaches_the_border():
     assert min(first.sweep.theta) < cell_at(7, 2.347, -30.0).state.theta6 < max(first.sweep.theta)
 
 
-def test_the_product_default_aligns_the_start_whose_sweep_reaches_the_border():
-    # (with adaptive sweeps the first one ends at 77 deg, when its target has converged, before
-    # the hole nears the border: the sweep planner is not needed here, and not in the way)
+def test_adaptive_sweeps_align_the_start_whose_sweep_reaches_the_border():
+    # (the first sweep ends at 77 deg, when its target has converged, before the hole nears the
+    # border: the sweep planner is not needed here, and not in the way)
     cell, seen = border_cell(), []
-    result = align(cell, PLANNED, on_feedback=seen.append)  # kept J, adaptive sweeps
+    result = align(cell, replace(PLANNED, adaptive_sweeps=True), on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED, result.message
     assert cell.lateral_error_m() < 0.2e-3 and result.probe_moves == 2
     assert any('sweep ended after' in fb.message for fb in seen if fb.position == 1)
