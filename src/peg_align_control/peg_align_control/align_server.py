@@ -106,6 +106,7 @@ class PhaseTimes:
     """Where a goal's time went, phase by phase, on the robot's clock (for the log)."""
 
     def __init__(self, start_s: float):
+        self.start_s = start_s  # robot clock when the goal was accepted (<= 0 or nan: not heard yet)
         self._phase, self._since = 'accepting', start_s
         self._spent: dict[str, float] = {}
 
@@ -159,8 +160,7 @@ class AlignServer(Node):
         self._result_pub = self.create_publisher(AlignResult, relative(names.RESULT_TOPIC), latched)
         self._busy_lock = threading.Lock()
         self._busy = False
-        self._accepted_s = math.nan  # robot clock when the running goal was accepted
-        self._phase_times = PhaseTimes(math.nan)
+        self._phase_times = PhaseTimes(math.nan)  # the running goal's, from its acceptance
         self._server = ActionServer(self, Align, relative(names.ALIGN_ACTION), execute_callback=self._execute,
                                     goal_callback=self._on_goal, cancel_callback=self._on_cancel,
                                     callback_group=group)
@@ -181,8 +181,7 @@ class AlignServer(Node):
             self.get_logger().warning(f'{names.GOAL_REJECTED_LOG}: ' + '; '.join(problems))
             return GoalResponse.REJECT
         self.get_logger().info(f'goal accepted: feature at ({goal.feature_u:.1f}, {goal.feature_v:.1f}) px')
-        self._accepted_s = self.robot.now_s()  # <= 0: the robot's clock not heard yet (set at the start)
-        self._phase_times = PhaseTimes(self._accepted_s)
+        self._phase_times = PhaseTimes(self.robot.now_s())  # <= 0: the clock not heard yet (set at the start)
         return GoalResponse.ACCEPT
 
     def _claim(self) -> bool:
@@ -224,7 +223,7 @@ class AlignServer(Node):
                                    f'({row.step_x * 1e3:.3f}, '
                                    f'{row.step_y * 1e3:.3f}) mm')
         now = self.robot.now_s()
-        message = result_message(result, now - self._accepted_s)
+        message = result_message(result, now - self._phase_times.start_s)
         self.get_logger().info(f'{result.outcome.name}: {result.message} ({result.probe_moves} probe moves, '
                                f'{message.swept_angle:.2f} rad swept, {message.duration:.1f} s: '
                                f'{self._phase_times.summary(now)})')
@@ -244,9 +243,8 @@ class AlignServer(Node):
             start = self.robot.pose()
         except AlignmentFailure as failure:
             return AlignmentResult(failure.outcome, str(failure), None, [], 0)
-        if not self._accepted_s > 0:  # accepted before this node heard the robot's clock (start-up)
-            self._accepted_s = self.robot.now_s()
-            self._phase_times = PhaseTimes(self._accepted_s)
+        if not self._phase_times.start_s > 0:  # accepted before this node heard the robot's clock (start-up)
+            self._phase_times = PhaseTimes(self.robot.now_s())
         drop = start.z - (self.p['hole_top_z_m'] - goal.insertion_depth)
         if goal.insert and drop <= 0:
             return AlignmentResult(Outcome.INVALID_GOAL, f'the peg tip (Z {start.z:.4f} m) is already '

@@ -440,7 +440,7 @@ class _Procedure:
         if self.kept is None or self.kept.sense != 0 or isinstance(jacobian, JacobianSingularError):
             return
         fit = row.sweep.fit
-        radius = math.sqrt(max(fit.size_px2, 0.0) / math.pi)
+        radius = adaptive_sweep.radius_px(fit.size_px2)
         if (row.swept_rad >= LOCATING_ARC_SHARE * self.settings.sweep_angle_rad
                 and radius >= max(SENSE_MIN_RADIUS_PX, SENSE_NOISE_FACTOR * self._noise_px)):
             self.kept.sense = turn_sense((fit.a, fit.b, fit.d, fit.e), jacobian)
