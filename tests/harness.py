@@ -206,7 +206,7 @@ def send_goal(node, client, feedback_callback=None, **fields):
 LAUNCH_FILE = (Path(__file__).resolve().parents[1] / 'src' / 'peg_align_bringup' / 'launch'
                / 'align_demo.launch.py')
 LAUNCH_DEFAULTS = {'config': 'c.yaml', 'preset': '', 'enclaves': 'false', 'respawn': 'true',
-                   'respawn_delay': '2.0', 'respawn_max_retries': '10'}
+                   'respawn_delay': '2.0', 'respawn_max_retries': '10', 'console': 'false'}
 
 
 def launch_file_nodes(monkeypatch, **arguments):

@@ -23,6 +23,7 @@ PYTHON_KEYS = {
     'matplotlib': 'python3-matplotlib', 'scipy': 'python3-scipy', 'pytest': 'python3-pytest',
     'pybullet': 'python3-pybullet-pip', 'pybullet_data': 'python3-pybullet-pip',
     'rosbags': 'python3-rosbags-pip', 'mcap': 'mcap-ros2-support', 'mcap_ros2': 'mcap-ros2-support',
+    'aiohttp': 'python3-aiohttp',
 }
 # ROS packages imported under their own names (messages, services, launch, the client library)
 ROS_NAMES = {'rclpy', 'launch', 'launch_ros', 'ament_index_python', 'rosidl_runtime_py'}

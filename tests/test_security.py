@@ -134,7 +134,7 @@ def test_the_policy_names_every_topic_service_and_action_of_the_graph(policy):
     assert names['actions'] == actions
     topics = {contract.IMAGE_TOPIC, contract.JOINT_STATES_TOPIC, contract.TOOL_POSE_TOPIC,
               contract.CLOCK_TOPIC, vision_names.FEATURE_TOPIC, vision_names.ELLIPSE_TOPIC,
-              control_names.RESULT_TOPIC,
+              vision_names.SELF_MASK_TOPIC, control_names.RESULT_TOPIC,
               sim_names.ROBOT_DESCRIPTION_TOPIC, sim_names.TF_TOPIC, sim_names.TF_STATIC_TOPIC,
               '/rosout', '/parameter_events'}
     recorded = {f'{a}/_action/{t}' for a in actions for t in ACTION_TOPICS}  # what bag_record records

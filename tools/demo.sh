@@ -7,6 +7,8 @@
 #   bash tools/demo.sh -p puma_sim_node.seed=3 [-- align_client options...]
 #   bash tools/demo.sh --preset realistic   the realistic scene and camera (any launcher option works)
 #   bash tools/demo.sh --record run1        also record the run into the rosbag2 bag run1/
+#   bash tools/demo.sh --console            the graph and the operator console (motion enabled, on the
+#                                           simulator) at http://127.0.0.1:8080/, until Ctrl-C: click a hole
 set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$ROOT/tools/setup.sh"
@@ -21,7 +23,9 @@ OUT="$ROOT/out/demo"
 rm -rf "$OUT" && mkdir -p "$OUT"
 launcher_args=()
 record=""
+console=0
 while [ $# -gt 0 ] && [ "$1" != -- ]; do
+  if [ "$1" = --console ]; then console=1; shift; continue; fi
   if [ "$1" = --record ]; then
     [ $# -ge 2 ] || { echo "[demo] ERROR: --record needs a bag path" >&2; exit 2; }
     record=$(realpath -m "$2"); shift 2; continue
@@ -33,6 +37,13 @@ if [ -n "$record" ] && [ -e "$record" ]; then
 fi
 [ "${1:-}" = -- ] && shift
 lib() { echo "$ROOT/ros_ws/install/$1/lib/$1/$2"; }  # where `ros2 run <package> <executable>` looks
+if [ "$console" = 1 ]; then
+  [ -z "$record" ] || { echo "[demo] ERROR: --record goes with an alignment run, not with --console" >&2; exit 2; }
+  echo "[demo] starting the graph and the operator console (logs in $OUT/logs): open the address below," \
+       "click a hole to align with it; Ctrl-C stops everything"
+  exec "$(lib peg_align_bringup launcher)" --log-dir "$OUT/logs" --console -p console.enable_motion=true \
+    "${launcher_args[@]}"
+fi
 echo "[demo] starting the graph (logs in $OUT/logs) and aligning with the target hole"
 client=("$(lib peg_align_control align_client)" --sim-target --sim-truth --figures "$OUT/figures" --json "$OUT/result.json" "$@")
 if [ -z "$record" ]; then

@@ -125,4 +125,15 @@ else
     || die "colcon build failed: see the output above and $WS/log/latest_build"
   echo "$src_key" > "$WS/.setup-stamp-build"
 fi
+# --- 4. a browser for the operator console's system test (tests/test_console.py) ------------
+# Debian's chromium, driven over its DevTools protocol: nothing downloaded by a test library.
+if ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    say "installing Debian's chromium (the console's browser test)"
+    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; } \
+      >/dev/null || die "apt-get could not install chromium (needed by tests/test_console.py)"
+  else
+    say "WARNING: no chromium found and not root: tests/test_console.py will be skipped (apt install chromium)"
+  fi
+fi
 say "ready: source tools/env.sh to use the workspace in this shell"

@@ -15,6 +15,13 @@
   <exec_depend>peg_align_vision</exec_depend>
   <exec_depend>peg_align_control</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-aiohttp</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>peg_align_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -22,3 +22,8 @@ align_server:
     linear_speed_m_s: 0.02    # probe, step and insertion moves
     probe_frames: 5
     timeout_s: 10.0
+console:                      # the operator console: started only by `launcher --console`
+  ros__parameters:
+    host: 127.0.0.1           # localhost only; another address makes the page reachable from the network
+    port: 8080
+    enable_motion: false      # view only unless set true (tools/demo.sh --console does, on the simulator)

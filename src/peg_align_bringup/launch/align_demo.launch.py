@@ -9,7 +9,8 @@ with puma_sim's scene if you change it. `enclaves:=true` starts each node in its
 (/peg_align/<node>, as `launcher --enclaves`; docs/security.md). A node that exits is started
 again after `respawn_delay` s (launch's respawn); `respawn_max_retries` bounds the restarts
 over the whole run (launch counts them in total, where `launcher --max-respawns` counts per
-minute); `respawn:=false` turns it off.
+minute); `respawn:=false` turns it off. `console:=true` adds the operator console (view only
+unless the YAML's console section sets enable_motion), as `launcher --console`.
 """
 
 import os
@@ -27,6 +28,7 @@ NODES = (('puma_sim', 'puma_sim_node', 'puma_sim_node'),
          ('peg_align_vision', 'tracker_node', 'tracker'),
          ('peg_align_vision', 'ellipse_fitter_node', 'ellipse_fitter'),
          ('peg_align_control', 'align_server', 'align_server'))
+CONSOLE = ('peg_align_bringup', 'console', 'console')
 
 
 def _nodes(context):
@@ -36,6 +38,9 @@ def _nodes(context):
     respawn = LaunchConfiguration('respawn').perform(context).lower() in ('true', '1')
     delay = float(LaunchConfiguration('respawn_delay').perform(context))
     retries = int(LaunchConfiguration('respawn_max_retries').perform(context))
+    console = LaunchConfiguration('console').perform(context).lower() in ('true', '1')
+    if console and enclaves:
+        raise RuntimeError('console:=true has no SROS2 enclave yet: use it without enclaves:=true')
     files = [config]
     if preset:
         path = os.path.join(get_package_share_directory('puma_sim'), 'config', preset + '.yaml')
@@ -45,7 +50,7 @@ def _nodes(context):
     return [Node(package=pkg, executable=exe, name=name, parameters=files, output='screen',
                  ros_arguments=['--enclave', security.enclave(name)] if enclaves else None,
                  respawn=respawn, respawn_delay=delay, respawn_max_retries=retries)
-            for pkg, exe, name in NODES]
+            for pkg, exe, name in NODES + ((CONSOLE,) if console else ())]
 
 
 def generate_launch_description():
@@ -61,5 +66,7 @@ def generate_launch_description():
                               description='s before a node that exited is started again'),
         DeclareLaunchArgument('respawn_max_retries', default_value='10',
                               description='restarts of one node over the whole run (-1: no bound)'),
+        DeclareLaunchArgument('console', default_value='false',
+                              description='also start the operator console (http://127.0.0.1:8080/)'),
         OpaqueFunction(function=_nodes),
     ])

@@ -37,6 +37,7 @@ from pathlib import Path
 import yaml
 
 from peg_align_bringup import security
+from peg_align_bringup.console_state import CONSOLE_READY
 from peg_align_common import vision_names
 from peg_align_control import names as control_names
 from puma_sim import names as sim_names
@@ -62,6 +63,9 @@ GRAPH = (
     NodeSpec(control_names.ALIGN_SERVER_NODE, 'peg_align_control', 'align_server',
              control_names.ALIGN_SERVER_READY),
 )
+# The operator console (--console): a web page on this machine, view only unless the YAML or a -p
+# sets console.enable_motion=true.
+CONSOLE = NodeSpec('console', 'peg_align_bringup', 'console', CONSOLE_READY)
 
 
 def default_config() -> Path:
@@ -87,8 +91,9 @@ def load_config(path: Path, overrides=(), preset_names=()) -> dict:
         node, dot, param = key.partition('.')
         if not (sep and dot and node and param):
             raise ValueError(f"override '{item}' is not node.parameter=value")
-        if node not in {spec.name for spec in GRAPH}:
-            raise ValueError(f"override '{item}': no node '{node}' (nodes: {[s.name for s in GRAPH]})")
+        if node not in {spec.name for spec in GRAPH + (CONSOLE,)}:
+            raise ValueError(f"override '{item}': no node '{node}' "
+                             f"(nodes: {[s.name for s in GRAPH + (CONSOLE,)]})")
         config.setdefault(node, {}).setdefault('ros__parameters', {})[param] = yaml.safe_load(text)
     sim = config.get(SIM_NODE, {}).get('ros__parameters', {})
     server = config.setdefault(control_names.ALIGN_SERVER_NODE, {}).setdefault('ros__parameters', {})
@@ -154,8 +159,9 @@ class Graph:
     supervisor thread restarts a node that exits (Respawn)."""
 
     def __init__(self, config: dict, log_dir: Path, quiet: bool = False, enclaves: bool = False,
-                 respawn: Respawn = Respawn()):
+                 respawn: Respawn = Respawn(), nodes: tuple[NodeSpec, ...] = GRAPH):
         self.config, self.log_dir, self.quiet, self.enclaves = config, log_dir, quiet, enclaves
+        self.nodes = nodes
         self.respawn = respawn
         self.runs: list[NodeRun] = []
         self._lock = threading.Lock()
@@ -185,7 +191,7 @@ class Graph:
 
     def start(self, ready_timeout_s: float = 90.0):
         self._ready_timeout_s = ready_timeout_s
-        for spec in GRAPH:
+        for spec in self.nodes:
             log = self.log_dir / f'{spec.name}.log'
             run = NodeRun(spec, self._spawn(spec, log), log)
             with self._lock:
@@ -294,6 +300,13 @@ class Graph:
             self.runs = []
 
 
+def console_address(graph: Graph) -> str:
+    """The console's ready line ('console ready: http://...'), from its log."""
+    log = graph.log_dir / f'{CONSOLE.name}.log'
+    lines = [line for line in log.read_text(errors='replace').splitlines() if CONSOLE_READY in line]
+    return lines[-1][lines[-1].index(CONSOLE_READY):] if lines else f'{CONSOLE_READY} (see {log})'
+
+
 def say(text):
     print(f'[launcher] {text}', flush=True)
 
@@ -315,6 +328,9 @@ def parse_args(argv):
     ap.add_argument('--enclaves', action='store_true',
                     help='start each node in its SROS2 enclave /peg_align/<node>, the command in '
                          "align_client's (used when ROS_SECURITY_ENABLE=true; docs/security.md)")
+    ap.add_argument('--console', action='store_true',
+                    help='also start the operator console (http://127.0.0.1:8080/; view only unless '
+                         '-p console.enable_motion=true); without a command the graph runs until Ctrl-C')
     ap.add_argument('--write-policy', type=Path, metavar='FILE',
                     help="write the graph's SROS2 policy (who may move the robot) to FILE and exit")
     ap.add_argument('command', nargs=argparse.REMAINDER, help='-- a command to run against the graph')
@@ -371,8 +387,13 @@ def main(argv=None):
         if args.respawn_delay < 0 or args.max_respawns < 0:
             raise ValueError('--respawn-delay and --max-respawns must be >= 0')
         respawn = Respawn(args.respawn_delay, args.max_respawns)
-        with Graph(config, log_dir, enclaves=args.enclaves, respawn=respawn) as graph:
+        if args.console and args.enclaves:
+            raise ValueError('--console has no SROS2 enclave yet: use it without --enclaves')
+        nodes = GRAPH + (CONSOLE,) if args.console else GRAPH
+        with Graph(config, log_dir, enclaves=args.enclaves, respawn=respawn, nodes=nodes) as graph:
             graph.start(args.ready_timeout)
+            if args.console:
+                say(console_address(graph))
             say('graph ready' + (f': running {" ".join(command)}' if command else ' (Ctrl-C stops it)'))
             if command:
                 code = run_command(command, security_environment(args.enclaves, operator=True))

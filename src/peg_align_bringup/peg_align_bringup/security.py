@@ -97,7 +97,7 @@ def graph_profiles() -> tuple[Profile, ...]:
                          _relative(sim_names.ROBOT_DESCRIPTION_TOPIC), sim_names.TF_TOPIC,
                          sim_names.TF_STATIC_TOPIC)),
         Profile(TRACKER_NODE, subscribe=(joints, tool, image),
-                publish=(_private(vision_names.FEATURE_TOPIC),),
+                publish=(_private(vision_names.FEATURE_TOPIC), _private(vision_names.SELF_MASK_TOPIC)),
                 reply=(_private(vision_names.SELECT_SERVICE), _private(vision_names.DETECT_SERVICE))),
         Profile(FITTER_NODE, subscribe=(joints, feature), publish=(_private(vision_names.ELLIPSE_TOPIC),),
                 reply=(_private(vision_names.SWEEP_SERVICE),)),

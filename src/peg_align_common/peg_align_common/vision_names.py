@@ -5,6 +5,7 @@ that the controller does not depend on the vision package."""
 FEATURE_TOPIC = '/tracker/feature'
 SELECT_SERVICE = '/tracker/select'
 DETECT_SERVICE = '/tracker/detect'
+SELF_MASK_TOPIC = '/tracker/self_mask'  # sensor_msgs/Image mono8, 255 on the peg's image; latched
 ELLIPSE_TOPIC = '/ellipse_fitter/ellipse'
 SWEEP_SERVICE = '/ellipse_fitter/sweep'
 

@@ -3,7 +3,9 @@
 Subscribes the camera image (sensor-data QoS; any encoding grey_image.py takes), serves /tracker/select and
 /tracker/detect, and once a feature is selected publishes a FeaturePoint on /tracker/feature
 for every processed frame, stamped with the frame's stamp, TRACKING, OCCLUDED or LOST, with
-mask_clearance_px from the peg's self-mask (self_mask.py) learned from the same stream. Joint 6's
+mask_clearance_px from the peg's self-mask (self_mask.py) learned from the same stream; the mask
+itself goes out on /tracker/self_mask (mono8, 255 on the peg; latched) whenever it changes, at
+most every MASK_PERIOD_S of image time, and empty (0x0) when it is forgotten. Joint 6's
 angle from /joint_states, when it comes, lets the tracker predict an occluded hole on its
 image-ellipse; the tool pose (/puma/tool_pose), when it comes, moves a hole hidden during a
 translation with the tool (translation.py).
@@ -19,7 +21,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 
 from peg_align_common import contract, grey_image
@@ -44,6 +46,9 @@ JOINT_STATES_DEPTH = 200  # as the fitter: reliable and deep
 TOOL_POSE_DEPTH = 50
 
 THROTTLE_S = 5.0
+MASK_PERIOD_S = 0.5  # s of image time between self-mask messages while the mask is learned
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 TRACKER_PARAMS = (
     Spec('window_px', 15, 'side of the square tracking window (odd), px', 7, 101, step=2),
@@ -118,6 +123,8 @@ class TrackerNode(Node):
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
         self._time_base = TimeBaseCheck(self)
         self._publisher = self.create_publisher(FeaturePoint, private(names.FEATURE_TOPIC), 50)
+        self._mask_publisher = self.create_publisher(Image, private(names.SELF_MASK_TOPIC), LATCHED)
+        self._mask_sent: tuple[int, float] = (-1, -math.inf)  # (mask version, image stamp s) last sent
         # The robot's state first: the executor serves ready subscriptions in creation order, so a
         # frame is handled after the joint state and tool pose of its stamp when both are waiting.
         self.create_subscription(JointState, relative(contract.JOINT_STATES_TOPIC), self._on_joints,
@@ -198,6 +205,7 @@ class TrackerNode(Node):
             return
         self._frame, self._header = frame, msg.header
         self._mask.update(frame)
+        self._publish_mask(msg.header)
         if self._tracker.state is tracker.TrackState.IDLE:
             return
         before = self._tracker.state
@@ -208,6 +216,22 @@ class TrackerNode(Node):
         elif result.state is not before:
             self.get_logger().info(f'track resumed at ({result.u:.2f}, {result.v:.2f})')
         self._publisher.publish(self._feature(result, msg.header))
+
+    def _publish_mask(self, header) -> None:
+        """The self-mask for viewers (the console, bags), when it changed and not too often."""
+        version = self._mask.version if self._mask.mask is not None else -1
+        sent_version, sent_s = self._mask_sent
+        now = stamp_s(header)
+        if version == sent_version or (version >= 0 and sent_version >= 0 and now - sent_s < MASK_PERIOD_S):
+            return
+        self._mask_sent = (version, now)
+        mask = self._mask.mask
+        out = Image(header=header, encoding='mono8')
+        if mask is not None:
+            out.height, out.width = mask.shape
+            out.step = out.width
+            out.data = (mask * 255).astype(np.uint8).tobytes()
+        self._mask_publisher.publish(out)
 
     _STATES = {tracker.TrackState.TRACKING: FeaturePoint.STATE_TRACKING,
                tracker.TrackState.OCCLUDED: FeaturePoint.STATE_OCCLUDED,

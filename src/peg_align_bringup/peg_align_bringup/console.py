@@ -1,0 +1,214 @@
+"""console: the operator console, a web page on this machine (wiring only).
+
+    ros2 run peg_align_bringup console                        view only, http://127.0.0.1:8080/
+    ros2 run peg_align_bringup console --ros-args -p enable_motion:=true -p port:=8081
+
+The page shows the wrist camera live with the tracker's candidates, the tracked hole and its
+state, the peg's self-mask, the open sweep's samples and every fitted image-ellipse with its
+centre; the alignment's phase, position, size and step; and at the end the positions table and
+the outcome. With enable_motion true a click on a hole starts an /align goal (the nearest
+candidate within select_radius_px, as align_client --pixel takes it) and the page can cancel it.
+The model is console_state.py, the web side console_web.py.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import threading
+import time
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from rcl_interfaces.msg import Log
+from rclpy.action import ActionClient
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import Image
+
+from peg_align_bringup import console_state as model
+from peg_align_bringup.console_web import WebServer, make_app
+from peg_align_common import contract, vision_names
+from peg_align_common.grey_image import BadImage, to_grey
+from peg_align_common.node_support import Spec, ThrottledWarnings, declare, relative, run_node
+from peg_align_control import names
+from peg_align_interfaces.action import Align
+from peg_align_interfaces.msg import AlignResult, FeaturePoint, ImageEllipse
+from peg_align_interfaces.srv import DetectFeatures
+
+PARAMS = (
+    Spec('host', '127.0.0.1', 'address to serve on (localhost only unless told otherwise)', read_only=True),
+    Spec('port', 8080, 'TCP port of the page (0: any free port, said in the ready line)', 0, 65535,
+         read_only=True),
+    Spec('enable_motion', False, 'true: a click on the page may start an alignment (false: view only)',
+         read_only=True),
+    Spec('max_fps', 15.0, 'camera frames a second sent to each page, at most', 1.0, 60.0, read_only=True),
+    Spec('select_radius_px', names.SELECT_RADIUS_PX, "px, a click takes the nearest candidate this close "
+         "(align_server's own select_radius_px decides the goal)", 0.5, 100.0, read_only=True),
+    Spec('candidates_period_s', 1.0, 's (wall) between /tracker/detect calls while no alignment runs',
+         0.1, 60.0, read_only=True),
+)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+OUTCOMES = {getattr(Align.Result, n): n[len('OUTCOME_'):]
+            for n in dir(Align.Result) if n.startswith('OUTCOME_')}
+GOAL_ANSWER_S = 10.0  # s (wall) for align_server to accept or reject a goal
+REJECTION_LOG_S = 2.0  # s (wall) to wait for the rejection's reason on /rosout
+CANCEL_ANSWER_S = 5.0
+
+
+def _wait(future, timeout_s: float) -> bool:
+    """Wait for an rclpy future completed by the executor's threads (this is the web's thread)."""
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    return done.wait(timeout_s)
+
+
+def _summary(result) -> dict:
+    return model.result_summary(OUTCOMES.get(result.outcome, str(result.outcome)), result.success,
+                                result.message, result.positions, result.probe_moves, result.swept_angle,
+                                result.duration, result.final_x, result.final_y)
+
+
+class ConsoleNode(Node):
+    def __init__(self):
+        super().__init__('console')
+        p = declare(self, PARAMS)
+        self.state = model.ConsoleState(p['enable_motion'], p['select_radius_px'])
+        self._warnings = ThrottledWarnings(self.get_logger())
+        self._goal_lock = threading.Lock()
+        self._handle = None
+        self._rejections: list[tuple[float, str]] = []
+        self.create_subscription(Image, relative(contract.IMAGE_TOPIC), self._on_image,
+                                 qos_profile_sensor_data)
+        self.create_subscription(Image, relative(vision_names.SELF_MASK_TOPIC), self._on_mask, LATCHED)
+        self.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 50)
+        self.create_subscription(ImageEllipse, relative(vision_names.ELLIPSE_TOPIC), self._on_ellipse, 10)
+        self.create_subscription(AlignResult, relative(names.RESULT_TOPIC), self._on_result, LATCHED)
+        rosout = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(Log, '/rosout', self._on_log, rosout)
+        self._action = ActionClient(self, Align, relative(names.ALIGN_ACTION))
+        self._detect = self.create_client(DetectFeatures, relative(vision_names.DETECT_SERVICE))
+        self._detecting = False
+        self.create_timer(p['candidates_period_s'], self._ask_candidates)
+        page = Path(get_package_share_directory('peg_align_bringup')) / 'console' / 'index.html'
+        self._web = WebServer(make_app(self.state, self, page, p['max_fps']), p['host'], p['port'])
+        self._web.start()
+        mode = 'motion enabled' if p['enable_motion'] else 'view only'
+        self.get_logger().info(f'{model.CONSOLE_READY}: http://{p["host"]}:{self._web.port}/ ({mode})')
+
+    def destroy_node(self):
+        self._web.stop()
+        super().destroy_node()
+
+    # --- what the graph says ---------------------------------------------------------------------
+    def _on_image(self, msg):
+        try:
+            self.state.set_frame(to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data,
+                                         bool(msg.is_bigendian)).copy())
+        except BadImage as err:
+            self._warnings.warn(f'camera image not shown: {err}')
+
+    def _on_mask(self, msg):
+        if not msg.width:
+            self.state.set_mask(None)
+            return
+        try:
+            self.state.set_mask(to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data,
+                                        bool(msg.is_bigendian)) > 0)
+        except BadImage as err:
+            self._warnings.warn(f'self-mask not shown: {err}')
+
+    def _on_feature(self, msg):
+        self.state.set_feature(msg.u, msg.v, msg.state, msg.message)
+
+    def _on_ellipse(self, msg):
+        self.state.add_fit(msg.sweep_id, msg.final, msg.valid, (msg.a, msg.b, msg.c, msg.d, msg.e, msg.f),
+                           msg.size_px2, msg.center_sigma_px, zip(msg.sample_u, msg.sample_v))
+
+    def _on_result(self, msg):
+        if self._handle is None:  # a goal from elsewhere (align_client), or the last one before this console
+            self.state.finished(_summary(msg))
+
+    def _on_log(self, msg):
+        if msg.name == names.ALIGN_SERVER_NODE and msg.msg.startswith(names.GOAL_REJECTED_LOG):
+            self._rejections.append((time.monotonic(), msg.msg[len(names.GOAL_REJECTED_LOG):].lstrip(': ')))
+
+    def _ask_candidates(self):
+        if self._detecting or self.state.running or not self._detect.service_is_ready():
+            return
+        self._detecting = True
+        self._detect.call_async(DetectFeatures.Request()).add_done_callback(self._on_candidates)
+
+    def _on_candidates(self, future):
+        self._detecting = False
+        with contextlib.suppress(Exception):  # a detect that failed: the next period asks again
+            response = future.result()
+            if response.success:
+                self.state.set_candidates([(c.u, c.v, c.radius_px) for c in response.candidates])
+
+    # --- what the page asks (console_web.Actions; on the web's worker threads) -------------------
+    def start(self, request: model.AlignRequest) -> tuple[bool, str]:
+        with self._goal_lock:
+            if self.state.running:
+                return False, 'an alignment is running (one goal at a time)'
+            if not self._action.server_is_ready():
+                return False, f'{names.ALIGN_ACTION} is not available: is align_server running?'
+            goal = Align.Goal(feature_u=request.u, feature_v=request.v, insert=request.insert,
+                              stop_rule=(Align.Goal.STOP_RULE_PAPER if request.stop_rule == 'paper'
+                                         else Align.Goal.STOP_RULE_NOISE_AWARE))
+            sent_at = time.monotonic()
+            self.state.goal_sent(request)
+            sent = self._action.send_goal_async(goal, feedback_callback=self._on_feedback)
+            if not _wait(sent, GOAL_ANSWER_S):
+                self.state.goal_answered(False, f'align_server did not answer within {GOAL_ANSWER_S:g} s')
+                return False, f'align_server did not answer within {GOAL_ANSWER_S:g} s'
+            handle = sent.result()
+            if not handle.accepted:
+                deadline = time.monotonic() + REJECTION_LOG_S
+                while time.monotonic() < deadline and not any(t >= sent_at for t, _ in self._rejections):
+                    time.sleep(0.05)
+                reasons = [r for t, r in self._rejections if t >= sent_at]
+                reason = reasons[-1] if reasons else 'align_server rejected the goal (see its log)'
+                self.state.goal_answered(False, reason)
+                return False, f'goal rejected: {reason}'
+            self._handle = handle
+            self.state.goal_answered(True)
+            handle.get_result_async().add_done_callback(self._on_goal_done)
+            self.get_logger().info(f'alignment started from the page at ({request.u:.1f}, '
+                                   f'{request.v:.1f}) px')
+            return True, ''
+
+    def cancel(self) -> tuple[bool, str]:
+        handle = self._handle
+        if handle is None or not self.state.running:
+            return False, 'no alignment of this console is running'
+        answer = handle.cancel_goal_async()
+        if not _wait(answer, CANCEL_ANSWER_S):
+            return False, f'align_server did not answer the cancel within {CANCEL_ANSWER_S:g} s'
+        if not answer.result().goals_canceling:
+            return False, 'align_server refused the cancel (the goal may have just ended)'
+        self.state.notice('cancel requested: the arm stops')
+        return True, ''
+
+    def _on_feedback(self, message):
+        fb = message.feedback
+        self.state.feedback(fb.position, fb.phase, fb.phase_name, fb.message, fb.x, fb.y, fb.last_size_px2)
+
+    def _on_goal_done(self, future):
+        try:
+            self.state.finished(_summary(future.result().result))
+        except Exception as err:  # the server went away mid-goal
+            self.state.finished(dict(outcome='UNKNOWN', success=False, message=f'no result: {err}',
+                                     positions=[], probe_moves=0, swept_angle_rad=None, duration_s=None,
+                                     final_x=None, final_y=None))
+        self._handle = None
+
+
+def main(args=None):
+    sys.exit(run_node(ConsoleNode, args, threads=2))
+
+
+if __name__ == '__main__':
+    main()
