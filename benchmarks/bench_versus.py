@@ -631,7 +631,11 @@ def main(argv=None):
     ap.add_argument('--shifts-mm', type=_floats, default=[1.0, 3.0])
     ap.add_argument('--rtf', type=float, default=2.0, help='simulator real-time factor')
     ap.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_versus')
-    ap.add_argument('--resume', action='store_true', help='keep rows.jsonl and skip the scenes it has')
+    ap.add_argument('--rows', type=Path, help='the rows file (default: <out>/rows.jsonl); a long run kept in '
+                    'the repository (docs/bench_versus_rows.jsonl) goes on from one session to the next')
+    ap.add_argument('--resume', action='store_true', help='keep the rows file and skip the scenes it has')
+    ap.add_argument('--max-minutes', type=float, default=math.inf,
+                    help='start no new scene after this many minutes (the run is taken up with --resume)')
     ap.add_argument('--report-only', action='store_true', help='the table and figure from rows.jsonl')
     args = ap.parse_args(argv)
     interrupt_on_signals()
@@ -639,7 +643,8 @@ def main(argv=None):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.pop('ROS_LOCALHOST_ONLY', None)
     args.out.mkdir(parents=True, exist_ok=True)
-    rows_file = args.out / 'rows.jsonl'
+    rows_file = args.rows or args.out / 'rows.jsonl'
+    commit = _commit()
     presets_run = [p for p in args.presets.split(',') if p]
     import pybullet  # noqa: F401  (it prints its build time when imported: before the table)
 
@@ -668,6 +673,7 @@ def main(argv=None):
                                      if (r['preset'], r['scene_index']) in have))
 
         def emit(row):
+            row = {**row, 'commit': commit}
             with rows_file.open('a') as f:
                 f.write(json.dumps(row, default=_jsonable) + '\n')
             if row['kind'] == 'goal':
@@ -686,6 +692,7 @@ def main(argv=None):
                          f'reprojection {row["reprojection_px"]:.3f} px, hand-eye {row["chosen"]}, '
                          f'{row["moves"]} moves, {row["sim_s"]:.1f} s sim'), flush=True)
 
+        run_started = time.monotonic()
         for preset in presets_run:
             rng = np.random.default_rng(args.seed)
             started = time.monotonic()
@@ -700,6 +707,10 @@ def main(argv=None):
                 bump_rng = np.random.default_rng([args.seed, index])
                 if (preset, index) in have:
                     continue
+                if (time.monotonic() - run_started) / 60 > args.max_minutes:
+                    print(f'{preset} scene {index}: not started (--max-minutes {args.max_minutes:g}); '
+                          'take the run up with --resume', flush=True)
+                    break
                 print(f'{preset} scene {index}: {describe(scene)}', flush=True)
                 try:
                     run_scene(index, scene, preset, args, bump_rng, emit)
@@ -708,12 +719,22 @@ def main(argv=None):
                               message=f'scene abandoned: {err!r}'))
                 print(f'  ({(time.monotonic() - started) / 60:.1f} min for {preset} so far)', flush=True)
     rows = _read(rows_file)
-    print('\n' + '\n'.join(table(rows)))
+    commits = {r.get('commit', 'not recorded') for r in rows if r['kind'] == 'goal'}
+    print(f'\nmeasured on the product at commit {", ".join(sorted(commits))}')
+    print('\n'.join(table(rows)))
     print('(error: final lateral error, simulator truth, over the goals that reached a final position, '
           '"over"; success: aligned and inserted; moves: /puma/move_to goals in the goal)\n')
     print('\n'.join(targets(rows)))
     print('\n'.join(details(rows)))
     print(f'\nfigure: {plot(rows, args.out / "bench_versus.png")}; rows: {rows_file}')
+
+
+def _commit() -> str:
+    """The product's commit the rows are measured on ('+' when the tree had changes)."""
+    def git(*a):
+        return subprocess.run(['git', '-C', str(ROOT), *a], capture_output=True, text=True).stdout.strip()
+
+    return git('rev-parse', '--short', 'HEAD') + ('+' if git('status', '--porcelain', '--', 'src') else '')
 
 
 def _read(path: Path) -> list[dict]:
