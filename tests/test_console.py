@@ -22,11 +22,14 @@ sys.path.insert(0, str(Path(__file__).parent / 'helpers'))
 from browser import Browser, chromium  # noqa: E402
 
 from harness import (  # noqa: E402
+    align_action,
     executable_path,
     get_parameters,
     launch_file_nodes,
+    send_goal,
     sim_truth,
     spin_until,
+    wait_future,
 )
 
 needs_browser = pytest.mark.skipif(chromium() is None,
@@ -42,11 +45,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def request(url, method='GET', body=None):
+def request(url, method='GET', body=None, content_type='application/json', origin=None):
     """(status, JSON answer or text) of one HTTP request, errors included."""
     data = body.encode() if isinstance(body, str) else body
-    req = urllib.request.Request(url, data=data, method=method,
-                                 headers={'Content-Type': 'application/json'})
+    headers = {'Content-Type': content_type, **({'Origin': origin} if origin else {})}
+    req = urllib.request.Request(url, data=data, method=method, headers=headers)
     try:
         with urllib.request.urlopen(req, timeout=10) as answer:
             status, text = answer.status, answer.read().decode()
@@ -66,9 +69,8 @@ def page_point(browser, u, v):
     """Page coordinates (CSS px) of image pixel (u, v) on the console's canvas."""
     return browser.eval(f'''(() => {{
         const c = document.getElementById("view"), r = c.getBoundingClientRect();
-        const s = c.width / window.consoleState.image.width;
-        return [r.left + ({u} + 0.5) * s * r.width / c.width,
-                r.top + ({v} + 0.5) * s * r.height / c.height];
+        const zoom = c.clientWidth / window.consoleState.image.width;  // CSS px per image pixel
+        return [r.left + c.clientLeft + ({u} + 0.5) * zoom, r.top + c.clientTop + ({v} + 0.5) * zoom];
     }})()''')
 
 
@@ -158,23 +160,63 @@ def test_the_console_page_shows_the_camera_starts_an_alignment_from_a_click_and_
             'GET of an action': request(url + '/api/align'),
             'an unknown path': request(url + '/api/nothing'),
             'a cancel with nothing running': request(url + '/api/cancel', 'POST', ''),
+            'plain text': request(url + '/api/align', 'POST', '{"u": 10, "v": 5}', 'text/plain'),
+            'another site': request(url + '/api/align', 'POST', '{"u": 10, "v": 5}',
+                                    origin='http://evil.example'),
         }
         expected = {'not JSON': (400, 'not JSON'), 'no v': (400, 'v must be a finite number'),
                     'a string u': (400, 'u must be a finite number'),
                     'a bad stop rule': (400, 'stop_rule must be'), 'too large': (413, 'larger than'),
                     'GET of an action': (405, ''), 'an unknown path': (404, ''),
-                    'a cancel with nothing running': (409, 'no alignment of this console is running')}
+                    'a cancel with nothing running': (409, 'no alignment of this console is running'),
+                    'plain text': (415, 'must be application/json'), 'another site': (403, 'cross-origin')}
         for name, (status, answer) in answers.items():
             assert status == expected[name][0], (name, status, answer)
             said = answer['error'] if isinstance(answer, dict) else answer
             assert expected[name][1] in said, (name, answer)
         assert request(url + '/api/state')[0] == 200
 
-        # The operator clicks the target hole (the simulator's truth says where it is in the image).
+        # The simulator's truth says where the target hole is in the image (the operator's eyes).
         target = get_parameters(ros_node, '/puma_sim_node', ['target_hole'])[0]
-        hole = sim_truth(ros_node, target).holes[target]
-        tab.eval('document.getElementById("stop-rule").value = "noise-aware"')
-        tab.click(*page_point(tab, hole.u, hole.v))
+
+        def click_target(page):
+            hole = sim_truth(ros_node, target).holes[target]
+            page.wait_for('window.consoleState.candidates.length > 0', 10.0, 'the candidates again')
+            page.click(*page_point(page, hole.u, hole.v))
+            return hole
+
+        # An alignment without insertion, canceled from the page while it sweeps.
+        tab.eval('document.getElementById("insert").checked = false')
+        click_target(tab)
+        tab.wait_for('window.consoleState.alignment?.phase === "sweeping"', 30.0, 'the first sweep')
+        assert not tab.eval('window.consoleState.alignment.insert')
+        tab.click(*tab.eval('(() => { const r = document.getElementById("cancel").getBoundingClientRect();'
+                            ' return [r.left + r.width / 2, r.top + r.height / 2]; })()'))
+        tab.wait_for('window.consoleState.result !== null', 30.0, 'the canceled outcome')
+        canceled = Align.Result.OUTCOME_CANCELED
+        assert spin_until(ros_node, lambda: published and published[-1].outcome == canceled, 10.0), \
+            'the action did not end canceled'
+        assert text_of(tab, 'outcome') == 'CANCELED'
+        assert text_of(tab, 'outcome-message') == published[-1].message
+
+        # A goal from elsewhere (align_client, another console) runs: align_server's refusal
+        # reaches the page.
+        action = align_action(ros_node)
+        click_hole = sim_truth(ros_node, target).holes[target]
+        other = send_goal(ros_node, action, feature_u=click_hole.u, feature_v=click_hole.v, insert=False)
+        assert other.accepted
+        click_target(tab)
+        tab.wait_for('document.getElementById("notice").textContent.includes('
+                     '"goal rejected: another alignment is running")', 15.0,
+                     "align_server's refusal on the page")
+        wait_future(ros_node, other.cancel_goal_async(), 10.0)
+        wait_future(ros_node, other.get_result_async(), 30.0)
+
+        # The operator clicks the target hole, to align and insert.
+        spin_until(ros_node, lambda: len(published) >= 2, 5.0)
+        results_before = len(published)
+        tab.eval('document.getElementById("insert").checked = true')
+        hole = click_target(tab)
         tab.wait_for('window.consoleState.alignment && window.consoleState.alignment.accepted', 20.0,
                      'the goal accepted')
 
@@ -194,6 +236,7 @@ def test_the_console_page_shows_the_camera_starts_an_alignment_from_a_click_and_
         tab.wait_for('(window.consoleState.alignment.position >= 2 '
                      '&& window.consoleState.samples.length > 10) || !window.consoleState.alignment.running',
                      120.0, "the second position's sweep")
+        tab.wait_for('window.consoleState.mask_seq > 0', 30.0, "the peg's self-mask on the page")
         shot = tab.screenshot(tmp_path / 'mid_alignment.png')
         SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy(shot, SCREENSHOT)
@@ -205,7 +248,7 @@ def test_the_console_page_shows_the_camera_starts_an_alignment_from_a_click_and_
         again = open_page(url + '/', candidates=False)
         browsers.append(again)
         again.wait_for('window.consoleState.result !== null', 240.0, 'the outcome on the page')
-        assert spin_until(ros_node, lambda: published, 10.0), 'no /align/result'
+        assert spin_until(ros_node, lambda: len(published) > results_before, 10.0), 'no /align/result'
         result = published[-1]
         outcome = {getattr(Align.Result, n): n[8:] for n in dir(Align.Result) if n.startswith('OUTCOME_')}
         assert text_of(again, 'outcome') == outcome[result.outcome] == 'ALIGNED', \

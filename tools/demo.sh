@@ -39,6 +39,7 @@ fi
 lib() { echo "$ROOT/ros_ws/install/$1/lib/$1/$2"; }  # where `ros2 run <package> <executable>` looks
 if [ "$console" = 1 ]; then
   [ -z "$record" ] || { echo "[demo] ERROR: --record goes with an alignment run, not with --console" >&2; exit 2; }
+  [ $# -eq 0 ] || { echo "[demo] ERROR: align_client options ($*) go with an alignment run, not with --console" >&2; exit 2; }
   echo "[demo] starting the graph and the operator console (logs in $OUT/logs): open the address below," \
        "click a hole to align with it; Ctrl-C stops everything"
   exec "$(lib peg_align_bringup launcher)" --log-dir "$OUT/logs" --console -p console.enable_motion=true \

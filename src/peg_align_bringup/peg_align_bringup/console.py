@@ -13,10 +13,12 @@ The model is console_state.py, the web side console_web.py.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
@@ -55,13 +57,8 @@ OUTCOMES = {getattr(Align.Result, n): n[len('OUTCOME_'):]
 GOAL_ANSWER_S = 10.0  # s (wall) for align_server to accept or reject a goal
 REJECTION_LOG_S = 2.0  # s (wall) to wait for the rejection's reason on /rosout
 CANCEL_ANSWER_S = 5.0
-
-
-def _wait(future, timeout_s: float) -> bool:
-    """Wait for an rclpy future completed by the executor's threads (this is the web's thread)."""
-    done = threading.Event()
-    future.add_done_callback(lambda _f: done.set())
-    return done.wait(timeout_s)
+DETECT_ANSWER_S = 10.0  # s (wall): a detect call unanswered this long is dropped (a tracker restarted)
+RESULT_TOPIC_GRACE_S = 5.0  # s (wall): the latched /align/result ends the goal if the action's reply is lost
 
 
 def _summary(result) -> dict:
@@ -78,7 +75,13 @@ class ConsoleNode(Node):
         self._warnings = ThrottledWarnings(self.get_logger())
         self._goal_lock = threading.Lock()
         self._handle = None
-        self._rejections: list[tuple[float, str]] = []
+        self._accepted_at = 0.0  # monotonic s when the running goal was accepted
+        self._topic_result: tuple[float, object] | None = None  # (monotonic s, AlignResult) since then
+        self._rejections: deque[tuple[float, str]] = deque(maxlen=16)
+        # rclpy's action client is not safe to call from another thread (a reply can come before
+        # its future is registered): the page's requests run on the executor, queued here.
+        self._calls: deque = deque()
+        self._wake = self.create_guard_condition(self._run_calls)
         self.create_subscription(Image, relative(contract.IMAGE_TOPIC), self._on_image,
                                  qos_profile_sensor_data)
         self.create_subscription(Image, relative(vision_names.SELF_MASK_TOPIC), self._on_mask, LATCHED)
@@ -90,10 +93,11 @@ class ConsoleNode(Node):
         self.create_subscription(Log, '/rosout', self._on_log, rosout)
         self._action = ActionClient(self, Align, relative(names.ALIGN_ACTION))
         self._detect = self.create_client(DetectFeatures, relative(vision_names.DETECT_SERVICE))
-        self._detecting = False
+        self._detecting: tuple[float, object] | None = None  # (monotonic s, future) of the open call
         self.create_timer(p['candidates_period_s'], self._ask_candidates)
+        self.create_timer(1.0, self._check_result_topic)
         page = Path(get_package_share_directory('peg_align_bringup')) / 'console' / 'index.html'
-        self._web = WebServer(make_app(self.state, self, page, p['max_fps']), p['host'], p['port'])
+        self._web = WebServer(make_app(self.state, self, page, p['max_fps'], p['host']), p['host'], p['port'])
         self._web.start()
         mode = 'motion enabled' if p['enable_motion'] else 'view only'
         self.get_logger().info(f'{model.CONSOLE_READY}: http://{p["host"]}:{self._web.port}/ ({mode})')
@@ -130,25 +134,73 @@ class ConsoleNode(Node):
     def _on_result(self, msg):
         if self._handle is None:  # a goal from elsewhere (align_client), or the last one before this console
             self.state.finished(_summary(msg))
+        elif time.monotonic() >= self._accepted_at:
+            self._topic_result = (time.monotonic(), msg)
+
+    def _check_result_topic(self):
+        """The server publishes the result before it answers the action: if that answer is lost,
+        the topic's copy ends the goal on the page."""
+        seen = self._topic_result
+        late = seen is not None and time.monotonic() - seen[0] > RESULT_TOPIC_GRACE_S
+        if self._handle is not None and late:
+            self.get_logger().warning('no action result for the goal: its /align/result is shown instead')
+            self.state.finished(_summary(seen[1]))
+            self._handle, self._topic_result = None, None
 
     def _on_log(self, msg):
         if msg.name == names.ALIGN_SERVER_NODE and msg.msg.startswith(names.GOAL_REJECTED_LOG):
             self._rejections.append((time.monotonic(), msg.msg[len(names.GOAL_REJECTED_LOG):].lstrip(': ')))
 
     def _ask_candidates(self):
-        if self._detecting or self.state.running or not self._detect.service_is_ready():
+        if self._detecting is not None:
+            since, future = self._detecting
+            if time.monotonic() - since < DETECT_ANSWER_S:
+                return
+            self._detect.remove_pending_request(future)  # the tracker went away mid-call
+            self._detecting = None
+        if self.state.running or not self._detect.service_is_ready():
             return
-        self._detecting = True
-        self._detect.call_async(DetectFeatures.Request()).add_done_callback(self._on_candidates)
+        future = self._detect.call_async(DetectFeatures.Request())
+        self._detecting = (time.monotonic(), future)
+        future.add_done_callback(self._on_candidates)
 
     def _on_candidates(self, future):
-        self._detecting = False
+        self._detecting = None
         with contextlib.suppress(Exception):  # a detect that failed: the next period asks again
             response = future.result()
             if response.success:
                 self.state.set_candidates([(c.u, c.v, c.radius_px) for c in response.candidates])
 
     # --- what the page asks (console_web.Actions; on the web's worker threads) -------------------
+    def _run_calls(self):
+        while self._calls:
+            self._calls.popleft()()
+
+    def _on_executor(self, make_future) -> concurrent.futures.Future:
+        """make_future() (an rclpy call) run on the executor; a future of its done rclpy future."""
+        answer = concurrent.futures.Future()
+
+        def call():
+            try:
+                future = make_future()
+            except Exception as err:  # noqa: BLE001 (the page gets the reason)
+                answer.set_exception(err)
+                return
+            future.add_done_callback(lambda done: answer.done() or answer.set_result(done))
+
+        self._calls.append(call)
+        self._wake.trigger()
+        return answer
+
+    def _cancel_if_accepted(self, answer: concurrent.futures.Future) -> None:
+        """A goal accepted after the page was told it failed: nobody follows it, so it is canceled."""
+        with contextlib.suppress(Exception):
+            handle = answer.result().result()
+            if handle.accepted:
+                self.get_logger().warning('a goal accepted after its answer timed out: canceling it')
+                self._calls.append(handle.cancel_goal_async)
+                self._wake.trigger()
+
     def start(self, request: model.AlignRequest) -> tuple[bool, str]:
         with self._goal_lock:
             if self.state.running:
@@ -160,22 +212,31 @@ class ConsoleNode(Node):
                                          else Align.Goal.STOP_RULE_NOISE_AWARE))
             sent_at = time.monotonic()
             self.state.goal_sent(request)
-            sent = self._action.send_goal_async(goal, feedback_callback=self._on_feedback)
-            if not _wait(sent, GOAL_ANSWER_S):
-                self.state.goal_answered(False, f'align_server did not answer within {GOAL_ANSWER_S:g} s')
-                return False, f'align_server did not answer within {GOAL_ANSWER_S:g} s'
-            handle = sent.result()
+            answer = self._on_executor(lambda: self._action.send_goal_async(
+                goal, feedback_callback=self._on_feedback))
+            try:
+                handle = answer.result(GOAL_ANSWER_S).result()
+            except concurrent.futures.TimeoutError:
+                answer.add_done_callback(self._cancel_if_accepted)
+                reason = f'align_server did not answer within {GOAL_ANSWER_S:g} s'
+                self.state.goal_answered(False, reason)
+                return False, reason
             if not handle.accepted:
                 deadline = time.monotonic() + REJECTION_LOG_S
-                while time.monotonic() < deadline and not any(t >= sent_at for t, _ in self._rejections):
+                def answered():
+                    return any(t >= sent_at for t, _ in tuple(self._rejections))
+
+                while time.monotonic() < deadline and not answered():
                     time.sleep(0.05)
-                reasons = [r for t, r in self._rejections if t >= sent_at]
+                reasons = [r for t, r in list(self._rejections) if t >= sent_at]
                 reason = reasons[-1] if reasons else 'align_server rejected the goal (see its log)'
                 self.state.goal_answered(False, reason)
                 return False, f'goal rejected: {reason}'
-            self._handle = handle
+            self._handle, self._accepted_at, self._topic_result = handle, time.monotonic(), None
             self.state.goal_answered(True)
-            handle.get_result_async().add_done_callback(self._on_goal_done)
+            self._calls.append(lambda: handle.get_result_async().add_done_callback(
+                lambda done: self._on_goal_done(handle, done)))
+            self._wake.trigger()
             self.get_logger().info(f'alignment started from the page at ({request.u:.1f}, '
                                    f'{request.v:.1f}) px')
             return True, ''
@@ -184,10 +245,11 @@ class ConsoleNode(Node):
         handle = self._handle
         if handle is None or not self.state.running:
             return False, 'no alignment of this console is running'
-        answer = handle.cancel_goal_async()
-        if not _wait(answer, CANCEL_ANSWER_S):
+        try:
+            answer = self._on_executor(handle.cancel_goal_async).result(CANCEL_ANSWER_S).result()
+        except concurrent.futures.TimeoutError:
             return False, f'align_server did not answer the cancel within {CANCEL_ANSWER_S:g} s'
-        if not answer.result().goals_canceling:
+        if not answer.goals_canceling:
             return False, 'align_server refused the cancel (the goal may have just ended)'
         self.state.notice('cancel requested: the arm stops')
         return True, ''
@@ -196,7 +258,9 @@ class ConsoleNode(Node):
         fb = message.feedback
         self.state.feedback(fb.position, fb.phase, fb.phase_name, fb.message, fb.x, fb.y, fb.last_size_px2)
 
-    def _on_goal_done(self, future):
+    def _on_goal_done(self, handle, future):
+        if handle is not self._handle:
+            return  # ended already (its /align/result was shown)
         try:
             self.state.finished(_summary(future.result().result))
         except Exception as err:  # the server went away mid-goal
@@ -207,7 +271,7 @@ class ConsoleNode(Node):
 
 
 def main(args=None):
-    sys.exit(run_node(ConsoleNode, args, threads=2))
+    sys.exit(run_node(ConsoleNode, args))
 
 
 if __name__ == '__main__':

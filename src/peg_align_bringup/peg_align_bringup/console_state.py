@@ -47,9 +47,15 @@ def parse_align_request(body) -> AlignRequest:
     values = {}
     for name in ('u', 'v'):
         value = body.get(name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise BadRequest(f'{name} must be a finite number of pixels, not {value!r}')
-        values[name] = float(value)
+        try:
+            numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
+            number = float(value) if numeric else math.nan
+        except OverflowError:  # an integer of hundreds of digits
+            number = math.nan
+        if not math.isfinite(number):
+            shown = repr(value) if len(repr(value)) < 40 else repr(value)[:37] + '...'
+            raise BadRequest(f'{name} must be a finite number of pixels, not {shown}')
+        values[name] = number
     stop_rule = body.get('stop_rule', STOP_RULES[0])
     if stop_rule not in STOP_RULES:
         raise BadRequest(f'stop_rule must be one of {list(STOP_RULES)}, not {stop_rule!r}')
@@ -113,7 +119,7 @@ class ConsoleState:
     def set_candidates(self, candidates: list[tuple[float, float, float]]) -> None:
         with self._lock:
             self._candidates = [dict(u=round(u, 2), v=round(v, 2), radius=round(r, 2))
-                                for u, v, r in candidates]
+                                for u, v, r in candidates if all(map(math.isfinite, (u, v, r)))]
 
     def set_feature(self, u: float, v: float, state: int, message: str) -> None:
         with self._lock:
@@ -125,8 +131,9 @@ class ConsoleState:
         """A fit from the ellipse fitter (running or final); its samples are the sweep's so far."""
         with self._lock:
             if not final:
-                self._samples = [[round(u, 2), round(v, 2)] for u, v in samples][-MAX_SAMPLES:]
-            if not valid:
+                self._samples = [[round(u, 2), round(v, 2)] for u, v in samples
+                                 if math.isfinite(u) and math.isfinite(v)][-MAX_SAMPLES:]
+            if not valid or not all(map(math.isfinite, coefficients)):
                 return
             a, b, c, d, e, f = coefficients
             self._fits[sweep_id] = dict(sweep_id=sweep_id, final=final, center=[finite(c), finite(f)],
@@ -186,6 +193,10 @@ class ConsoleState:
             self._notice, self._notice_seq = text, self._notice_seq + 1
 
     # --- read by the web side ----------------------------------------------------------------
+    def latest_frame(self) -> tuple[np.ndarray | None, int]:
+        with self._lock:
+            return self.frame, self.frame_seq
+
     @property
     def running(self) -> bool:
         with self._lock:

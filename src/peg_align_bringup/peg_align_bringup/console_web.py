@@ -10,6 +10,9 @@ two actions. No ROS here: it reads a ConsoleState and calls the node's `Actions`
     POST /api/cancel     cancel the running alignment
 
 Every refusal is JSON {"error": reason} with a 4xx/5xx status; the page shows the reason.
+Requests from another web site are refused (403): an `Origin` other than this page's, or a
+`Host` that is not the console's own address (DNS rebinding); POSTs must be application/json,
+which a browser cannot send cross-site without asking first.
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ class FrameCache:
 
     def jpeg(self) -> bytes:
         with self._lock:
-            frame, seq = self._state.frame, self._state.frame_seq
+            frame, seq = self._state.latest_frame()
             if frame is not None and seq != self._seq:
                 jpeg = cv2.imencode('.jpg', frame, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])[1]
                 self._seq, self._jpeg = seq, jpeg.tobytes()
@@ -72,10 +75,37 @@ class FrameCache:
             return self._png
 
 
-def make_app(state: ConsoleState, actions: Actions, page: Path, max_fps: float) -> web.Application:
+LOOPBACK_NAMES = {'localhost', '127.0.0.1', '::1', '[::1]'}
+
+
+def _host_name(host_header: str) -> str:
+    """'127.0.0.1:8080' -> '127.0.0.1', '[::1]:8080' -> '::1'."""
+    if host_header.startswith('['):
+        return host_header[1:].split(']')[0]
+    return host_header.rsplit(':', 1)[0] if host_header.count(':') == 1 else host_header
+
+
+def make_app(state: ConsoleState, actions: Actions, page: Path, max_fps: float,
+             host: str = '127.0.0.1') -> web.Application:
     frames = FrameCache(state)
     sockets: set[web.WebSocketResponse] = set()
-    app = web.Application(client_max_size=MAX_BODY_BYTES)
+    # The names this console answers to: its address, and localhost's names when it is local.
+    # Bound to every address ('0.0.0.0'), any name is the operator's choice.
+    names = None if host in ('0.0.0.0', '::', '') else \
+        {host} | (LOOPBACK_NAMES if host in LOOPBACK_NAMES else set())
+
+    @web.middleware
+    async def same_site_only(request, handler):
+        if names is not None and _host_name(request.host) not in names:
+            return _error(403, f'this console answers to {sorted(names)}, not to Host {request.host!r}')
+        origin = request.headers.get('Origin')
+        if origin is not None and origin != f'{request.scheme}://{request.host}':
+            return _error(403, f'cross-origin request from {origin} refused')
+        if request.method == 'POST' and request.content_type != 'application/json':
+            return _error(415, f'the body must be application/json, not {request.content_type!r}')
+        return await handler(request)
+
+    app = web.Application(client_max_size=MAX_BODY_BYTES, middlewares=[same_site_only])
 
     async def index(_request):
         return web.FileResponse(page, headers={'Cache-Control': 'no-store'})
@@ -97,12 +127,14 @@ def make_app(state: ConsoleState, actions: Actions, page: Path, max_fps: float) 
 
     async def post_align(request):
         try:
-            body = json.loads(await request.text())
+            body = json.loads((await request.read()).decode('utf-8'))
             goal = parse_align_request(body)
         except web.HTTPRequestEntityTooLarge:
             return _error(413, f'the body is larger than {MAX_BODY_BYTES} bytes')
-        except (ValueError, UnicodeDecodeError) as err:  # json's errors and BadRequest are ValueErrors
-            return _error(400, str(err) if isinstance(err, BadRequest) else f'the body is not JSON: {err}')
+        except BadRequest as err:
+            return _error(400, str(err))
+        except (ValueError, RecursionError) as err:  # json's errors, and UTF-8's, are ValueErrors
+            return _error(400, f'the body is not JSON: {err}')
         status, reason = state.may_start(goal)
         if status:
             state.notice(reason)

@@ -12,6 +12,7 @@ import pytest
 from peg_align_bringup import console_state as model
 
 PAGE = Path(__file__).resolve().parents[1] / 'console' / 'index.html'
+JSON = {'Content-Type': 'application/json'}
 
 
 def test_align_requests_are_parsed_and_bad_ones_named():
@@ -121,9 +122,16 @@ def test_the_web_side_answers_every_request_with_a_reason():
             for name, body in [('not json', '{u: 1'), ('no v', '{"u": 1}'), ('far', '{"u": 150, "v": 110}'),
                                ('hole', '{"u": 100, "v": 80}'),
                                ('huge', '{"u": 1, "v": 2, "x": "' + 'a' * 5000 + '"}')]:
-                r = await client.post('/api/align', data=body)
+                r = await client.post('/api/align', data=body, headers=JSON)
                 answers[name] = (r.status, (await r.json())['error'])
-            cancel = await client.post('/api/cancel')
+            for name, headers in [('plain text', {'Content-Type': 'text/plain'}),
+                                  ('another site', {**JSON, 'Origin': 'http://evil.example'}),
+                                  ('another name', {**JSON, 'Host': 'evil.example:8080'})]:
+                r = await client.post('/api/align', data='{"u": 100, "v": 80}', headers=headers)
+                answers[name] = (r.status, (await r.json())['error'])
+            r = await client.post('/api/align', data='{"u": 1' + '0' * 400 + ', "v": 2}', headers=JSON)
+            answers['a huge integer'] = (r.status, (await r.json())['error'])
+            cancel = await client.post('/api/cancel', headers=JSON)
             frame = await client.get('/api/frame.jpg')
             mask = await client.get('/api/mask.png')
             async with client.ws_connect('/ws') as ws:
@@ -137,6 +145,11 @@ def test_the_web_side_answers_every_request_with_a_reason():
     assert answers['far'][0] == 422 and 'no hole within' in answers['far'][1]
     assert answers['hole'] == (409, 'goal rejected: another alignment is running (one goal at a time)')
     assert answers['huge'][0] == 413
+    assert answers['plain text'][0] == 415  # what a cross-site form could send without asking first
+    assert answers['another site'] == (403, 'cross-origin request from http://evil.example refused')
+    status, reason = answers['another name']
+    assert status == 403 and "not to Host 'evil.example:8080'" in reason
+    assert answers['a huge integer'][0] == 400 and answers['a huge integer'][1].startswith('u must be')
     assert [(r.u, r.v) for r in actions.started] == [(100.0, 80.0)]  # only the click on a hole went out
     assert cancel == 409
     assert frame.status == 200 and frame.content_type == 'image/jpeg'

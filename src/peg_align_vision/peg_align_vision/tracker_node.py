@@ -222,7 +222,8 @@ class TrackerNode(Node):
         version = self._mask.version if self._mask.mask is not None else -1
         sent_version, sent_s = self._mask_sent
         now = stamp_s(header)
-        if version == sent_version or (version >= 0 and sent_version >= 0 and now - sent_s < MASK_PERIOD_S):
+        recent = sent_s <= now < sent_s + MASK_PERIOD_S  # (a clock that went back: not recent)
+        if version == sent_version or (version >= 0 and sent_version >= 0 and recent):
             return
         self._mask_sent = (version, now)
         mask = self._mask.mask
