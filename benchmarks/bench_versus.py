@@ -411,16 +411,18 @@ def _run_scene(world, config, out, base, surface_z, args, rng, emit) -> None:
         cell = Cell()
         try:
             cell.wait_ready()
+            wall = time.monotonic()
             try:
                 calib = calibrate_a(cell, world, surface_z)
-                emit({**base, 'kind': 'calibration', **{k: v for k, v in calib.items()
-                                                          if k not in ('intrinsics', 'hand_eye')}})
+                emit({**base, 'kind': 'calibration', 'wall_s': time.monotonic() - wall,
+                      **{k: v for k, v in calib.items() if k not in ('intrinsics', 'hand_eye')}})
             except (RuntimeError, ValueError) as err:
                 calib = None
                 emit({**base, 'kind': 'calibration', 'failed': str(err)})
             go_to_start(cell, start)
+            wall = time.monotonic()
             teach = teach_b(cell, world, target, start)
-            emit({**base, 'kind': 'teaching', **teach})
+            emit({**base, 'kind': 'teaching', 'wall_s': time.monotonic() - wall, **teach})
             for deg, mm in ladder(args.rotations_deg, args.shifts_mm):
                 rpy, xyz = draw_bump(rng, deg, mm)
                 cell.set_params(camera_bump_rpy_rad=rpy, camera_bump_xyz_m=xyz)
