@@ -114,10 +114,9 @@ class Cell:
         self._rclpy.try_shutdown()
 
     def _on_image(self, msg):
-        from peg_align_common.grey_image import to_grey
+        from peg_align_common.grey_image import from_message
 
-        self.image = (_seconds(msg.header.stamp), to_grey(msg.encoding, msg.height, msg.width, msg.step,
-                                                           msg.data, msg.is_bigendian).copy())
+        self.image = (_seconds(msg.header.stamp), from_message(msg).copy())
 
     def _on_pose(self, msg):
         from scipy.spatial.transform import Rotation

@@ -111,6 +111,7 @@ def far_from_holes(candidates, width, height):
 def test_the_console_page_shows_the_camera_starts_an_alignment_from_a_click_and_survives_bad_input(
         launch, ros_node, tmp_path):
     from peg_align_control import names
+    from peg_align_control.protocols import outcome_name
     from peg_align_interfaces.action import Align
     from peg_align_interfaces.msg import AlignResult
 
@@ -250,8 +251,7 @@ def test_the_console_page_shows_the_camera_starts_an_alignment_from_a_click_and_
         again.wait_for('window.consoleState.result !== null', 240.0, 'the outcome on the page')
         assert spin_until(ros_node, lambda: len(published) > results_before, 10.0), 'no /align/result'
         result = published[-1]
-        outcome = {getattr(Align.Result, n): n[8:] for n in dir(Align.Result) if n.startswith('OUTCOME_')}
-        assert text_of(again, 'outcome') == outcome[result.outcome] == 'ALIGNED', \
+        assert text_of(again, 'outcome') == outcome_name(result.outcome) == 'ALIGNED', \
             text_of(again, 'outcome-message')
         assert text_of(again, 'outcome-message') == result.message
         rows = again.eval('[...document.querySelectorAll("#positions tr")].map(r => '

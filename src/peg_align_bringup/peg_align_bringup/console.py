@@ -25,15 +25,24 @@ from ament_index_python.packages import get_package_share_directory
 from rcl_interfaces.msg import Log
 from rclpy.action import ActionClient
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image
 
 from peg_align_bringup import console_state as model
 from peg_align_bringup.console_web import WebServer, make_app
-from peg_align_common import contract, vision_names
-from peg_align_common.grey_image import BadImage, to_grey
-from peg_align_common.node_support import Spec, ThrottledWarnings, declare, relative, run_node
+from peg_align_common import contract, grey_image, vision_names
+from peg_align_common.grey_image import BadImage
+from peg_align_common.node_support import (
+    LATCHED,
+    ROSOUT_READER,
+    Spec,
+    ThrottledWarnings,
+    declare,
+    relative,
+    run_node,
+)
 from peg_align_control import names
+from peg_align_control.protocols import outcome_name
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import AlignResult, FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures
@@ -50,10 +59,6 @@ PARAMS = (
     Spec('candidates_period_s', 1.0, 's (wall) between /tracker/detect calls while no alignment runs',
          0.1, 60.0, read_only=True),
 )
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-OUTCOMES = {getattr(Align.Result, n): n[len('OUTCOME_'):]
-            for n in dir(Align.Result) if n.startswith('OUTCOME_')}
 GOAL_ANSWER_S = 10.0  # s (wall) for align_server to accept or reject a goal
 REJECTION_LOG_S = 2.0  # s (wall) to wait for the rejection's reason on /rosout
 CANCEL_ANSWER_S = 5.0
@@ -62,7 +67,7 @@ RESULT_TOPIC_GRACE_S = 5.0  # s (wall): the latched /align/result ends the goal 
 
 
 def _summary(result) -> dict:
-    return model.result_summary(OUTCOMES.get(result.outcome, str(result.outcome)), result.success,
+    return model.result_summary(outcome_name(result.outcome), result.success,
                                 result.message, result.positions, result.probe_moves, result.swept_angle,
                                 result.duration, result.final_x, result.final_y)
 
@@ -75,8 +80,7 @@ class ConsoleNode(Node):
         self._warnings = ThrottledWarnings(self.get_logger())
         self._goal_lock = threading.Lock()
         self._handle = None
-        self._accepted_at = 0.0  # monotonic s when the running goal was accepted
-        self._topic_result: tuple[float, object] | None = None  # (monotonic s, AlignResult) since then
+        self._topic_result: tuple[float, object] | None = None  # (monotonic s, AlignResult) of this goal
         self._rejections: deque[tuple[float, str]] = deque(maxlen=16)
         # rclpy's action client is not safe to call from another thread (a reply can come before
         # its future is registered): the page's requests run on the executor, queued here.
@@ -88,9 +92,7 @@ class ConsoleNode(Node):
         self.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 50)
         self.create_subscription(ImageEllipse, relative(vision_names.ELLIPSE_TOPIC), self._on_ellipse, 10)
         self.create_subscription(AlignResult, relative(names.RESULT_TOPIC), self._on_result, LATCHED)
-        rosout = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(Log, '/rosout', self._on_log, rosout)
+        self.create_subscription(Log, '/rosout', self._on_log, ROSOUT_READER)
         self._action = ActionClient(self, Align, relative(names.ALIGN_ACTION))
         self._detect = self.create_client(DetectFeatures, relative(vision_names.DETECT_SERVICE))
         self._detecting: tuple[float, object] | None = None  # (monotonic s, future) of the open call
@@ -109,8 +111,7 @@ class ConsoleNode(Node):
     # --- what the graph says ---------------------------------------------------------------------
     def _on_image(self, msg):
         try:
-            self.state.set_frame(to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data,
-                                         bool(msg.is_bigendian)).copy())
+            self.state.set_frame(grey_image.from_message(msg).copy())
         except BadImage as err:
             self._warnings.warn(f'camera image not shown: {err}')
 
@@ -119,8 +120,7 @@ class ConsoleNode(Node):
             self.state.set_mask(None)
             return
         try:
-            self.state.set_mask(to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data,
-                                        bool(msg.is_bigendian)) > 0)
+            self.state.set_mask(grey_image.from_message(msg) > 0)
         except BadImage as err:
             self._warnings.warn(f'self-mask not shown: {err}')
 
@@ -134,7 +134,7 @@ class ConsoleNode(Node):
     def _on_result(self, msg):
         if self._handle is None:  # a goal from elsewhere (align_client), or the last one before this console
             self.state.finished(_summary(msg))
-        elif time.monotonic() >= self._accepted_at:
+        else:
             self._topic_result = (time.monotonic(), msg)
 
     def _check_result_topic(self):
@@ -232,7 +232,7 @@ class ConsoleNode(Node):
                 reason = reasons[-1] if reasons else 'align_server rejected the goal (see its log)'
                 self.state.goal_answered(False, reason)
                 return False, f'goal rejected: {reason}'
-            self._handle, self._accepted_at, self._topic_result = handle, time.monotonic(), None
+            self._handle, self._topic_result = handle, None
             self.state.goal_answered(True)
             self._calls.append(lambda: handle.get_result_async().add_done_callback(
                 lambda done: self._on_goal_done(handle, done)))

@@ -53,3 +53,8 @@ def to_grey(encoding: str, height: int, width: int, step: int, data,
         return rows
     pixels = np.ascontiguousarray(rows).reshape(height, width, channels)
     return cv2.cvtColor(pixels, conversion)
+
+
+def from_message(msg) -> np.ndarray:
+    """to_grey() of a sensor_msgs/Image (any object with its fields: no ROS import here)."""
+    return to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data, bool(msg.is_bigendian))

@@ -1,6 +1,8 @@
 """grey_image.to_grey: every common camera encoding gives the same grey image; bad ones are
 refused with their name. No ROS."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -76,3 +78,9 @@ def test_malformed_images_are_refused(encoding, step, size):
 def test_every_listed_encoding_is_tested():
     assert set(grey_image.ENCODINGS) == {'mono8', '8UC1', 'mono16', 'rgb8', 'bgr8', 'rgba8', 'bgra8',
                                          'yuv422', 'yuv422_yuy2', 'yuyv'}
+
+
+def test_a_message_is_read_by_its_fields():
+    big_endian = (GREY.astype(np.uint16) << 8).astype('>u2').tobytes()
+    msg = SimpleNamespace(encoding='mono16', height=H, width=W, step=2 * W, data=big_endian, is_bigendian=1)
+    assert np.array_equal(grey_image.from_message(msg), GREY)

@@ -28,20 +28,22 @@ from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 
-from peg_align_common import contract, vision_names
-from peg_align_common.grey_image import BadImage, to_grey
+from peg_align_common import contract, grey_image, vision_names
+from peg_align_common.grey_image import BadImage
 from peg_align_common.node_support import (
     BAD_PARAMETERS_EXIT,
+    ROSOUT_READER,
     call_with_resend,
     init_rclpy,
     relative,
     user_args,
 )
 from peg_align_control import names, report
+from peg_align_control.protocols import outcome_name
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
@@ -94,16 +96,13 @@ class AlignClient:
                                  self._on_image, qos_profile_sensor_data)
         node.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 100)
         node.create_subscription(ImageEllipse, relative(vision_names.ELLIPSE_TOPIC), self._on_ellipse, 10)
-        rosout_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(Log, '/rosout', self._on_log, rosout_qos)
+        node.create_subscription(Log, '/rosout', self._on_log, ROSOUT_READER)
         self._phase = None
 
     def _on_image(self, msg):
         if self.first_image is None:
             with contextlib.suppress(BadImage):  # the tracker says why; the figure goes without
-                self.first_image = to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data,
-                                           bool(msg.is_bigendian)).copy()
+                self.first_image = grey_image.from_message(msg).copy()
 
     def _on_feature(self, msg):
         if msg.state == FeaturePoint.STATE_TRACKING:
@@ -281,17 +280,16 @@ def run(client: AlignClient, args) -> int:
 
 
 def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int:
-    outcome = {getattr(Align.Result, n): n[8:] for n in dir(Align.Result) if n.startswith('OUTCOME_')}
     print()
     print(report.positions_table(result.positions))
-    print(f'\noutcome: {outcome.get(result.outcome, result.outcome)}: {result.message}')
+    print(f'\noutcome: {outcome_name(result.outcome)}: {result.message}')
     print(f'final position: X {result.final_x * 1e3:.3f} mm, Y {result.final_y * 1e3:.3f} mm; '
           f'{len(result.positions)} positions, {result.probe_moves} probe moves, '
           f'{result.swept_angle:.2f} rad ({math.degrees(result.swept_angle):.0f} deg) swept; '
           f'the goal took {result.duration:.1f} s of the robot\'s clock '
           f'({sim_s:.1f} s {"simulated" if args.simulated_clock else "on the wall clock"}, '
           f'{wall_s:.1f} s wall, here)')
-    summary = dict(outcome=outcome.get(result.outcome, result.outcome), success=result.success,
+    summary = dict(outcome=outcome_name(result.outcome), success=result.success,
                    message=result.message, positions=len(result.positions), probe_moves=result.probe_moves,
                    swept_angle_rad=result.swept_angle, duration_s=result.duration,
                    sizes_px2=[r.size_px2 for r in result.positions], final_x=result.final_x,

@@ -23,10 +23,9 @@ from dataclasses import replace
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from peg_align_common import contract
-from peg_align_common.node_support import Spec, declare, relative, run_node
+from peg_align_common.node_support import LATCHED, Spec, declare, relative, run_node
 from peg_align_control import names
 from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feedback, run_alignment
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
@@ -156,9 +155,7 @@ class AlignServer(Node):
         self.vision = RosVision(self, group, probe_frames=self.p['probe_frames'],
                                 settle_frames=self.p['settle_frames'], timeout_s=self.p['timeout_s'],
                                 select_radius_px=self.p['select_radius_px'], watch=self.watch)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._result_pub = self.create_publisher(AlignResult, relative(names.RESULT_TOPIC), latched)
+        self._result_pub = self.create_publisher(AlignResult, relative(names.RESULT_TOPIC), LATCHED)
         self._busy_lock = threading.Lock()
         self._busy = False
         self._phase_times = PhaseTimes(math.nan)  # the running goal's, from its acceptance

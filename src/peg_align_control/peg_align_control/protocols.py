@@ -33,6 +33,14 @@ class Outcome(IntEnum):
     STALE_INPUT = 11
 
 
+def outcome_name(value: int) -> str:
+    """'ALIGNED' for Align.Result.OUTCOME_ALIGNED; the number itself for one this build does not know."""
+    try:
+        return Outcome(value).name
+    except ValueError:
+        return str(value)
+
+
 class Phase(IntEnum):
     """Align.Feedback.PHASE_*."""
 

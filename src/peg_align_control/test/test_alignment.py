@@ -8,7 +8,7 @@ from synthetic_cell import CameraMount, default_cell
 
 from peg_align_control.alignment import AlignmentSettings, first_sweep_direction, run_alignment
 from peg_align_control.alignment_condition import StopRule
-from peg_align_control.protocols import InvalidGoal, Outcome, Phase
+from peg_align_control.protocols import InvalidGoal, Outcome, Phase, outcome_name
 
 NO_INSERT = AlignmentSettings(insert=False)
 
@@ -229,3 +229,8 @@ def test_codes_are_the_interface_codes():
         assert getattr(action.Align.Feedback, 'PHASE_' + phase.name) == phase
     for rule in StopRule:
         assert getattr(action.Align.Goal, 'STOP_RULE_' + rule.name) == rule
+
+
+def test_an_outcome_is_named_and_an_unknown_one_kept_as_its_number():
+    assert outcome_name(Outcome.FEATURE_LOST) == outcome_name(2) == 'FEATURE_LOST'
+    assert outcome_name(200) == '200'

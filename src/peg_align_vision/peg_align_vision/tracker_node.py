@@ -21,13 +21,14 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 
 from peg_align_common import contract, grey_image
 from peg_align_common import vision_names as names
 from peg_align_common.grey_image import BadImage
 from peg_align_common.node_support import (
+    LATCHED,
     Spec,
     ThrottledWarnings,
     TimeBaseCheck,
@@ -47,8 +48,6 @@ TOOL_POSE_DEPTH = 50
 
 THROTTLE_S = 5.0
 MASK_PERIOD_S = 0.5  # s of image time between self-mask messages while the mask is learned
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 TRACKER_PARAMS = (
     Spec('window_px', 15, 'side of the square tracking window (odd), px', 7, 101, step=2),
@@ -92,11 +91,6 @@ NODE_PARAMS = (
          "the final-axis joint whose angle predicts an occluded hole's path",
          read_only=True),
 )
-
-
-def image_to_grey(msg: Image) -> np.ndarray:
-    """The frame as the (height, width) uint8 grey image the tracker measures; BadImage otherwise."""
-    return grey_image.to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data, bool(msg.is_bigendian))
 
 
 def stamp_s(header) -> float:
@@ -184,7 +178,7 @@ class TrackerNode(Node):
     def _on_image(self, msg: Image) -> None:
         self._time_base.check(msg.header.stamp, contract.IMAGE_TOPIC)
         try:
-            frame = image_to_grey(msg)
+            frame = grey_image.from_message(msg)
             if self._size is None:
                 self._size = (msg.width, msg.height)
             elif self._size != (msg.width, msg.height):
