@@ -594,11 +594,14 @@ def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def detect(image: np.ndarray, config: TrackerConfig | None = None,
-           mask: np.ndarray | None = None) -> list[Measurement]:
+           mask: np.ndarray | None = None, near: tuple[float, float, float] | None = None
+           ) -> list[Measurement]:
     """All candidate point features (small dark round blobs) in a frame, best quality first.
 
     With the peg's self-mask, nothing on it or touching it is a candidate (the peg's tip, the
-    corners of its silhouette)."""
+    corners of its silhouette). With `near` = (u, v, r), only the candidates within r px of
+    (u, v) are wanted: a noisy frame has thousands of seeds, and measuring each takes most of
+    a second that the track cannot wait, so seeds too far to measure a feature within r are skipped."""
     config = config or TrackerConfig()
     size = 2 * math.ceil(config.max_radius_px) + 3
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
@@ -608,9 +611,13 @@ def detect(image: np.ndarray, config: TrackerConfig | None = None,
         seeds[mask > 0] = 0
     count, _, stats, centroids = cv2.connectedComponentsWithStats(seeds, connectivity=8)
     max_area = math.pi * (config.max_radius_px + 1) ** 2
+    wanted = np.ones(count, bool)
+    if near is not None:  # a seed measures the feature nearest it in its window, never further away
+        u, v, radius = near
+        wanted = np.hypot(centroids[:, 0] - u, centroids[:, 1] - v) <= radius + config.window_px
     found: list[Measurement] = []
     for i in range(1, count):
-        if stats[i, cv2.CC_STAT_AREA] > max_area:
+        if stats[i, cv2.CC_STAT_AREA] > max_area or not wanted[i]:
             continue
         try:
             m = measure(image, float(centroids[i, 0]), float(centroids[i, 1]), config, mask)

@@ -243,11 +243,14 @@ class TrackerNode(Node):
                             quality=float(result.quality), radius_px=float(result.radius_px), state=state,
                             message=reason, mask_clearance_px=self._mask.clearance_at(result.u, result.v))
 
+    def _candidates(self, near=None):
+        return tracker.detect(self._frame, self._tracker.config, self._mask.mask, near=near)
+
     def _on_detect(self, request, response):
         if self._frame is None:
             response.success, response.message = False, names.NO_IMAGE_YET
             return response
-        found = tracker.detect(self._frame, self._tracker.config, self._mask.mask)
+        found = self._candidates()
         response.success, response.message = True, f'{len(found)} candidates'
         response.image_height, response.image_width = self._frame.shape
         response.candidates = [self._feature(m, self._header) for m in found]
@@ -268,9 +271,9 @@ class TrackerNode(Node):
             response.message = f'max_distance_px={request.max_distance_px}: must be >= 0 (0 = default)'
             return response
         radius = request.max_distance_px or self._select_radius_px
-        best, distance = tracker.nearest(tracker.detect(self._frame, self._tracker.config, self._mask.mask),
-                                         u, v)
-        if best is None or distance > radius:
+        best, distance = tracker.nearest(self._candidates(near=(u, v, radius)), u, v)
+        if best is None or distance > radius:  # the whole frame, to say where the nearest one is
+            best, distance = tracker.nearest(self._candidates(), u, v)
             where = 'no candidates in the image' if best is None else \
                 f'the nearest candidate is {distance:.1f} px away at ({best.u:.1f}, {best.v:.1f})'
             response.message = f'no feature within {radius:g} px of ({u:.1f}, {v:.1f}): {where}'

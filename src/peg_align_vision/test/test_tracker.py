@@ -275,3 +275,22 @@ def test_a_hole_that_slips_behind_again_during_a_translation_is_followed():
         if result.state is TrackState.TRACKING:
             assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)
     assert states[12] is TrackState.TRACKING and states[-1] is TrackState.TRACKING, states
+
+
+def test_detect_near_a_pixel_measures_only_the_seeds_that_can_reach_it(monkeypatch):
+    rng = np.random.default_rng(5)
+    holes = [(40.3, 50.2), (200.7, 30.1), (128.0, 200.5)]
+    image = frame(*holes, noise=3.5, rng=rng)  # noise this strong leaves thousands of seeds
+    measured = []
+    real_measure = tracker.measure
+    monkeypatch.setattr(tracker, 'measure', lambda image, u, v, *a, **k: measured.append((u, v))
+                        or real_measure(image, u, v, *a, **k))
+    everywhere = tracker.detect(image)
+    seeds = len(measured)
+    measured.clear()
+    nearby = tracker.detect(image, near=(42.0, 48.0, 10.0))
+    assert tracker.nearest(nearby, 42.0, 48.0) == tracker.nearest(everywhere, 42.0, 48.0)
+    assert math.hypot(nearby[0].u - 40.3, nearby[0].v - 50.2) < 0.2
+    reach = 10.0 + TrackerConfig().window_px
+    assert measured and all(math.hypot(u - 42.0, v - 48.0) <= reach for u, v in measured)
+    assert len(measured) < seeds / 20, (len(measured), seeds)
