@@ -25,12 +25,12 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_system_default
+from rclpy.qos import qos_profile_system_default
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header, String
 
-from peg_align_common.node_support import relative
+from peg_align_common.node_support import LATCHED, relative
 from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import HoleTruth
 from peg_align_interfaces.srv import GetSimTruth
@@ -77,7 +77,6 @@ try:  # in every apt install; not in the PyPI wheel set this workspace can also 
 except ImportError:
     TFMessage = None
 
-LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TF_UNAVAILABLE = 'tf2_msgs is not importable here (the ROS 2 PyPI wheel set lacks it)'
 
 
