@@ -24,8 +24,12 @@ operator clicks (for all three), and judges the result.
                                       [--rotations-deg 0.5,1,2,5] [--shifts-mm 1,3] [--rtf 2]
 
 Rows are appended to out/bench_versus/rows.jsonl as they are measured; a run with --resume
-skips the (preset, scene) pairs already there, so a long run can be taken up again. The table
-and the figure are made from that file (--report-only makes them without running anything).
+skips the (preset, scene, method) triples already there, so a long run can be taken up again.
+--methods runs only some of the three (A is calibrated only when it runs, B taught only when it
+runs); --remeasure with --resume measures again the chosen methods' rows that were measured on
+another commit (after a change to the product, its rows again, the baselines' kept).
+--scene-indices runs only some scenes, so two processes can share one preset's scenes. The
+table and the figure are made from that file (--report-only makes them without running anything).
 """
 
 from __future__ import annotations
@@ -384,8 +388,8 @@ def run_product(out: Path) -> dict:
                 positions=r['positions'], probe_moves=r['probe_moves'], goal_sim_s=r['sim_s'])
 
 
-def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
-    """Calibrate A, teach B, then every method at every rung; each row to emit()."""
+def run_scene(index: int, scene: dict, preset: str, methods, args, rng, emit) -> None:
+    """Calibrate A, teach B (if they run), then each of methods at every rung; each row to emit()."""
     preset_params = presets.preset_parameters(preset) if preset != 'plain' else {}
     sim = {**scene, 'real_time_factor': args.rtf}
     overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in sim.items()]
@@ -396,12 +400,12 @@ def run_scene(index: int, scene: dict, preset: str, args, rng, emit) -> None:
     world = SimWorld(SimParams(**{**preset_params, **scene}))  # the engineer's eyes: ground truth
     try:
         _run_scene(world, config, out, dict(preset=preset, scene_index=index, scene=scene), surface_z,
-                   args, rng, emit)
+                   methods, args, rng, emit)
     finally:
         world.close()
 
 
-def _run_scene(world, config, out, base, surface_z, args, rng, emit) -> None:
+def _run_scene(world, config, out, base, surface_z, methods, args, rng, emit) -> None:
     workspace = (world.params.workspace_min, world.params.workspace_max)  # the driver's box, a cell fact
     target = world.params.target_hole
     start = world.start_tip()
@@ -410,22 +414,24 @@ def _run_scene(world, config, out, base, surface_z, args, rng, emit) -> None:
         cell = Cell()
         try:
             cell.wait_ready()
-            wall = time.monotonic()
-            try:
-                calib = calibrate_a(cell, world, surface_z)
-                emit({**base, 'kind': 'calibration', 'wall_s': time.monotonic() - wall,
-                      **{k: v for k, v in calib.items() if k not in ('intrinsics', 'hand_eye')}})
-            except (RuntimeError, ValueError) as err:
-                calib = None
-                emit({**base, 'kind': 'calibration', 'failed': str(err)})
-            go_to_start(cell, start)
-            wall = time.monotonic()
-            teach = teach_b(cell, world, target, start)
-            emit({**base, 'kind': 'teaching', 'wall_s': time.monotonic() - wall, **teach})
+            calib = teach = None
+            if 'calibrated' in methods:
+                wall = time.monotonic()
+                try:
+                    calib = calibrate_a(cell, world, surface_z)
+                    emit({**base, 'kind': 'calibration', 'wall_s': time.monotonic() - wall,
+                          **{k: v for k, v in calib.items() if k not in ('intrinsics', 'hand_eye')}})
+                except (RuntimeError, ValueError) as err:
+                    emit({**base, 'kind': 'calibration', 'failed': str(err)})
+            if 'taught' in methods:
+                go_to_start(cell, start)
+                wall = time.monotonic()
+                teach = teach_b(cell, world, target, start)
+                emit({**base, 'kind': 'teaching', 'wall_s': time.monotonic() - wall, **teach})
             for deg, mm in ladder(args.rotations_deg, args.shifts_mm):
-                rpy, xyz = draw_bump(rng, deg, mm)
+                rpy, xyz = draw_bump(rng, deg, mm)  # every rung draws: its bump is the same whatever runs
                 cell.set_params(camera_bump_rpy_rad=rpy, camera_bump_xyz_m=xyz)
-                for method in METHODS:
+                for method in methods:
                     rung = {'method': method, 'bump_deg': deg, 'bump_mm': mm, 'bump_rpy_rad': rpy,
                             'bump_xyz_m': xyz}
                     try:
@@ -461,9 +467,42 @@ def _run_scene(world, config, out, base, surface_z, args, rng, emit) -> None:
                           'lateral_error_m': after.lateral_error, 'verdict': after.verdict, 'sim_s': sim_s,
                           'moves': after.moves - before.moves, 'wall_s': time.monotonic() - wall})
             cell.set_params(camera_bump_rpy_rad=[0.0] * 3, camera_bump_xyz_m=[0.0] * 3)
-            emit({**base, 'kind': 'scene_done'})
+            emit({**base, 'kind': 'scene_done', 'methods': list(methods)})
         finally:
             cell.close()
+
+
+# --- resuming a long run ---------------------------------------------------------------------------
+
+KIND_METHOD = {'calibration': 'calibrated', 'teaching': 'taught'}  # the method a scene's other rows belong to
+
+
+def resume(rows: list[dict], remeasure: set, commit: str) -> tuple[list[dict], dict]:
+    """The rows a resumed run keeps, and {(preset, scene): methods done} over them.
+
+    A method is done in a scene when a scene_done row names it (rows from before --methods name
+    none: all three ran) and, for the methods in remeasure, when its goals were measured at
+    commit. Every row of a (scene, method) not done is dropped, to be measured again; each scene
+    keeps one scene_done row naming what it has; error rows go (their scene is run again)."""
+    done, marks = {}, {}
+    for r in rows:
+        if r['kind'] == 'scene_done':
+            done.setdefault((r['preset'], r['scene_index']), set()).update(r.get('methods', METHODS))
+            marks.setdefault((r['preset'], r['scene_index']), r)
+    for r in rows:
+        if r['kind'] == 'goal' and r['method'] in remeasure and r.get('commit') != commit:
+            done.get((r['preset'], r['scene_index']), set()).discard(r['method'])
+    kept = []
+    for r in rows:
+        key = (r['preset'], r['scene_index'])
+        method = r['method'] if r['kind'] == 'goal' else KIND_METHOD.get(r['kind'])
+        if r['kind'] in ('scene_done', 'error') or not done.get(key) or (method and method not in done[key]):
+            continue
+        kept.append(r)
+    for key, methods in done.items():
+        if methods:
+            kept.append({**marks[key], 'methods': [m for m in METHODS if m in methods]})
+    return kept, {key: methods for key, methods in done.items() if methods}
 
 
 # --- report ---------------------------------------------------------------------------------------
@@ -622,23 +661,54 @@ def _floats(text: str) -> list[float]:
     return [float(t) for t in text.split(',') if t]
 
 
+def _methods(text: str) -> list[str]:
+    chosen = [t for t in text.split(',') if t]
+    unknown = [m for m in chosen if m not in METHODS]
+    if unknown or not chosen:
+        raise argparse.ArgumentTypeError(f'{text!r}: methods are a comma-separated subset of '
+                                         f'{",".join(METHODS)}')
+    return [m for m in METHODS if m in chosen]
+
+
+def _indices(text: str) -> set[int]:
+    """'0,3,7-9' as {0, 3, 7, 8, 9}."""
+    try:
+        out = set()
+        for part in (t for t in text.split(',') if t):
+            first, _, last = part.partition('-')
+            out.update(range(int(first), int(last or first) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r}: scene indices are like 0,3,7-9') from None
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--scenes', type=int, default=20)
     ap.add_argument('--seed', type=int, default=1, help='seed of the scene and bump draws')
     ap.add_argument('--presets', default='plain,realistic',
                     help="comma-separated: 'plain' and simulator presets")
+    ap.add_argument('--methods', type=_methods, default=list(METHODS),
+                    help=f'comma-separated, of {",".join(METHODS)} (default: all)')
+    ap.add_argument('--scene-indices', type=_indices,
+                    help='run only these of the scenes, e.g. 7-12 (default: all of --scenes)')
     ap.add_argument('--rotations-deg', type=_floats, default=[0.5, 1.0, 2.0, 5.0])
     ap.add_argument('--shifts-mm', type=_floats, default=[1.0, 3.0])
     ap.add_argument('--rtf', type=float, default=2.0, help='simulator real-time factor')
     ap.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_versus')
     ap.add_argument('--rows', type=Path, help='the rows file (default: <out>/rows.jsonl); a long run kept in '
                     'the repository (docs/bench_versus_rows.jsonl) goes on from one session to the next')
-    ap.add_argument('--resume', action='store_true', help='keep the rows file and skip the scenes it has')
+    ap.add_argument('--resume', action='store_true',
+                    help='keep the rows file and skip the scene and method pairs it has')
+    ap.add_argument('--remeasure', action='store_true',
+                    help="with --resume: the chosen methods' rows measured on another commit are measured "
+                    'again')
     ap.add_argument('--max-minutes', type=float, default=math.inf,
                     help='start no new scene after this many minutes (the run is taken up with --resume)')
     ap.add_argument('--report-only', action='store_true', help='the table and figure from rows.jsonl')
     args = ap.parse_args(argv)
+    if args.remeasure and not args.resume:
+        ap.error('--remeasure goes with --resume (it measures again rows the rows file has)')
     interrupt_on_signals()
     os.environ.setdefault('ROS_DOMAIN_ID', '127')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -658,7 +728,8 @@ def main(argv=None):
               + '; bumps ' + ', '.join(_rung_label(*b) for b in dict.fromkeys((r['bump_deg'], r['bump_mm'])
                                                                              for r in goals)))
     else:
-        print(f'bench_versus: {args.scenes} scenes x presets {", ".join(presets_run)}; bumps '
+        print(f'bench_versus: {args.scenes} scenes x presets {", ".join(presets_run)}; methods '
+              f'{", ".join(args.methods)}; bumps '
               + ', '.join(_rung_label(d, m) for d, m in ladder(args.rotations_deg, args.shifts_mm))
               + f'; real-time factor {args.rtf:g}, rng seed {args.seed}, '
                 f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}')
@@ -667,11 +738,9 @@ def main(argv=None):
     if not args.report_only:
         if not args.resume:
             rows_file.unlink(missing_ok=True)
-        # Resuming: a scene counts only when it ran to its end; the rows of any other are dropped.
-        kept = _read(rows_file)
-        have = {(r['preset'], r['scene_index']) for r in kept if r['kind'] == 'scene_done'}
-        rows_file.write_text(''.join(json.dumps(r) + '\n' for r in kept
-                                     if (r['preset'], r['scene_index']) in have))
+        # Resuming: a scene's method counts only when the scene ran to its end; other rows are dropped.
+        kept, have = resume(_read(rows_file), set(args.methods) if args.remeasure else set(), commit)
+        rows_file.write_text(''.join(json.dumps(r) + '\n' for r in kept))
 
         def emit(row):
             row = {**row, 'commit': commit}
@@ -706,22 +775,24 @@ def main(argv=None):
                     if not why:
                         break
                 bump_rng = np.random.default_rng([args.seed, index])
-                if (preset, index) in have:
+                methods = [m for m in args.methods if m not in have.get((preset, index), ())]
+                if not methods or (args.scene_indices is not None and index not in args.scene_indices):
                     continue
                 if (time.monotonic() - run_started) / 60 > args.max_minutes:
                     print(f'{preset} scene {index}: not started (--max-minutes {args.max_minutes:g}); '
                           'take the run up with --resume', flush=True)
                     break
-                print(f'{preset} scene {index}: {describe(scene)}', flush=True)
+                print(f'{preset} scene {index} ({", ".join(methods)}): {describe(scene)}', flush=True)
                 try:
-                    run_scene(index, scene, preset, args, bump_rng, emit)
+                    run_scene(index, scene, preset, methods, args, bump_rng, emit)
                 except (RuntimeError, TimeoutError, OSError) as err:  # the graph itself failed
                     emit(dict(preset=preset, scene_index=index, scene=scene, kind='error',
                               message=f'scene abandoned: {err!r}'))
                 print(f'  ({(time.monotonic() - started) / 60:.1f} min for {preset} so far)', flush=True)
     rows = _read(rows_file)
-    commits = {r.get('commit', 'not recorded') for r in rows if r['kind'] == 'goal'}
-    print(f'\nmeasured on the product at commit {", ".join(sorted(commits))}')
+    print('\nmeasured at commit: ' + '; '.join(
+        f'{m} {", ".join(sorted({r.get("commit", "not recorded") for r in rows if r.get("method") == m}))}'
+        for m in METHODS if any(r.get('method') == m for r in rows)))
     print('\n'.join(table(rows)))
     print('(error: final lateral error, simulator truth, over the goals that reached a final position, '
           '"over"; success: aligned and inserted; moves: /puma/move_to goals in the goal)\n')
