@@ -293,6 +293,7 @@ class RosVision:
         self._features: deque[FeaturePoint] = deque(maxlen=200)
         self._arrived = threading.Condition()
         self._sweep_id = 0
+        self._track_start_s = -math.inf  # the stamp of the frame the goal's track started on
         self._image_size: tuple[int, int] | None = None
         node.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 50,
                                  callback_group=group)
@@ -323,18 +324,22 @@ class RosVision:
         response = call_service(self._select, request, self._timeout_s, 'tracker select')
         if not response.success:
             raise FeatureLost(f'feature not selected: {response.message}')
+        # Until the select, the tracker went on publishing its last track's state (a LOST on every
+        # frame), up to the very frame the new track starts on; this clock may lag those stamps.
+        self._track_start_s = stamp_s(response.feature.header.stamp)
         self._watch.arm(FEATURES_STREAM, clock_s(self._node))  # a track publishes every frame from now
         return response.feature.u, response.feature.v
 
     def _fresh(self, enough) -> list[FeaturePoint]:
-        """Features from frames captured after this call began, until `enough(fresh)` or one is
-        LOST (bounded wait)."""
-        since = clock_s(self._node)
+        """Features of this goal's track from frames captured after this call began, until
+        `enough(fresh)` or one is LOST (bounded wait)."""
+        since, track_start = clock_s(self._node), self._track_start_s
         deadline = time.monotonic() + self._timeout_s
         with self._arrived:
             while True:
                 self._watch.check(clock_s(self._node))
-                fresh = [f for f in self._features if stamp_s(f.header.stamp) >= since]
+                fresh = [f for f in self._features
+                         if stamp_s(f.header.stamp) >= since and stamp_s(f.header.stamp) > track_start]
                 if enough(fresh) or any(f.state == FeaturePoint.STATE_LOST for f in fresh):
                     return fresh
                 left = deadline - time.monotonic()

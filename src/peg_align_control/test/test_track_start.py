@@ -1,0 +1,60 @@
+"""ros_adapters.RosVision reads only its own track's features: until a select, the tracker goes
+on publishing its last track's state (LOST on every frame), up to the frame the new track starts
+on, and the server's clock may lag those stamps. Fakes for the node and the select service, no
+ROS graph."""
+
+from types import SimpleNamespace
+
+import pytest
+
+pytest.importorskip('rclpy')
+from builtin_interfaces.msg import Time  # noqa: E402
+from std_msgs.msg import Header  # noqa: E402
+
+from peg_align_control import ros_adapters  # noqa: E402
+from peg_align_control.input_watch import InputWatch  # noqa: E402
+from peg_align_interfaces.msg import FeaturePoint  # noqa: E402
+from peg_align_interfaces.srv import SelectFeature  # noqa: E402
+
+CLOCK_S = 100.0      # the server's clock: behind the frames, as under load
+SELECT_FRAME_S = 100.5  # the frame the tracker started the new track on
+
+
+class FakeNode:
+    def __init__(self):
+        self.on_feature = None
+
+    def create_client(self, *args, **kwargs):
+        return object()
+
+    def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
+        self.on_feature = callback
+
+    def get_clock(self):
+        return SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=int(CLOCK_S * 1e9)))
+
+
+def feature(t, state, u=50.0, message=''):
+    stamp = Time(sec=int(t), nanosec=int(round((t % 1) * 1e9)))
+    return FeaturePoint(header=Header(stamp=stamp), u=u, v=40.0, quality=0.9, state=state, message=message)
+
+
+def test_the_last_tracks_lost_on_the_select_frame_does_not_end_the_new_goal(monkeypatch):
+    node = FakeNode()
+    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=1.0,
+                                    select_radius_px=10.0, watch=InputWatch(2.0, {}))
+    lost = 'occluded for 4.0 s, longer than 4 s'
+    node.on_feature(feature(SELECT_FRAME_S - 0.1, FeaturePoint.STATE_LOST, message=lost))
+    node.on_feature(feature(SELECT_FRAME_S, FeaturePoint.STATE_LOST, message=lost))
+    started = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
+    answer = SelectFeature.Response(success=True, feature=started)
+    monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
+    assert vision.select(50.0, 40.0) == (50.0, 40.0)
+    for k, u in enumerate((50.0, 51.0, 53.0), start=1):  # the new track's frames
+        node.on_feature(feature(SELECT_FRAME_S + k / 30, FeaturePoint.STATE_TRACKING, u=u))
+    assert vision.feature() == (52.0, 40.0)  # the settle frame skipped, the next two averaged
+    assert vision.peek().state == 'tracking'
+    # The new track's own LOST still ends the goal.
+    node.on_feature(feature(SELECT_FRAME_S + 0.2, FeaturePoint.STATE_LOST, message='jumped 6 px'))
+    with pytest.raises(ros_adapters.FeatureLost, match='jumped 6 px'):
+        vision.feature()
