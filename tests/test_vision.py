@@ -41,6 +41,7 @@ class FakeRobot:
         self.images = node.create_publisher(Image, contract.IMAGE_TOPIC, qos_profile_sensor_data)
         self.rng = np.random.default_rng(4)
         self.shift_px = (0.0, 0.0)  # an extra image shift, as a probe translation would make
+        self.noise_sigma = 1.0  # grey levels
         self.features = {}  # the tracker's, by frame stamp: frame(..., tracked=True) waits for its own
         node.create_subscription(FeaturePoint, names.FEATURE_TOPIC, lambda m: self.features.setdefault(
             (m.header.stamp.sec, m.header.stamp.nanosec), m), 100)
@@ -64,7 +65,7 @@ class FakeRobot:
         u, v = self.truth(theta)
         # A neighbouring hole 9 px away: selection and tracking must stay on the chosen one.
         pixels = synthetic.render_holes([(u, v, HOLE_RADIUS_PX), (u + 9.0, v + 2.0, HOLE_RADIUS_PX)],
-                                        width=width, noise_sigma=1.0, rng=self.rng)
+                                        width=width, noise_sigma=self.noise_sigma, rng=self.rng)
         msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding=encoding)
         msg.header.stamp, msg.header.frame_id = stamp, 'camera'
         pixels = encoded(pixels, encoding)
@@ -183,6 +184,32 @@ def test_select_sweep_and_fit(vision, ros_node):
     assert 'at least 5' in empty.ellipse.message
 
     assert tracker.stop() == 0 and fitter.stop() == 0, 'the nodes should exit 0 on SIGINT'
+
+
+def test_a_whole_frame_detection_does_not_hold_up_the_track(vision, ros_node):
+    # At 3.5 grey levels of noise the black-hat threshold has thousands of seeds: measuring them
+    # all takes seconds here. align_server's pixel check, align_client and the console ask for
+    # it; a goal's frames must go on being tracked meanwhile.
+    robot = FakeRobot(ros_node, synthetic.PinholeSweep())
+    robot.noise_sigma = 3.5
+    select = ros_node.create_client(SelectFeature, names.SELECT_SERVICE)
+    detect = ros_node.create_client(DetectFeatures, names.DETECT_SERVICE)
+    assert select.wait_for_service(timeout_sec=10.0) and detect.wait_for_service(timeout_sec=10.0)
+    for _ in range(10):
+        robot.frame(0.0, spin_s=0.1)
+    u0, v0 = robot.truth(0.0)
+    chosen = call_service(ros_node, select, SelectFeature.Request(u=u0, v=v0))
+    assert chosen.success, chosen.message
+    events = []
+    listing = detect.call_async(DetectFeatures.Request())
+    listing.add_done_callback(lambda _: events.append('detect answered'))
+    for _ in range(5):
+        robot.frame(0.0, tracked=True)
+        events.append('frame tracked')
+    assert events == ['frame tracked'] * 5, events
+    assert spin_until(ros_node, listing.done, timeout=60.0)
+    found = listing.result()
+    assert found.success and min(math.hypot(c.u - u0, c.v - v0) for c in found.candidates) < 0.5
 
 
 def test_bad_images_are_skipped_with_a_reason(vision, ros_node):

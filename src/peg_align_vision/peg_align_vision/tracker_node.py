@@ -8,20 +8,24 @@ itself goes out on /tracker/self_mask (mono8, 255 on the peg; latched) whenever 
 most every MASK_PERIOD_S of image time, and empty (0x0) when it is forgotten. Joint 6's
 angle from /joint_states, when it comes, lets the tracker predict an occluded hole on its
 image-ellipse; the tool pose (/puma/tool_pose), when it comes, moves a hole hidden during a
-translation with the tool (translation.py).
+translation with the tool (translation.py). /tracker/detect measures the whole frame on a
+thread of its own (seconds on a noisy frame), so the track's frames are not held up behind it.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import threading
 from dataclasses import fields
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.task import Future
 from sensor_msgs.msg import Image, JointState
 
 from peg_align_common import contract, grey_image
@@ -128,7 +132,10 @@ class TrackerNode(Node):
         self.create_subscription(Image, relative(contract.IMAGE_TOPIC),
                                  self._on_image, qos_profile_sensor_data)
         self.create_service(SelectFeature, private(names.SELECT_SERVICE), self._on_select)
-        self.create_service(DetectFeatures, private(names.DETECT_SERVICE), self._on_detect)
+        # Its own group: while a detection awaits its worker, the default group (frames, select)
+        # must not count as busy.
+        self.create_service(DetectFeatures, private(names.DETECT_SERVICE), self._on_detect,
+                            callback_group=MutuallyExclusiveCallbackGroup())
         image_topic = self.resolve_topic_name(relative(contract.IMAGE_TOPIC))
         self.get_logger().info(f'{names.TRACKER_READY} (image {image_topic}, '
                                f'window {self._tracker.config.window_px} px)')
@@ -246,14 +253,24 @@ class TrackerNode(Node):
     def _candidates(self, near=None):
         return tracker.detect(self._frame, self._tracker.config, self._mask.mask, near=near)
 
-    def _on_detect(self, request, response):
+    async def _on_detect(self, request, response):
         if self._frame is None:
             response.success, response.message = False, names.NO_IMAGE_YET
             return response
-        found = self._candidates()
+        # What the detection reads is taken here, on the executor's thread; none of it is changed
+        # in place (each frame and each self-mask is a new array), so the worker may read it.
+        frame, header, mask, config = self._frame, self._header, self._mask.mask, self._tracker.config
+        # A whole-frame detection takes seconds on a noisy frame (thousands of seeds): on a thread
+        # of its own, so frames and a goal's select are not held up behind it. The service's
+        # callback group runs one detection at a time.
+        done = Future(executor=self.executor)
+        done.add_done_callback(lambda _: None)  # its scheduling wakes the executor to resume this
+        threading.Thread(target=_settle, args=(done, tracker.detect, frame, config, mask), name='detect',
+                         daemon=True).start()
+        found = await done
         response.success, response.message = True, f'{len(found)} candidates'
-        response.image_height, response.image_width = self._frame.shape
-        response.candidates = [self._feature(m, self._header) for m in found]
+        response.image_height, response.image_width = frame.shape
+        response.candidates = [self._feature(m, header) for m in found]
         return response
 
     def _on_select(self, request, response):
@@ -290,6 +307,14 @@ class TrackerNode(Node):
                             f'quality {result.quality:.2f}')
         self.get_logger().info(response.message)
         return response
+
+
+def _settle(future: Future, work, *args) -> None:
+    """future's result (or exception) is work(*args)."""
+    try:
+        future.set_result(work(*args))
+    except Exception as err:  # noqa: BLE001 (the awaiting callback raises it, as if it ran there)
+        future.set_exception(err)
 
 
 def main(args=None):
