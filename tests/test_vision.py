@@ -210,6 +210,13 @@ def test_a_whole_frame_detection_does_not_hold_up_the_track(vision, ros_node):
     assert spin_until(ros_node, listing.done, timeout=60.0)
     found = listing.result()
     assert found.success and min(math.hypot(c.u - u0, c.v - v0) for c in found.candidates) < 0.5
+    # Stopped while a detection runs: it ends cleanly, not aborted under the detection's thread.
+    detect.call_async(DetectFeatures.Request())
+    robot.frame(0.0, tracked=True)  # the request is in: the tracker answered a frame since
+    spin_until(ros_node, lambda: False, timeout=0.3)
+    tracker, _ = vision
+    assert tracker.stop() == 0, tracker.output()[-2000:]
+    assert 'Traceback' not in tracker.output() and 'terminate' not in tracker.output()
 
 
 def test_bad_images_are_skipped_with_a_reason(vision, ros_node):

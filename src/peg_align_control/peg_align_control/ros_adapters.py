@@ -344,7 +344,11 @@ class RosVision:
                     return fresh
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    still = f', and {stalled(self._timeout_s)}' if clock_s(self._node) == since else ''
+                    now = clock_s(self._node)
+                    still = f', and {stalled(self._timeout_s)}' if now == since else ''
+                    if now <= track_start:  # the track's frames are all ahead of this clock
+                        still += (f'; the robot clock ({now:.3f} s) is back before the frame the track '
+                                  f'started on ({track_start:.3f} s): was the robot restarted?')
                     raise WaitTimeout(f'timeout: {len(fresh)} frames, not enough tracked ones, on '
                                       f'{vision_names.FEATURE_TOPIC} within {self._timeout_s:g} s{still}')
                 self._arrived.wait(min(left, 0.1))

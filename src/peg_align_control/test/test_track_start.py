@@ -58,3 +58,18 @@ def test_the_last_tracks_lost_on_the_select_frame_does_not_end_the_new_goal(monk
     node.on_feature(feature(SELECT_FRAME_S + 0.2, FeaturePoint.STATE_LOST, message='jumped 6 px'))
     with pytest.raises(ros_adapters.FeatureLost, match='jumped 6 px'):
         vision.feature()
+
+
+def test_a_clock_gone_back_before_the_track_says_so(monkeypatch):
+    node = FakeNode()
+    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=0.2,
+                                    select_radius_px=10.0, watch=InputWatch(2.0, {}))
+    started = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
+    answer = SelectFeature.Response(success=True, feature=started)
+    monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
+    vision.select(50.0, 40.0)
+    monkeypatch.setattr(node, 'get_clock', lambda: SimpleNamespace(now=lambda: SimpleNamespace(
+        nanoseconds=int(3.0 * 1e9))))  # a restarted simulator: its clock from zero again
+    node.on_feature(feature(3.0, FeaturePoint.STATE_TRACKING))
+    with pytest.raises(ros_adapters.WaitTimeout, match='back before the frame the track started on'):
+        vision.feature()

@@ -35,6 +35,7 @@ from __future__ import annotations
 import enum
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import cv2
@@ -110,6 +111,10 @@ class TrackResult:
     quality: float = 0.0
     radius_px: float = 0.0
     reason: str = ''  # why LOST or OCCLUDED (or IDLE), empty while tracking
+
+
+class DetectionStopped(Exception):
+    """detect() was asked to stop before it had measured every seed."""
 
 
 class MeasureFailed(Exception):
@@ -594,14 +599,15 @@ def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def detect(image: np.ndarray, config: TrackerConfig | None = None,
-           mask: np.ndarray | None = None, near: tuple[float, float, float] | None = None
-           ) -> list[Measurement]:
+           mask: np.ndarray | None = None, near: tuple[float, float, float] | None = None,
+           stop: Callable[[], bool] | None = None) -> list[Measurement]:
     """All candidate point features (small dark round blobs) in a frame, best quality first.
 
     With the peg's self-mask, nothing on it or touching it is a candidate (the peg's tip, the
     corners of its silhouette). With `near` = (u, v, r), only the candidates within r px of
     (u, v) are wanted: a noisy frame has thousands of seeds, and measuring each takes most of
-    a second that the track cannot wait, so seeds too far to measure a feature within r are skipped."""
+    a second that the track cannot wait, so seeds too far to measure a feature within r are skipped.
+    `stop`, asked before each seed, ends a long detection early with DetectionStopped."""
     config = config or TrackerConfig()
     size = 2 * math.ceil(config.max_radius_px) + 3
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
@@ -619,6 +625,8 @@ def detect(image: np.ndarray, config: TrackerConfig | None = None,
     for i in range(1, count):
         if stats[i, cv2.CC_STAT_AREA] > max_area or not wanted[i]:
             continue
+        if stop is not None and stop():
+            raise DetectionStopped(f'stopped after {i - 1} of {count - 1} seeds')
         try:
             m = measure(image, float(centroids[i, 0]), float(centroids[i, 1]), config, mask)
         except MeasureFailed:

@@ -117,6 +117,8 @@ class TrackerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._frame: np.ndarray | None = None
         self._header = None
+        self._detection: threading.Thread | None = None  # the whole-frame detection running, if any
+        self._stopping = threading.Event()
         self._size: tuple[int, int] | None = None  # (width, height) of the first frame
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
         self._time_base = TimeBaseCheck(self)
@@ -265,13 +267,22 @@ class TrackerNode(Node):
         # callback group runs one detection at a time.
         done = Future(executor=self.executor)
         done.add_done_callback(lambda _: None)  # its scheduling wakes the executor to resume this
-        threading.Thread(target=_settle, args=(done, tracker.detect, frame, config, mask), name='detect',
-                         daemon=True).start()
+        self._detection = threading.Thread(target=_settle, name='detect', args=(
+            done, tracker.detect, frame, config, mask, None, self._stopping.is_set))
+        self._detection.start()
         found = await done
         response.success, response.message = True, f'{len(found)} candidates'
         response.image_height, response.image_width = frame.shape
         response.candidates = [self._feature(m, header) for m in found]
         return response
+
+    def destroy_node(self):
+        # A detection still running is stopped and waited for: the interpreter must not finalize
+        # under a thread that is inside OpenCV (the process would abort).
+        self._stopping.set()
+        if self._detection is not None:
+            self._detection.join(timeout=5.0)
+        super().destroy_node()
 
     def _on_select(self, request, response):
         response.success = False
@@ -313,6 +324,8 @@ def _settle(future: Future, work, *args) -> None:
     """future's result (or exception) is work(*args)."""
     try:
         future.set_result(work(*args))
+    except tracker.DetectionStopped:
+        pass  # the node is going: nothing awaits the answer
     except Exception as err:  # noqa: BLE001 (the awaiting callback raises it, as if it ran there)
         future.set_exception(err)
 

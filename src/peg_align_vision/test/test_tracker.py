@@ -294,3 +294,15 @@ def test_detect_near_a_pixel_measures_only_the_seeds_that_can_reach_it(monkeypat
     reach = 10.0 + TrackerConfig().window_px
     assert measured and all(math.hypot(u - 42.0, v - 48.0) <= reach for u, v in measured)
     assert len(measured) < seeds / 20, (len(measured), seeds)
+
+
+def test_a_detection_asked_to_stop_ends_before_its_next_seed(monkeypatch):
+    image = frame((40.3, 50.2), (200.7, 30.1), noise=3.5, rng=np.random.default_rng(5))
+    measured = []
+    real_measure = tracker.measure
+    monkeypatch.setattr(tracker, 'measure', lambda *a, **k: measured.append(1) or real_measure(*a, **k))
+    assert tracker.detect(image, stop=lambda: False) == tracker.detect(image)  # never asked: the same
+    measured.clear()
+    with pytest.raises(tracker.DetectionStopped, match='stopped after 3 of'):
+        tracker.detect(image, stop=lambda: len(measured) >= 3)
+    assert len(measured) == 3
