@@ -202,14 +202,19 @@ def test_a_whole_frame_detection_does_not_hold_up_the_track(vision, ros_node):
     assert chosen.success, chosen.message
     events = []
     listing = detect.call_async(DetectFeatures.Request())
-    listing.add_done_callback(lambda _: events.append('detect answered'))
+    # A request that comes while the detection runs (a resend, a second caller) shares it.
+    again = detect.call_async(DetectFeatures.Request())
+    for future in (listing, again):
+        future.add_done_callback(lambda _: events.append('detect answered'))
     for _ in range(5):
         robot.frame(0.0, tracked=True)
         events.append('frame tracked')
     assert events == ['frame tracked'] * 5, events
-    assert spin_until(ros_node, listing.done, timeout=60.0)
-    found = listing.result()
+    assert spin_until(ros_node, lambda: listing.done() and again.done(), timeout=60.0)
+    found, shared = listing.result(), again.result()
     assert found.success and min(math.hypot(c.u - u0, c.v - v0) for c in found.candidates) < 0.5
+    assert [(c.u, c.v) for c in shared.candidates] == [(c.u, c.v) for c in found.candidates]
+    assert shared.candidates[0].header.stamp == found.candidates[0].header.stamp  # the same frame's
     # Stopped while a detection runs: it ends cleanly, not aborted under the detection's thread.
     detect.call_async(DetectFeatures.Request())
     robot.frame(0.0, tracked=True)  # the request is in: the tracker answered a frame since

@@ -22,7 +22,7 @@ from dataclasses import fields
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
@@ -117,7 +117,8 @@ class TrackerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._frame: np.ndarray | None = None
         self._header = None
-        self._detection: threading.Thread | None = None  # the whole-frame detection running, if any
+        self._detection: threading.Thread | None = None  # the whole-frame detection's thread, if any
+        self._detecting: tuple[Future, tuple, object] | None = None  # its answer, frame shape and header
         self._stopping = threading.Event()
         self._size: tuple[int, int] | None = None  # (width, height) of the first frame
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
@@ -135,9 +136,9 @@ class TrackerNode(Node):
                                  self._on_image, qos_profile_sensor_data)
         self.create_service(SelectFeature, private(names.SELECT_SERVICE), self._on_select)
         # Its own group: while a detection awaits its worker, the default group (frames, select)
-        # must not count as busy.
+        # must not count as busy; reentrant, so a request that comes meanwhile can share it.
         self.create_service(DetectFeatures, private(names.DETECT_SERVICE), self._on_detect,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+                            callback_group=ReentrantCallbackGroup())
         image_topic = self.resolve_topic_name(relative(contract.IMAGE_TOPIC))
         self.get_logger().info(f'{names.TRACKER_READY} (image {image_topic}, '
                                f'window {self._tracker.config.window_px} px)')
@@ -261,18 +262,21 @@ class TrackerNode(Node):
             return response
         # What the detection reads is taken here, on the executor's thread; none of it is changed
         # in place (each frame and each self-mask is a new array), so the worker may read it.
-        frame, header, mask, config = self._frame, self._header, self._mask.mask, self._tracker.config
         # A whole-frame detection takes seconds on a noisy frame (thousands of seeds): on a thread
-        # of its own, so frames and a goal's select are not held up behind it. The service's
-        # callback group runs one detection at a time.
-        done = Future(executor=self.executor)
-        done.add_done_callback(lambda _: None)  # its scheduling wakes the executor to resume this
-        self._detection = threading.Thread(target=_settle, name='detect', args=(
-            done, tracker.detect, frame, config, mask, None, self._stopping.is_set))
-        self._detection.start()
+        # of its own, so frames and a goal's select are not held up behind it. Requests that come
+        # while one runs (a client's resend, the server's check of the client's goal) share it.
+        if self._detecting is None or self._detecting[0].done():
+            frame, header, mask, config = self._frame, self._header, self._mask.mask, self._tracker.config
+            done = Future(executor=self.executor)
+            done.add_done_callback(lambda _: None)  # its scheduling wakes the executor to resume this
+            self._detecting = (done, frame.shape, header)
+            self._detection = threading.Thread(target=_settle, name='detect', args=(
+                done, tracker.detect, frame, config, mask, None, self._stopping.is_set))
+            self._detection.start()
+        done, shape, header = self._detecting
         found = await done
         response.success, response.message = True, f'{len(found)} candidates'
-        response.image_height, response.image_width = frame.shape
+        response.image_height, response.image_width = shape
         response.candidates = [self._feature(m, header) for m in found]
         return response
 
