@@ -369,6 +369,7 @@ def go_to_start(cell: Cell, start) -> None:
 
 def run_product(out: Path) -> dict:
     client = executable_path('peg_align_control', 'align_client')
+    out.mkdir(parents=True, exist_ok=True)  # a client refused before it made its figures made no folder
     result_file = out / 'result.json'
     result_file.unlink(missing_ok=True)
     command = [str(client), '--sim-target', '--sim-truth', '--figures', str(out / 'figures'),
