@@ -19,6 +19,8 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>peg_align_vision</test_depend>  <!-- the unit tests' synthetic cell fits with its image_ellipse -->
+  <test_depend>builtin_interfaces</test_depend>  <!-- test_track_start builds stamped FeaturePoints -->
+  <test_depend>std_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
