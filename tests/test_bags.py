@@ -118,6 +118,31 @@ def test_play_republishes_the_bag_clock_and_messages(launch, ros_node, tmp_path)
     assert 'bag_play ready' in play.output() and f'{3 * N_FRAMES} messages published' in play.output()
 
 
+def test_play_replays_only_the_window_asked_for(launch, ros_node, tmp_path):
+    # Frames 10 to 19 of 30: from 0.5 s after the bag's first message (frame 10's clock, joint
+    # state and image come at +0, +1 and +2 ns) to the last message at or before frame 19's image.
+    bag = synthetic_bag(tmp_path / 'syn')
+    heard = Listener(ros_node)
+    until = 17 * 10**17 + 19 * FRAME_NS + 2
+    play = launch('peg_align_bag_tools', 'bag_play', args=[
+        str(bag), '--rate', '2', '--start-offset', '0.5', '--playback-until-nsec', str(until)])
+    assert spin_until(ros_node, lambda: 'bag_play done' in play.output(), timeout=30), play.output()
+    spin_until(ros_node, lambda: len(heard.joints) == len(heard.clock) == 10, timeout=3.0)
+    assert play.proc.wait(10) == 0
+    assert [j.position[0] for j in heard.joints] == pytest.approx([0.01 * k for k in range(10, 20)])
+    assert heard.clock == [T0_NS + k * FRAME_NS for k in range(10, 20)]
+    assert '30 messages published' in play.output()
+
+
+@pytest.mark.parametrize('args', [['--start-offset', '-1'], ['--start-offset', 'nan']])
+def test_play_refuses_a_window_that_is_not_one(tmp_path, args):
+    bag = synthetic_bag(tmp_path / 'syn')
+    run = subprocess.run([str(executable_path('peg_align_bag_tools', 'bag_play')), str(bag), *args],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2 and '--start-offset must be' in run.stderr, run.stderr
+    assert 'Traceback' not in run.stderr
+
+
 def test_play_synthesizes_a_clock_from_bag_time_and_filters_topics(launch, ros_node, tmp_path):
     bag = synthetic_bag(tmp_path / 'syn', with_clock=True)
     heard = Listener(ros_node)

@@ -70,6 +70,9 @@ MAX_LOST_FRACTION = 0.3
 # Half speed: the tracker (self-mask, occlusion checks) needs more than a frame period per frame
 # on a loaded 2-core machine, and a frame it is busy for is lost on the best-effort topic.
 REPLAY_RATE = 0.5
+# The replay starts this long before the select frame (the tracker needs images to select in)
+# and ends this long after the last sweep's last frame.
+WINDOW_MARGIN_NS = 1_000_000_000
 # Interval edges are put this far outside the run's first and last frame (well under the
 # camera's frame period): robust to either convention of the fitter's interval ends.
 EDGE_NS = 1_000_000
@@ -268,9 +271,15 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
     sweep = ros_node.create_client(SweepControl, vision_names.SWEEP_SERVICE)
     assert detect.wait_for_service(10) and sweep.wait_for_service(10)
 
+    # Only the part of the bag the events need (the approach before the select and the
+    # insertion after the last sweep take time at half speed and check nothing here).
+    with bag_io.BagReader(BAG) as reader:
+        start_offset_s = max(0, pause_at[0] - WINDOW_MARGIN_NS - reader.start_ns) * 1e-9
     play = launch('peg_align_bag_tools', 'bag_play', args=[
         str(BAG), '--topics', sim_names.IMAGE_TOPIC, sim_names.JOINT_STATES_TOPIC, sim_names.CLOCK_TOPIC,
-        '--rate', str(REPLAY_RATE), '--pause-at', *map(str, pause_at)])
+        '--rate', str(REPLAY_RATE), '--pause-at', *map(str, pause_at),
+        '--start-offset', f'{start_offset_s:.9f}',
+        '--playback-until-nsec', str(pause_at[-1] + WINDOW_MARGIN_NS)])
     commands = {'start': SweepControl.Request.START, 'pause': SweepControl.Request.PAUSE,
                 'resume': SweepControl.Request.RESUME, 'stop': SweepControl.Request.STOP}
     resume = ros_node.create_client(Trigger, '/bag_play/resume')

@@ -14,7 +14,8 @@ clock sources would fight. A bag without /clock gets one synthesized from the ba
 --clock-hz (`ros2 bag play --clock`'s behaviour). --clock none publishes no clock at all.
 
 --start-paused, --pause-at NS..., and the services ~/pause and ~/resume (std_srvs/Trigger)
-let a test interleave its own calls with the replay at exact points.
+let a test interleave its own calls with the replay at exact points; --start-offset S and
+--playback-until-nsec NS (`ros2 bag play`'s names) replay only part of the bag.
 
 A missing, truncated or corrupt bag, or a type that cannot be resolved, is one line on stderr
 and exit code 1; the bag is read through once before playing, so damage is found up front.
@@ -61,9 +62,15 @@ def parse_args(argv):
     parser.add_argument('--start-paused', action='store_true', help='wait for ~/resume before playing')
     parser.add_argument('--pause-at', nargs='+', type=int, default=[], metavar='NS',
                         help='pause after the last message with bag timestamp <= NS (ns)')
+    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                        help="start this many seconds after the bag's first message")
+    parser.add_argument('--playback-until-nsec', type=int, metavar='NS',
+                        help='stop after the last message with bag timestamp <= NS (ns)')
     options = parser.parse_args(argv)
     if not options.rate > 0 or not options.clock_hz > 0:
         parser.error('--rate and --clock-hz must be > 0')
+    if not 0.0 <= options.start_offset < float('inf'):
+        parser.error('--start-offset must be a finite number of seconds >= 0')
     return options
 
 
@@ -142,12 +149,17 @@ class BagPlayer(Node):
         return time.monotonic() - began
 
     def play_once(self) -> None:
-        rate, start_ns = self._options.rate, self._reader.start_ns
-        pauses = sorted(self._options.pause_at)
+        rate, until = self._options.rate, self._options.playback_until_nsec
+        start_ns = self._reader.start_ns + round(self._options.start_offset * 1e9)
+        pauses = sorted(t for t in self._options.pause_at if t >= start_ns)
         clock_period_s = 1.0 / self._options.clock_hz
         wall0 = time.monotonic() + self._wait_paused('at the start (--start-paused)')
         next_clock = wall0
         for msg in self._reader.messages(self._topics):
+            if msg.timestamp_ns < start_ns:
+                continue
+            if until is not None and msg.timestamp_ns > until:
+                break
             while pauses and msg.timestamp_ns > pauses[0]:
                 at_ns, k = pauses.pop(0), len(self._options.pause_at) - len(pauses)
                 self._resume.clear()

@@ -370,16 +370,18 @@ class _Procedure:
         if self.settings.planned_sweeps and not last_step:
             self._back_off_until_seen(base, step)
         goal = np.array([target.u, target.v])
+        # where the step began, for its corrections to come back to if they only make it worse
+        began = (float(np.hypot(*(goal - p))), Pose(base.x, base.y, base.z, self.pose.theta6))
         if not clipped and not last_step:
             # a recentred hole need only be further inside: the looser tolerance
-            self._correct_step(row, goal, self.settings.step_tolerance_px if recentre else None)
+            self._correct_step(row, goal, self.settings.step_tolerance_px if recentre else None, began=began)
         elif not clipped and self.kept is not None:
             # The last step too: the hole should now image at the axis image, known to the last
             # sweep's accuracy; J's error over the step (~10% of it) would add to that. With the
             # kept J only (no probe at the aligned pose). Where the aligned hole sits against the
             # peg's tip it may show hidden, or a correction be refused: the step stands then.
             try:
-                self._correct_step(row, goal, self._last_step_tolerance_px(row), probe=False)
+                self._correct_step(row, goal, self._last_step_tolerance_px(row), probe=False, began=began)
             except (FeatureLost, RobotRefused) as failed:
                 self._note(Phase.STEPPING, f'the last step is not corrected: {failed}')
         row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
@@ -699,7 +701,7 @@ class _Procedure:
             self._move(base.x + (1 - back) * step[0], base.y + (1 - back) * step[1], base.z, self.pose.theta6)
 
     def _correct_step(self, row: PositionRow, target: np.ndarray, tolerance_px: float | None = None,
-                      probe: bool = True):
+                      probe: bool = True, began: tuple[float, Pose] | None = None):
         """Close the loop on a step at the frozen end angle: the axis image does not move with
         theta6 or with translations, so where the feature lands after the step shows the step's
         error directly. Over a ~100 mm first step the perspective makes J, measured at the
@@ -708,12 +710,23 @@ class _Procedure:
         position.) With a kept J a correction is one small move: the budget and the tolerance are
         the kept ones (max_step_corrections 0 turns both off), or `tolerance_px`. A correction
         that hides the hole is backed off as a step is. `probe` False: no probe (the kept J or
-        nothing)."""
+        nothing).
+
+        A move that leaves the feature further from the target than it has been (`began`: the
+        distance and pose before the step) shows J wrong here, whatever made it so (a sense
+        learned from a bad probe, a hole half hidden by the peg): it is undone, back to where the
+        feature came nearest, and J is probed afresh there, or (`probe` False) the step stands
+        there."""
         s = self.settings
         kept = self.kept is not None and s.max_step_corrections > 0
         budget = s.kept_max_corrections if kept else s.max_step_corrections
         if tolerance_px is None:
             tolerance_px = s.kept_step_tolerance_px if self.kept else s.step_tolerance_px
+        slack = max(tolerance_px, REPROBE_NOISE_FACTOR * self._noise_px)
+        # (px from the target, pose, more slack) where the feature came nearest; the step's start
+        # was measured at the sweep's other end, which moves it by up to the ellipse's diameter
+        diameter = 2 * adaptive_sweep.radius_px(row.size_px2) if math.isfinite(row.size_px2) else 0.0
+        nearest = (*began, diameter) if began is not None else None
         last = None  # (pose before, step) of the last correction
         for _ in range(budget):
             try:
@@ -723,8 +736,22 @@ class _Procedure:
                     raise
                 self._back_off_until_seen(*last)
                 landed = self._measure()
-            if np.hypot(*(target - landed)) <= tolerance_px:
+            miss = float(np.hypot(*(target - landed)))
+            if miss <= tolerance_px:
                 return
+            if nearest is not None and miss > nearest[0] + slack + nearest[2]:
+                back = nearest[1]
+                self._note(Phase.STEPPING, f'the feature is {miss:.1f} px from its target, further from '
+                                           f'its target than before ({nearest[0]:.1f} px): J is wrong '
+                                           f'here; back to where it was nearest')
+                self._reprobe, self._last_move = True, None
+                self._move(back.x, back.y, back.z, self.pose.theta6)
+                if not probe:
+                    return
+                nearest, last = None, None
+                continue
+            if nearest is None or miss < nearest[0]:
+                nearest = (miss, self.pose, 0.0)
             jacobian, p = self._kept_here(), landed
             if jacobian is None and not probe:
                 return

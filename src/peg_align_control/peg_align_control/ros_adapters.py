@@ -110,6 +110,9 @@ def call_service(client, request, timeout_s: float, what: str, resend: bool = Tr
         raise WaitTimeout(f'timeout: {what} did not answer: {err}') from err
 
 
+# A robot clock that has not moved for this long (wall) at the end of a feature wait is the cause
+# of the wait's timeout: the simulator or driver stalled (it ticks many times a second).
+CLOCK_STILL_S = 2.0
 CLOCK_JUMP_BACK_S = 5.0  # a stamp this much older than the newest: the robot's clock restarted
 
 
@@ -335,17 +338,22 @@ class RosVision:
         `enough(fresh)` or one is LOST (bounded wait)."""
         since, track_start = clock_s(self._node), self._track_start_s
         deadline = time.monotonic() + self._timeout_s
+        clock_then, clock_moved = since, time.monotonic()
         with self._arrived:
             while True:
-                self._watch.check(clock_s(self._node))
+                now = clock_s(self._node)
+                if now != clock_then:
+                    clock_then, clock_moved = now, time.monotonic()
+                self._watch.check(now)
                 fresh = [f for f in self._features
                          if stamp_s(f.header.stamp) >= since and stamp_s(f.header.stamp) > track_start]
                 if enough(fresh) or any(f.state == FeaturePoint.STATE_LOST for f in fresh):
                     return fresh
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    now = clock_s(self._node)
-                    still = f', and {stalled(self._timeout_s)}' if now == since else ''
+                    # A robot that stalled part-way through the wait: frames stopped with its clock.
+                    still_s = time.monotonic() - clock_moved
+                    still = f', and {stalled(round(still_s, 1))}' if still_s >= CLOCK_STILL_S else ''
                     if now <= track_start:  # the track's frames are all ahead of this clock
                         still += (f'; the robot clock ({now:.3f} s) is back before the frame the track '
                                   f'started on ({track_start:.3f} s): was the robot restarted?')

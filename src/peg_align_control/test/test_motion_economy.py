@@ -11,6 +11,7 @@ from test_alignment import align, random_cell
 
 from peg_align_control.alignment import AlignmentSettings, run_alignment
 from peg_align_control.alignment_condition import StopRule
+from peg_align_control.image_jacobian import KeptJacobian
 from peg_align_control.protocols import Outcome, Phase
 
 PRODUCT = AlignmentSettings(insert=False)
@@ -107,3 +108,28 @@ def test_a_noise_sized_first_ellipse_teaches_no_turn_sense():
     result = run_alignment(cell, cell, u, v, PRODUCT)
     assert result.outcome == Outcome.ALIGNED, result.message
     assert cell.lateral_error_m() < 3e-3  # the noise's own limit here (~1.16 mm/px)
+
+
+@pytest.mark.parametrize('seed', [0, 2, 3])  # mounts whose last step needs corrections
+def test_a_last_step_correction_that_takes_the_feature_away_is_undone(monkeypatch, seed):
+    # The kept J carried to the last step's angle the wrong way (a turn sense learned from a bad
+    # probe, as after a stalled simulator in CI): each correction would take the feature further
+    # from the axis image, and the peg would go down beside the hole. The correction that made it
+    # worse is undone, and the last step stands where the feature came nearest.
+    cell, notes, wrong = random_cell(seed, noise_px=0.05), [], []
+    carried = KeptJacobian.at
+
+    def carried_the_wrong_way(kept, theta6):
+        return carried(replace(kept, sense=-kept.sense) if wrong and kept.sense else kept, theta6)
+
+    def at_the_last_step(fb):
+        notes.append(fb.message)
+        if fb.phase == Phase.STEPPING and fb.last_size_px2 <= 1.0:
+            wrong.append(True)
+
+    monkeypatch.setattr(KeptJacobian, 'at', carried_the_wrong_way)
+    result = align(cell, PRODUCT, on_feedback=at_the_last_step)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert wrong, 'no last step was made'
+    assert any('further from its target' in n for n in notes), notes
+    assert cell.lateral_error_m() < 0.2e-3

@@ -3,6 +3,7 @@ on publishing its last track's state (LOST on every frame), up to the frame the 
 on, and the server's clock may lag those stamps. Fakes for the node and the select service, no
 ROS graph."""
 
+import time
 from types import SimpleNamespace
 
 import pytest
@@ -73,3 +74,44 @@ def test_a_clock_gone_back_before_the_track_says_so(monkeypatch):
     node.on_feature(feature(3.0, FeaturePoint.STATE_TRACKING))
     with pytest.raises(ros_adapters.WaitTimeout, match='back before the frame the track started on'):
         vision.feature()
+
+
+def test_a_robot_that_stalls_part_way_through_a_feature_wait_is_named_as_the_cause(monkeypatch):
+    """Two frames came, then the simulator stopped with its clock: the timeout says it stalled
+    (before, only a wait whose clock never moved at all said so)."""
+    node = FakeNode()
+    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=0.6,
+                                    select_radius_px=10.0, watch=InputWatch(2.0, {}))
+    first = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
+    answer = SelectFeature.Response(success=True, feature=first)
+    monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
+    monkeypatch.setattr(ros_adapters, 'CLOCK_STILL_S', 0.3)
+    vision.select(50.0, 40.0)
+    began = time.monotonic()
+
+    def robot_clock():  # ticks for 0.15 s, then stands still
+        return SimpleNamespace(nanoseconds=int((SELECT_FRAME_S + min(time.monotonic() - began, 0.15)) * 1e9))
+
+    monkeypatch.setattr(node, 'get_clock', lambda: SimpleNamespace(now=robot_clock))
+    node.on_feature(feature(SELECT_FRAME_S + 0.05, FeaturePoint.STATE_TRACKING))
+    node.on_feature(feature(SELECT_FRAME_S + 0.1, FeaturePoint.STATE_TRACKING))
+    stalled = r'not enough tracked ones.*robot clock stood still for'
+    with pytest.raises(ros_adapters.WaitTimeout, match=stalled):
+        vision.feature()
+
+
+def test_a_clock_that_keeps_moving_is_not_called_stalled(monkeypatch):
+    node = FakeNode()
+    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=0.4,
+                                    select_radius_px=10.0, watch=InputWatch(2.0, {}))
+    first = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
+    answer = SelectFeature.Response(success=True, feature=first)
+    monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
+    monkeypatch.setattr(ros_adapters, 'CLOCK_STILL_S', 0.2)
+    vision.select(50.0, 40.0)
+    began = time.monotonic()
+    monkeypatch.setattr(node, 'get_clock', lambda: SimpleNamespace(now=lambda: SimpleNamespace(
+        nanoseconds=int((SELECT_FRAME_S + time.monotonic() - began) * 1e9))))
+    with pytest.raises(ros_adapters.WaitTimeout) as timeout:
+        vision.feature()  # no frames at all, the clock running: the camera, not the robot
+    assert 'stood still' not in str(timeout.value)
