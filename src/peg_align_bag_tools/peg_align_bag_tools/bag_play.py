@@ -148,10 +148,16 @@ class BagPlayer(Node):
         self.get_logger().info('bag_play resumed')
         return time.monotonic() - began
 
+    def _pause_at(self, pauses: list[int]) -> float:
+        """Pause at the first of `pauses` (taken off it) until resumed; the wall seconds spent."""
+        at_ns, k = pauses.pop(0), len(self._options.pause_at) - len(pauses)
+        self._resume.clear()
+        return self._wait_paused(f'at {at_ns} ns ({k}/{len(self._options.pause_at)})')
+
     def play_once(self) -> None:
         rate, until = self._options.rate, self._options.playback_until_nsec
         start_ns = self._reader.start_ns + round(self._options.start_offset * 1e9)
-        pauses = sorted(t for t in self._options.pause_at if t >= start_ns)
+        pauses = sorted(self._options.pause_at)  # one before the start offset pauses at the start
         clock_period_s = 1.0 / self._options.clock_hz
         wall0 = time.monotonic() + self._wait_paused('at the start (--start-paused)')
         next_clock = wall0
@@ -159,11 +165,11 @@ class BagPlayer(Node):
             if msg.timestamp_ns < start_ns:
                 continue
             if until is not None and msg.timestamp_ns > until:
+                while pauses and pauses[0] <= until:  # pauses after the last message played
+                    self._pause_at(pauses)
                 break
             while pauses and msg.timestamp_ns > pauses[0]:
-                at_ns, k = pauses.pop(0), len(self._options.pause_at) - len(pauses)
-                self._resume.clear()
-                wall0 += self._wait_paused(f'at {at_ns} ns ({k}/{len(self._options.pause_at)})')
+                wall0 += self._pause_at(pauses)
                 next_clock = time.monotonic()
             due = wall0 + (msg.timestamp_ns - start_ns) * 1e-9 / rate
             while True:

@@ -250,6 +250,7 @@ class _Procedure:
         self.kept: KeptJacobian | None = None  # with settings.kept_jacobian
         self._reprobe = False  # the kept J failed its check: probe at the next chance
         self._last_move: tuple[Pose, np.ndarray] | None = None  # pose and feature before a step
+        self._undone = ''  # what the last step's corrections undid, if anything
         self._noise_px = 0.0  # the last fit's rms: the tracking noise, once a sweep has shown it
         self._running_fits = True  # the fitter answers FIT (adaptive sweeps)
 
@@ -351,6 +352,7 @@ class _Procedure:
             step = self._step(row, base, jacobian, p, target, last_step=verdict.aligned)
             if verdict.aligned:
                 closed = f', then {row.corrections} correction(s) onto its target' if row.corrections else ''
+                closed += f'; {self._undone}' if self._undone else ''
                 return Outcome.ALIGNED, (f'aligned at position {self.position}: {verdict.reason}; '
                                          f'last step ({step[0] * 1e3:.3f}, {step[1] * 1e3:.3f}) mm applied'
                                          f'{closed}')
@@ -366,12 +368,12 @@ class _Procedure:
         self._phase(Phase.STEPPING)
         if self.kept is not None:
             self._last_move = self._before_move()  # the step teaches J where it lands
+        goal = np.array([target.u, target.v])
+        began = self._step_start(row, base, p, goal)
+        self._undone = ''
         self._move(base.x + step[0], base.y + step[1], base.z, self.pose.theta6)
         if self.settings.planned_sweeps and not last_step:
             self._back_off_until_seen(base, step)
-        goal = np.array([target.u, target.v])
-        # where the step began, for its corrections to come back to if they only make it worse
-        began = (float(np.hypot(*(goal - p))), Pose(base.x, base.y, base.z, self.pose.theta6))
         if not clipped and not last_step:
             # a recentred hole need only be further inside: the looser tolerance
             self._correct_step(row, goal, self.settings.step_tolerance_px if recentre else None, began=began)
@@ -386,6 +388,19 @@ class _Procedure:
                 self._note(Phase.STEPPING, f'the last step is not corrected: {failed}')
         row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
         return step
+
+    def _step_start(self, row: PositionRow, base: Pose, p: np.ndarray, goal: np.ndarray):
+        """(px from the goal, pose, slack) where a step begins, for its corrections to come back
+        to if they only make it worse: as measured just now at this angle (with a kept J), or
+        else p, measured at the sweep's other end, which the sweep moves by up to the ellipse's
+        diameter (None when no fit tells it)."""
+        if self._last_move is not None:
+            pose, here = self._last_move
+            return float(np.hypot(*(goal - here))), pose, 0.0
+        if not math.isfinite(row.size_px2):
+            return None
+        return (float(np.hypot(*(goal - p))), Pose(base.x, base.y, base.z, self.pose.theta6),
+                2 * adaptive_sweep.radius_px(row.size_px2))
 
     def _last_step_tolerance_px(self, row: PositionRow) -> float:
         """How near the axis image the last step must put the feature: the last sweep's need
@@ -701,7 +716,7 @@ class _Procedure:
             self._move(base.x + (1 - back) * step[0], base.y + (1 - back) * step[1], base.z, self.pose.theta6)
 
     def _correct_step(self, row: PositionRow, target: np.ndarray, tolerance_px: float | None = None,
-                      probe: bool = True, began: tuple[float, Pose] | None = None):
+                      probe: bool = True, began: tuple[float, Pose, float] | None = None):
         """Close the loop on a step at the frozen end angle: the axis image does not move with
         theta6 or with translations, so where the feature lands after the step shows the step's
         error directly. Over a ~100 mm first step the perspective makes J, measured at the
@@ -712,8 +727,8 @@ class _Procedure:
         that hides the hole is backed off as a step is. `probe` False: no probe (the kept J or
         nothing).
 
-        A move that leaves the feature further from the target than it has been (`began`: the
-        distance and pose before the step) shows J wrong here, whatever made it so (a sense
+        A move that leaves the feature further from the target than it has been (`began`: see
+        `_step_start`) shows J wrong here, whatever made it so (a sense
         learned from a bad probe, a hole half hidden by the peg): it is undone, back to where the
         feature came nearest, and J is probed afresh there, or (`probe` False) the step stands
         there."""
@@ -723,10 +738,7 @@ class _Procedure:
         if tolerance_px is None:
             tolerance_px = s.kept_step_tolerance_px if self.kept else s.step_tolerance_px
         slack = max(tolerance_px, REPROBE_NOISE_FACTOR * self._noise_px)
-        # (px from the target, pose, more slack) where the feature came nearest; the step's start
-        # was measured at the sweep's other end, which moves it by up to the ellipse's diameter
-        diameter = 2 * adaptive_sweep.radius_px(row.size_px2) if math.isfinite(row.size_px2) else 0.0
-        nearest = (*began, diameter) if began is not None else None
+        nearest = began  # (px from the target, pose, more slack) where the feature came nearest
         last = None  # (pose before, step) of the last correction
         for _ in range(budget):
             try:
@@ -741,10 +753,12 @@ class _Procedure:
                 return
             if nearest is not None and miss > nearest[0] + slack + nearest[2]:
                 back = nearest[1]
-                self._note(Phase.STEPPING, f'the feature is {miss:.1f} px from its target, further from '
-                                           f'its target than before ({nearest[0]:.1f} px): J is wrong '
-                                           f'here; back to where it was nearest')
+                self._undone = (f'a move that left the feature {miss:.1f} px from its target, further '
+                                f'than before ({nearest[0]:.1f} px), was undone')
+                self._note(Phase.STEPPING, f'{self._undone}: J is wrong here')
                 self._reprobe, self._last_move = True, None
+                if last is not None:
+                    row.corrections -= 1  # the correction undone
                 self._move(back.x, back.y, back.z, self.pose.theta6)
                 if not probe:
                     return

@@ -353,7 +353,8 @@ class RosVision:
                 if left <= 0:
                     # A robot that stalled part-way through the wait: frames stopped with its clock.
                     still_s = time.monotonic() - clock_moved
-                    still = f', and {stalled(round(still_s, 1))}' if still_s >= CLOCK_STILL_S else ''
+                    still_enough = min(CLOCK_STILL_S, 0.9 * self._timeout_s)  # (a short timeout_s)
+                    still = f', and {stalled(round(still_s, 1))}' if still_s >= still_enough else ''
                     if now <= track_start:  # the track's frames are all ahead of this clock
                         still += (f'; the robot clock ({now:.3f} s) is back before the frame the track '
                                   f'started on ({track_start:.3f} s): was the robot restarted?')

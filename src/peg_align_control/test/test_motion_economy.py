@@ -131,5 +131,6 @@ def test_a_last_step_correction_that_takes_the_feature_away_is_undone(monkeypatc
     result = align(cell, PRODUCT, on_feedback=at_the_last_step)
     assert result.outcome == Outcome.ALIGNED, result.message
     assert wrong, 'no last step was made'
-    assert any('further from its target' in n for n in notes), notes
+    assert any('was undone' in n for n in notes), notes
+    assert 'was undone' in result.message, result.message
     assert cell.lateral_error_m() < 0.2e-3

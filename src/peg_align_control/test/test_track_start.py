@@ -80,12 +80,12 @@ def test_a_robot_that_stalls_part_way_through_a_feature_wait_is_named_as_the_cau
     """Two frames came, then the simulator stopped with its clock: the timeout says it stalled
     (before, only a wait whose clock never moved at all said so)."""
     node = FakeNode()
-    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=0.6,
+    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=1.0,
                                     select_radius_px=10.0, watch=InputWatch(2.0, {}))
     first = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
     answer = SelectFeature.Response(success=True, feature=first)
     monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
-    monkeypatch.setattr(ros_adapters, 'CLOCK_STILL_S', 0.3)
+    monkeypatch.setattr(ros_adapters, 'CLOCK_STILL_S', 0.3)  # of the 0.85 s it stands still
     vision.select(50.0, 40.0)
     began = time.monotonic()
 
