@@ -102,6 +102,9 @@ SENSE_NOISE_FACTOR = 20.0
 SENSE_MIN_RADIUS_PX = 5.0
 SAME_Z_M = 1e-5
 LAST_STEP_TOLERANCE_M = 0.02e-3  # with a kept J the last step is corrected to this, on the table
+# A move that leaves the feature at least this much (px) further from its target than it has been
+# is undone: the last step's tolerance can be hundredths of a pixel, under the measurement noise.
+MIN_WORSE_PX = 0.5
 
 
 @dataclass(frozen=True)
@@ -737,7 +740,7 @@ class _Procedure:
         budget = s.kept_max_corrections if kept else s.max_step_corrections
         if tolerance_px is None:
             tolerance_px = s.kept_step_tolerance_px if self.kept else s.step_tolerance_px
-        slack = max(tolerance_px, REPROBE_NOISE_FACTOR * self._noise_px)
+        slack = max(tolerance_px, REPROBE_NOISE_FACTOR * self._noise_px, MIN_WORSE_PX)
         nearest = began  # (px from the target, pose, more slack) where the feature came nearest
         last = None  # (pose before, step) of the last correction
         for _ in range(budget):
