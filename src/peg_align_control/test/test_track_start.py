@@ -40,17 +40,26 @@ def feature(t, state, u=50.0, message=''):
     return FeaturePoint(header=Header(stamp=stamp), u=u, v=40.0, quality=0.9, state=state, message=message)
 
 
-def test_the_last_tracks_lost_on_the_select_frame_does_not_end_the_new_goal(monkeypatch):
+def selected(monkeypatch, timeout_s, before=()):
+    """A RosVision on a fake node whose track was just selected on the frame at SELECT_FRAME_S,
+    the features `before` having come first; (node, vision)."""
     node = FakeNode()
-    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=1.0,
+    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=timeout_s,
                                     select_radius_px=10.0, watch=InputWatch(2.0, {}))
-    lost = 'occluded for 4.0 s, longer than 4 s'
-    node.on_feature(feature(SELECT_FRAME_S - 0.1, FeaturePoint.STATE_LOST, message=lost))
-    node.on_feature(feature(SELECT_FRAME_S, FeaturePoint.STATE_LOST, message=lost))
+    for msg in before:
+        node.on_feature(msg)
     started = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
     answer = SelectFeature.Response(success=True, feature=started)
     monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
     assert vision.select(50.0, 40.0) == (50.0, 40.0)
+    return node, vision
+
+
+def test_the_last_tracks_lost_on_the_select_frame_does_not_end_the_new_goal(monkeypatch):
+    lost = 'occluded for 4.0 s, longer than 4 s'
+    node, vision = selected(monkeypatch, 1.0, before=(
+        feature(SELECT_FRAME_S - 0.1, FeaturePoint.STATE_LOST, message=lost),
+        feature(SELECT_FRAME_S, FeaturePoint.STATE_LOST, message=lost)))
     for k, u in enumerate((50.0, 51.0, 53.0), start=1):  # the new track's frames
         node.on_feature(feature(SELECT_FRAME_S + k / 30, FeaturePoint.STATE_TRACKING, u=u))
     assert vision.feature() == (52.0, 40.0)  # the settle frame skipped, the next two averaged
@@ -62,13 +71,7 @@ def test_the_last_tracks_lost_on_the_select_frame_does_not_end_the_new_goal(monk
 
 
 def test_a_clock_gone_back_before_the_track_says_so(monkeypatch):
-    node = FakeNode()
-    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=0.2,
-                                    select_radius_px=10.0, watch=InputWatch(2.0, {}))
-    started = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
-    answer = SelectFeature.Response(success=True, feature=started)
-    monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
-    vision.select(50.0, 40.0)
+    node, vision = selected(monkeypatch, 0.2)
     monkeypatch.setattr(node, 'get_clock', lambda: SimpleNamespace(now=lambda: SimpleNamespace(
         nanoseconds=int(3.0 * 1e9))))  # a restarted simulator: its clock from zero again
     node.on_feature(feature(3.0, FeaturePoint.STATE_TRACKING))
@@ -79,14 +82,8 @@ def test_a_clock_gone_back_before_the_track_says_so(monkeypatch):
 def test_a_robot_that_stalls_part_way_through_a_feature_wait_is_named_as_the_cause(monkeypatch):
     """Two frames came, then the simulator stopped with its clock: the timeout says it stalled
     (before, only a wait whose clock never moved at all said so)."""
-    node = FakeNode()
-    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=1.0,
-                                    select_radius_px=10.0, watch=InputWatch(2.0, {}))
-    first = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
-    answer = SelectFeature.Response(success=True, feature=first)
-    monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
+    node, vision = selected(monkeypatch, 1.0)
     monkeypatch.setattr(ros_adapters, 'CLOCK_STILL_S', 0.3)  # of the 0.85 s it stands still
-    vision.select(50.0, 40.0)
     began = time.monotonic()
 
     def robot_clock():  # ticks for 0.15 s, then stands still
@@ -101,14 +98,8 @@ def test_a_robot_that_stalls_part_way_through_a_feature_wait_is_named_as_the_cau
 
 
 def test_a_clock_that_keeps_moving_is_not_called_stalled(monkeypatch):
-    node = FakeNode()
-    vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=0.4,
-                                    select_radius_px=10.0, watch=InputWatch(2.0, {}))
-    first = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
-    answer = SelectFeature.Response(success=True, feature=first)
-    monkeypatch.setattr(ros_adapters, 'call_service', lambda *args, **kwargs: answer)
+    node, vision = selected(monkeypatch, 0.4)
     monkeypatch.setattr(ros_adapters, 'CLOCK_STILL_S', 0.2)
-    vision.select(50.0, 40.0)
     began = time.monotonic()
     monkeypatch.setattr(node, 'get_clock', lambda: SimpleNamespace(now=lambda: SimpleNamespace(
         nanoseconds=int((SELECT_FRAME_S + time.monotonic() - began) * 1e9))))
