@@ -228,6 +228,27 @@ def draw_scene(rng) -> dict:
                 blur_sigma_px=float(rng.uniform(0, 0.6)))
 
 
+def user_scene(rng, preset: dict, redrawn: dict) -> tuple[dict, UserView]:
+    """The next drawn scene a user would start from, and what they meet there; every draw a user
+    could not start from is counted in redrawn under examine()'s reason."""
+    while True:
+        scene = draw_scene(rng)
+        # A preset's settings (its camera's noise and blur) win over the scene's draws.
+        scene.update({k: v for k, v in preset.items() if k in scene})
+        why, view = examine(SimParams(**{**preset, **scene}))
+        if not why:
+            return scene, view
+        redrawn[why] = redrawn.get(why, 0) + 1
+
+
+def redrawn_summary(kept: int, redrawn: dict) -> str:
+    """One line: how many scenes were drawn for the kept ones, and why the others were drawn again."""
+    again = sum(redrawn.values())
+    counts = sorted(redrawn.items(), key=lambda kv: -kv[1])
+    return (f'scenes drawn: {kept + again}; drawn again ({again}): '
+            + (', '.join(f'{n} x {why}' for why, n in counts) or 'none'))
+
+
 def describe(scene: dict) -> str:
     dx, dy = scene['start_offset_xy']
     return (f'mount {scene["seed"]}, fov {math.degrees(scene["camera_fov_rad"]):.0f} deg, start '
@@ -411,14 +432,7 @@ def main(argv=None):
           f'{"meets":>5} {"outcome":<18} {"pos":>3} {"probes":>6} {"swept":>6} {"error":>8} {"ins":>3} '
           f'{"goal s":>6} {"wall s":>6}')
     for trial in range(args.trials):
-        while True:
-            scene = draw_scene(rng)
-            # A preset's settings (its camera's noise and blur) win over the scene's draws.
-            scene.update({k: v for k, v in preset.items() if k in scene})
-            why, view = examine(SimParams(**{**preset, **scene}))
-            if not why:
-                break
-            redrawn[why] = redrawn.get(why, 0) + 1
+        scene, view = user_scene(rng, preset, redrawn)
         if args.only is not None and trial not in args.only:
             continue
         for loop in loops:
@@ -440,10 +454,7 @@ def main(argv=None):
           f'the peg (p: within {NEAR_PX:g} px of it),')
     print(f' B it leaves the image (b: within {NEAR_PX:g} px of the border), A the axis image is outside the '
           f'image (a: within {CLICK_MARGIN_PX:g} px of the border), W a +X/+Y probe leaves the workspace)')
-    kept = args.trials + sum(redrawn.values())
-    counts = sorted(redrawn.items(), key=lambda kv: -kv[1])
-    print(f'scenes drawn: {kept}; drawn again ({sum(redrawn.values())}): '
-          + (', '.join(f'{n} x {why}' for why, n in counts) or 'none'))
+    print(redrawn_summary(args.trials, redrawn))
     print('\nwhat a user meets in each scene (ground truth, today\'s first sweep):')
     for r in rows:
         if r['loop'] == loops[0]:

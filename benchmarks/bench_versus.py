@@ -35,6 +35,7 @@ table and the figure are made from that file (--report-only makes them without r
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -48,7 +49,7 @@ import calibrated_pipeline as cal
 import numpy as np
 import taught_servo
 import versus_plan as plan
-from bench_align import CLIENT_TIMEOUT_S, describe, draw_scene, examine, machine
+from bench_align import CLIENT_TIMEOUT_S, describe, machine, redrawn_summary, user_scene
 
 from peg_align_bringup.launcher import (
     Graph,
@@ -391,7 +392,7 @@ def run_product(out: Path) -> dict:
 
 def run_scene(index: int, scene: dict, preset: str, methods, args, rng, emit) -> None:
     """Calibrate A, teach B (if they run), then each of methods at every rung; each row to emit()."""
-    preset_params = presets.preset_parameters(preset) if preset != 'plain' else {}
+    preset_params = _preset_parameters(preset)
     sim = {**scene, 'real_time_factor': args.rtf}
     overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in sim.items()]
     config = load_config(default_config(), overrides, [preset] if preset != 'plain' else [])
@@ -572,6 +573,31 @@ def targets(rows: list[dict]) -> list[str]:
                      f'{success(preset, "product", 0, 0)} inserted), calibrated {calibrated * 1e3:.3f} mm ('
                      f'{success(preset, "calibrated", 0, 0)} inserted): target product at least as accurate '
                      f'{"met" if product <= calibrated else "NOT met"}')
+    return lines
+
+
+def _preset_parameters(preset: str) -> dict:
+    """The simulator parameters a preset sets over a scene's draws ('plain' sets none)."""
+    return presets.preset_parameters(preset) if preset != 'plain' else {}
+
+
+@functools.cache
+def drawn_scenes(preset: str, count: int, seed: int) -> tuple[tuple[dict, ...], dict]:
+    """The first count scenes bench_align draws for preset, each one a user would start from, and
+    the draws left out because a user could not start there (redrawn, by reason)."""
+    rng, redrawn = np.random.default_rng(seed), {}
+    return tuple(user_scene(rng, _preset_parameters(preset), redrawn)[0] for _ in range(count)), redrawn
+
+
+def draws(rows: list[dict], seed: int) -> list[str]:
+    """Per preset, the draws left out of the rows' scenes and why: drawn again as the run drew them."""
+    lines = ['']
+    for preset in dict.fromkeys(r['preset'] for r in rows):
+        seeds = {r['scene_index']: r['scene']['seed'] for r in rows if r['preset'] == preset and 'scene' in r}
+        scenes, redrawn = drawn_scenes(preset, max(seeds) + 1, seed)
+        lines.append(f'{preset}: {redrawn_summary(len(scenes), redrawn)}')
+        if any(scenes[i]['seed'] != mount for i, mount in seeds.items()):
+            lines.append(f'  (the rows\' scenes are not the ones rng seed {seed} draws: run with its --seed)')
     return lines
 
 
@@ -765,16 +791,9 @@ def main(argv=None):
 
         run_started = time.monotonic()
         for preset in presets_run:
-            rng = np.random.default_rng(args.seed)
             started = time.monotonic()
             for index in range(args.scenes):
-                while True:  # the scenes bench_align draws: redrawn only where a user could not start
-                    scene = draw_scene(rng)
-                    preset_params = presets.preset_parameters(preset) if preset != 'plain' else {}
-                    scene.update({k: v for k, v in preset_params.items() if k in scene})
-                    why, _ = examine(SimParams(**{**preset_params, **scene}))
-                    if not why:
-                        break
+                scene = drawn_scenes(preset, args.scenes, args.seed)[0][index]
                 bump_rng = np.random.default_rng([args.seed, index])
                 methods = [m for m in args.methods if m not in have.get((preset, index), ())]
                 if not methods or (args.scene_indices is not None and index not in args.scene_indices):
@@ -799,6 +818,7 @@ def main(argv=None):
           '"over"; success: aligned and inserted; moves: /puma/move_to goals in the goal)\n')
     print('\n'.join(targets(rows)))
     print('\n'.join(details(rows)))
+    print('\n'.join(draws(rows, args.seed)))
     print(f'\nfigure: {plot(rows, args.out / "bench_versus.png")}; rows: {rows_file}')
 
 

@@ -1,8 +1,10 @@
-"""bench_versus.py's bookkeeping of a long run taken up again (--resume, --remeasure), without ROS."""
+"""bench_versus.py's bookkeeping, without ROS: a long run taken up again (--resume, --remeasure), and
+the scene draws left out because a user could not start there."""
 
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'benchmarks'))
@@ -69,3 +71,29 @@ def test_methods_and_scene_indices_are_parsed_or_refused():
             bv._methods(bad)
     with pytest.raises(Exception, match='like 0,3,7-9'):
         bv._indices('seven')
+
+
+def test_the_draws_left_out_are_counted_with_their_reasons(monkeypatch):
+    import bench_align
+
+    verdicts = iter(['start unreachable', '', 'start unreachable', 'target hole not in the first frame', ''])
+    monkeypatch.setattr(bench_align, 'examine', lambda params: (next(verdicts), None))
+    rng, redrawn = np.random.default_rng(7), {}
+    first, _ = bench_align.user_scene(rng, {}, redrawn)
+    second, _ = bench_align.user_scene(rng, {}, redrawn)
+    assert first != second
+    assert redrawn == {'start unreachable': 2, 'target hole not in the first frame': 1}
+    assert bench_align.redrawn_summary(2, redrawn) == (
+        'scenes drawn: 5; drawn again (3): 2 x start unreachable, 1 x target hole not in the first frame')
+
+
+def test_the_report_names_the_draws_the_rows_scenes_left_out():
+    scenes, redrawn = bv.drawn_scenes('plain', 3, 1)
+    rows = [dict(preset='plain', scene_index=i, scene=s, kind='goal') for i, s in enumerate(scenes)]
+    lines = bv.draws(rows, 1)
+    again = sum(redrawn.values())
+    assert lines[1].startswith(f'plain: scenes drawn: {3 + again}; drawn again ({again}): ')
+    assert all(f'{n} x {why}' in lines[1] for why, n in redrawn.items())
+    assert len(lines) == 2
+    rows[1] = {**rows[1], 'scene': {**scenes[1], 'seed': scenes[1]['seed'] + 1}}
+    assert 'not the ones rng seed 1 draws' in bv.draws(rows, 1)[2]
