@@ -594,6 +594,8 @@ def draws(rows: list[dict], seed: int) -> list[str]:
     lines = ['']
     for preset in dict.fromkeys(r['preset'] for r in rows):
         seeds = {r['scene_index']: r['scene']['seed'] for r in rows if r['preset'] == preset and 'scene' in r}
+        if not seeds:
+            continue
         scenes, redrawn = drawn_scenes(preset, max(seeds) + 1, seed)
         lines.append(f'{preset}: {redrawn_summary(len(scenes), redrawn)}')
         if any(scenes[i]['seed'] != mount for i, mount in seeds.items()):
