@@ -139,9 +139,9 @@ def wait_future(node, future, timeout=10.0):
 
 
 def call_service(node, client, request, timeout=10.0, resend=True):
-    """A service's response, spinning the test node; TimeoutError if there is none. A fresh
-    client's lost first answer is resent (node_support.call_with_resend): resend=False for a
-    request the server must not run twice."""
+    """A service's response, spinning the test node; TimeoutError if there is none. A lost
+    answer is resent (node_support.call_with_resend): resend=False for a request the server
+    must not run twice."""
     from peg_align_common.node_support import RESEND_S, call_with_resend
 
     assert client.wait_for_service(timeout_sec=10.0), f'{client.srv_name} not available'
@@ -201,6 +201,23 @@ def send_goal(node, client, feedback_callback=None, **fields):
 
     sent = client.send_goal_async(Align.Goal(**fields), feedback_callback=feedback_callback)
     return wait_future(node, sent, 30.0)
+
+
+def goal_result(node, handle, timeout=60.0):
+    """The goal's result response (its .status and .result), or TimeoutError. The result request
+    is a service call whose answer the rmw can drop ("failed to send response (timeout)") while
+    the server's result writer has not matched this client yet, so it is asked again every
+    ResultWatch.RESULT_CHECK_S, as align_client does."""
+    from peg_align_control.align_client import ResultWatch
+
+    futures = [handle.get_result_async()]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        step = min(ResultWatch.RESULT_CHECK_S, max(0.0, deadline - time.monotonic()))
+        if spin_until(node, lambda: any(f.done() for f in futures), step):
+            return next(f for f in futures if f.done()).result()
+        futures.append(handle.get_result_async())
+    raise TimeoutError(f'no goal result within {timeout} s ({len(futures)} requests sent)')
 
 
 LAUNCH_FILE = (Path(__file__).resolve().parents[1] / 'src' / 'peg_align_bringup' / 'launch'

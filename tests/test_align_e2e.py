@@ -22,7 +22,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
-from harness import align_action, executable_path, send_goal, sim_truth, spin_until, wait_future
+from harness import align_action, executable_path, goal_result, send_goal, sim_truth, spin_until, wait_future
 from peg_align_common import contract, vision_names
 from peg_align_control import names
 from peg_align_control.axis_image import projective_centre
@@ -45,7 +45,7 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole, encoding):
     sent_s = arm.theta6[-1][0]  # the robot's clock, at most a frame before the goal went out
     handle = send_goal(ros_node, client, feature_u=hole.u, feature_v=hole.v)
     assert handle.accepted
-    result = wait_future(ros_node, handle.get_result_async(), 240.0).result
+    result = goal_result(ros_node, handle, 240.0).result
     seen = len(arm.theta6)
     assert spin_until(ros_node, lambda: len(arm.theta6) > seen, timeout=5.0)
     answered_s = arm.theta6[-1][0]
@@ -117,7 +117,7 @@ def cancel_and_check(node, handle, samples, tol):
     response = wait_future(node, handle.cancel_goal_async(), 10.0)
     assert response.return_code == CancelGoal.Response.ERROR_NONE, response
     assert [bytes(g.goal_id.uuid) for g in response.goals_canceling] == [bytes(handle.goal_id.uuid)]
-    result = wait_future(node, handle.get_result_async(), 30.0)
+    result = goal_result(node, handle, 30.0)
     assert result.status == GoalStatus.STATUS_CANCELED
     assert result.result.outcome == Align.Result.OUTCOME_CANCELED, result.result.message
     spin_until(node, lambda: False, 1.0)  # 2 s of robot time: an arm still moving would show it
@@ -243,7 +243,7 @@ def test_a_simulator_slower_than_real_time_does_not_time_out_its_moves(graph, ro
     assert spin_until(ros_node, lambda: result.done() or any(f.phase in swept for f in feedback), 90.0)
     assert not result.done(), result.result().result.message
     wait_future(ros_node, handle.cancel_goal_async(), 10.0)
-    assert wait_future(ros_node, result, 30.0).result.outcome == Align.Result.OUTCOME_CANCELED
+    assert goal_result(ros_node, handle, 30.0).result.outcome == Align.Result.OUTCOME_CANCELED
 
 
 def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays_usable(graph, ros_node):
@@ -267,7 +267,7 @@ def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays
                  stop_rule=Align.Goal.STOP_RULE_PAPER)
     first = send_goal(ros_node, client, **quick)
     assert first.accepted, rejections(server)
-    finished = wait_future(ros_node, first.get_result_async(), 90.0)
+    finished = goal_result(ros_node, first, 90.0)
     assert finished.status == GoalStatus.STATUS_SUCCEEDED, finished.result.message
     assert finished.result.outcome == Align.Result.OUTCOME_ALIGNED, finished.result.message
     tip = sim_truth(ros_node, 0).peg_tip

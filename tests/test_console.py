@@ -25,6 +25,7 @@ from harness import (  # noqa: E402
     align_action,
     executable_path,
     get_parameters,
+    goal_result,
     launch_file_nodes,
     send_goal,
     sim_truth,
@@ -211,7 +212,7 @@ def test_the_console_page_shows_the_camera_starts_an_alignment_from_a_click_and_
                      '"goal rejected: another alignment is running")', 15.0,
                      "align_server's refusal on the page")
         wait_future(ros_node, other.cancel_goal_async(), 10.0)
-        wait_future(ros_node, other.get_result_async(), 30.0)
+        goal_result(ros_node, other, 30.0)
 
         # The operator clicks the target hole, to align and insert.
         spin_until(ros_node, lambda: len(published) >= 2, 5.0)

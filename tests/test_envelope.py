@@ -24,7 +24,7 @@ import math
 
 import pytest
 
-from harness import align_action, call_service, send_goal, sim_truth, wait_future
+from harness import align_action, call_service, goal_result, send_goal, sim_truth, wait_future
 from peg_align_interfaces.action import Align
 
 SCENES = {
@@ -48,7 +48,7 @@ def start_and_send(graph, ros_node, scene, feedback=None):
     assert hole.in_view and min(hole.u, IMAGE_W - 1 - hole.u, hole.v, IMAGE_H - 1 - hole.v) >= CLICK_MARGIN_PX
     handle = send_goal(ros_node, align_action(ros_node), feedback, feature_u=hole.u, feature_v=hole.v)
     assert handle.accepted
-    return wait_future(ros_node, handle.get_result_async(), 300.0).result
+    return goal_result(ros_node, handle, 300.0).result
 
 
 @pytest.mark.parametrize('scene', ['behind-peg', 'over-border', 'workspace-edge'])
@@ -107,7 +107,7 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     # hidden from about 22 to 37 deg of this turn (ground truth, see the module docstring)
     goal = MoveTo.Goal(x=tip.x, y=tip.y, z=tip.z, theta6=math.radians(50.0), max_turn_rate=0.5)
     handle = wait_future(ros_node, move.send_goal_async(goal), 10.0)
-    assert wait_future(ros_node, handle.get_result_async(), 60.0).result.success
+    assert goal_result(ros_node, handle, 60.0).result.success
     spin_until(ros_node, lambda: False, 1.0)  # the last frames
     states = [f.state for f in features]
     runs = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]

@@ -20,6 +20,7 @@ from harness import (
     NodeProcess,
     align_action,
     call_service,
+    goal_result,
     send_goal,
     set_sim_parameters,
     sim_truth,
@@ -110,7 +111,7 @@ def move(ros_node, x, y, z, theta6=0.0):
     assert client.wait_for_server(timeout_sec=20.0)
     handle = wait_future(ros_node, client.send_goal_async(MoveTo.Goal(x=x, y=y, z=z, theta6=theta6)), 20.0)
     assert handle.accepted
-    result = wait_future(ros_node, handle.get_result_async(), 60.0).result
+    result = goal_result(ros_node, handle, 60.0).result
     assert result.success, result.message
 
 
@@ -148,7 +149,7 @@ def start_goal(ros_node, feedback=None):
 
 
 def result_of(ros_node, handle, timeout_s=GOAL_TIMEOUT_S):
-    return wait_future(ros_node, handle.get_result_async(), timeout_s).result
+    return goal_result(ros_node, handle, timeout_s).result
 
 
 def when_sweeping(ros_node, feedback, after_s=1.0):

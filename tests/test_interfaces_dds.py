@@ -5,7 +5,7 @@ from pathlib import Path
 
 from rclpy.action import ActionClient
 
-from harness import spin_until, wait_future
+from harness import goal_result, spin_until, wait_future
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import ImageEllipse
 
@@ -24,7 +24,7 @@ def test_align_goal_and_image_ellipse_cross_processes(launch, ros_node):
     goal = Align.Goal(feature_u=101.5, feature_v=77.25, size_tolerance_px2=0.5)
     handle = wait_future(ros_node, client.send_goal_async(goal), 10)
     assert handle.accepted
-    result = wait_future(ros_node, handle.get_result_async(), 10).result
+    result = goal_result(ros_node, handle, 10).result
     assert (result.final_x, result.final_y, result.message) == (101.5, 77.25, 'echo')
     assert list(result.positions[0].jacobian) == [1.0, 2.0, 3.0, 4.0]
     assert result.positions[0].x == goal.probe_step  # the default travelled with the goal

@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-from harness import call_service, get_parameters, set_sim_parameters, spin_until, wait_future
+from harness import call_service, get_parameters, goal_result, set_sim_parameters, spin_until, wait_future
 from puma_sim import names
 from puma_sim.params import SimParams
 
@@ -41,7 +41,7 @@ def _move(ros_node, client, x, y, z, theta6, speed=0.0, rate=0.0, cancel_after_f
     if cancel_after_feedback:
         assert spin_until(ros_node, lambda: len(feedback) >= cancel_after_feedback, 20)
         wait_future(ros_node, handle.cancel_goal_async())
-    response = wait_future(ros_node, handle.get_result_async(), timeout=60)
+    response = goal_result(ros_node, handle, 60)
     return response, feedback
 
 

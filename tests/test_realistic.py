@@ -8,7 +8,7 @@ noise. The operator clicks the target hole where the simulator shows it.
 
 import numpy as np
 
-from harness import align_action, send_goal, sim_truth, spin_until, wait_future
+from harness import align_action, goal_result, send_goal, sim_truth, spin_until
 from peg_align_interfaces.action import Align
 
 
@@ -31,7 +31,7 @@ def test_the_realistic_camera_aligns_and_inserts(graph, ros_node):
     handle = send_goal(ros_node, align_action(ros_node), lambda m: feedback.append(m.feedback),
                        feature_u=hole.u, feature_v=hole.v)
     assert handle.accepted
-    result = wait_future(ros_node, handle.get_result_async(), 300.0).result
+    result = goal_result(ros_node, handle, 300.0).result
     assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
     end = sim_truth(ros_node, target)
     assert end.lateral_error <= 0.2e-3, end.verdict

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import align_action, call_service, send_goal, spin_until, wait_future
+from harness import align_action, call_service, goal_result, send_goal, spin_until
 from peg_align_common import vision_names
 from peg_align_control import names as control_names
 from peg_align_interfaces.action import Align
@@ -109,7 +109,7 @@ def test_the_graph_aligns_against_a_driver_that_is_not_the_simulator(launch, ros
     u, v = mount.project(x, y, z, theta0, (*HOLES[0], 0.0))  # where the operator clicks
     handle = send_goal(ros_node, align_action(ros_node), feature_u=float(u), feature_v=float(v))
     assert handle.accepted
-    result = wait_future(ros_node, handle.get_result_async(), 240.0).result
+    result = goal_result(ros_node, handle, 240.0).result
     assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
     error_m = math.hypot(result.final_x - HOLES[0][0], result.final_y - HOLES[0][1])
     assert error_m <= 0.5e-3, (error_m, result.message)

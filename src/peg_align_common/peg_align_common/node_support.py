@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import sys
 import time
-import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -123,8 +122,6 @@ class TimeBaseCheck:
             f'(use_sim_time is {str(sim).lower()}): two different clocks, so stamps will not match; {fix}')
 
 
-# Service clients that have had an answer: their response path is known to be matched.
-_answered: weakref.WeakSet = weakref.WeakSet()
 RESEND_S = 1.5
 
 
@@ -137,12 +134,12 @@ def call_with_resend(client, request, timeout_s: float, wait: Callable[[object, 
 
     Why resend: a client is "ready" once the server's request reader has matched it, but the
     server's response writer may not yet have matched the client's response reader; the rmw then
-    drops the response ("failed to send response (timeout)"), so the first call on a fresh client
-    can go unanswered for good under load. While a client has never been answered, the request
-    is sent again every resend_s, the earlier ones left pending: a server that is only slow (a
-    loaded machine) answers the first, and that answer is taken. The server may then run the
-    request more than once: resend_s=None for a request that must not run twice. After a
-    client's first answer nothing is resent (a lost reply is then a real fault).
+    drops the response ("failed to send response (timeout)"). That happens on a fresh client and
+    again on an old one whose server was restarted (a respawned tracker), so an unanswered
+    request is sent again after resend_s, then after twice that, and so on, the earlier ones
+    left pending: a server that is only slow (a loaded machine) answers the first, and that
+    answer is taken, while the doubling keeps a slow server from being flooded. The server may
+    run the request more than once: resend_s=None for a request that must not run twice.
     """
     deadline = time.monotonic() + timeout_s
     answered = Future()  # done with the first response to any of the requests
@@ -155,17 +152,17 @@ def call_with_resend(client, request, timeout_s: float, wait: Callable[[object, 
 
     try:
         send()
+        interval = resend_s
         while True:
-            resend = resend_s is not None and client not in _answered
             left = max(0.0, deadline - time.monotonic())
-            wait(answered, min(left, resend_s) if resend else left)
+            wait(answered, left if interval is None else min(left, interval))
             if answered.done():
-                _answered.add(client)
                 return answered.result()
-            if not resend or time.monotonic() >= deadline:
+            if interval is None or time.monotonic() >= deadline:
                 raise TimeoutError(f'service {client.srv_name}: no answer within {timeout_s:g} s '
                                    f'({len(pending)} request{"s" if len(pending) > 1 else ""} sent)')
             send()
+            interval *= 2
     finally:
         for future in pending:
             if not future.done():

@@ -19,6 +19,7 @@ class FakeClient:
     def __init__(self, answered, delay_s=0.0):
         self.answered, self.delay_s = set(answered), delay_s
         self.sent: list[tuple[str, Future]] = []
+        self.sent_at: list[float] = []
         self.removed: list[Future] = []
         self.timers: list[threading.Timer] = []
 
@@ -26,6 +27,7 @@ class FakeClient:
         future = Future()
         n = len(self.sent)
         self.sent.append((request, future))
+        self.sent_at.append(time.monotonic())
         if n in self.answered:
             timer = threading.Timer(self.delay_s, future.set_result, [f'response {n}'])
             self.timers.append(timer)
@@ -57,33 +59,33 @@ def test_a_lost_first_answer_is_resent_after_the_resend_interval():
 
 
 def test_a_slow_server_is_answered_by_its_first_response():
-    # Each answer comes after 3 resend intervals: dropping a request at its resend would lose
-    # every answer.
-    client = FakeClient(answered=range(100), delay_s=0.15)
+    # Each answer comes 0.3 s after its request, after the resends at 0.05, 0.15 and 0.35 s:
+    # dropping a request at its resend would take a later answer, not the first.
+    client = FakeClient(answered=range(100), delay_s=0.3)
     assert call_with_resend(client, 'request', 5.0, client.wait, resend_s=0.05) == 'response 0'
-    assert 3 <= len(client.sent) <= 5
+    assert 3 <= len(client.sent) <= 4
     futures = client.futures()
     assert set(map(id, client.removed)) == {id(f) for f in futures[1:]}  # the later ones dropped
 
 
-def test_after_the_first_answer_nothing_is_resent():
-    client = FakeClient(answered={0})
+def test_a_client_answered_before_is_resent_to_when_its_server_was_restarted():
+    # The first call was answered; the server then restarted, and its new response writer has
+    # not matched the client yet, so the next call's first answer is lost (a respawned tracker).
+    client = FakeClient(answered={0, 2})
     assert call_with_resend(client, 'first', 5.0, client.wait, resend_s=0.05) == 'response 0'
-    start = time.monotonic()
-    with pytest.raises(TimeoutError, match=r'/fake/service: no answer within 0.2 s \(1 request sent\)'):
-        call_with_resend(client, 'stop', 0.2, client.wait, resend_s=0.05)
-    assert time.monotonic() - start >= 0.2  # the whole timeout, on one request
-    assert [r for r, _ in client.sent] == ['first', 'stop']
-    assert client.removed == client.futures()[1:]
+    assert call_with_resend(client, 'detect', 5.0, client.wait, resend_s=0.05) == 'response 2'
+    assert [r for r, _ in client.sent] == ['first', 'detect', 'detect']
+    assert client.removed == client.futures()[1:2]
 
 
-def test_a_never_answered_client_gives_up_at_the_timeout():
+def test_a_never_answered_client_gives_up_at_the_timeout_resending_ever_less_often():
     client = FakeClient(answered=())
     start = time.monotonic()
-    with pytest.raises(TimeoutError, match=r'/fake/service: no answer within 0.3 s \(\d+ requests sent\)'):
-        call_with_resend(client, 'request', 0.3, client.wait, resend_s=0.1)
-    assert 0.3 <= time.monotonic() - start < 0.6
-    assert 3 <= len(client.sent) <= 4
+    with pytest.raises(TimeoutError, match=r'/fake/service: no answer within 0.8 s \(5 requests sent\)'):
+        call_with_resend(client, 'request', 0.8, client.wait, resend_s=0.05)
+    assert 0.8 <= time.monotonic() - start < 1.1
+    gaps = [b - a for a, b in zip(client.sent_at, client.sent_at[1:])]
+    assert [round(g / 0.05) for g in gaps] == [1, 2, 4, 8]  # 0.05, 0.1, 0.2, 0.4 s: doubling
     assert client.removed == client.futures()  # none left pending
 
 

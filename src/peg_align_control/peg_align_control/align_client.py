@@ -128,7 +128,7 @@ class AlignClient:
         return future.result()
 
     def call(self, client, request, timeout_s):
-        """A service's response, spinning this node meanwhile (a lost first answer resent)."""
+        """A service's response, spinning this node meanwhile (a lost answer resent)."""
         return call_with_resend(client, request, timeout_s, lambda f, t: self.spin_until(f.done, t))
 
     def detect(self, first_image_s: float = FIRST_IMAGE_WAIT_S):
