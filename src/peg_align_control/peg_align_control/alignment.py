@@ -365,21 +365,28 @@ class _Procedure:
     def _step(self, row: PositionRow, base: Pose, jacobian: ImageJacobian, p: np.ndarray, target: AxisImage,
               last_step: bool = False, recentre: bool = False) -> np.ndarray:
         """Step the feature from p to the target (shortened to stay in the workspace); unless it
-        is the last step, back off if the hole ends hidden, then close the loop on the target."""
+        is the last step, back off if the hole ends hidden, then close the loop on the target.
+        Where the hole is lost all the same, take the step once more (`_retrace`)."""
         row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
         step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
         self._phase(Phase.STEPPING)
         if self.kept is not None:
             self._last_move = self._before_move()  # the step teaches J where it lands
+        start = self._last_move if self.kept is not None else None  # (pose, px) the step leaves
         goal = np.array([target.u, target.v])
         began = self._step_start(row, base, p, goal)
         self._undone = ''
         self._move(base.x + step[0], base.y + step[1], base.z, self.pose.theta6)
-        if self.settings.planned_sweeps and not last_step:
-            self._back_off_until_seen(base, step)
-        if not clipped and not last_step:
-            # a recentred hole need only be further inside: the looser tolerance
-            self._correct_step(row, goal, self.settings.step_tolerance_px if recentre else None, began=began)
+        # a recentred hole need only be further inside: the looser tolerance
+        tolerance_px = self.settings.step_tolerance_px if recentre else None
+        if not last_step:
+            try:
+                self._land(row, base, step, clipped, goal, tolerance_px, began)
+            except (FeatureLost, FeatureOccluded) as hidden:
+                if start is None or not self.settings.planned_sweeps:
+                    raise
+                step, clipped = self._retrace(start, goal, hidden)
+                self._land(row, start[0], step, clipped, goal, tolerance_px, began)
         elif not clipped and self.kept is not None:
             # The last step too: the hole should now image at the axis image, known to the last
             # sweep's accuracy; J's error over the step (~10% of it) would add to that. With the
@@ -703,6 +710,39 @@ class _Procedure:
                                    f'workspace: clipped to ({clipped[0] * 1e3:.1f}, '
                                    f'{clipped[1] * 1e3:.1f}) mm; going on from there')
         return clipped, True
+
+    def _land(self, row: PositionRow, base: Pose, step: np.ndarray, clipped: bool, goal: np.ndarray,
+              tolerance_px: float | None, began):
+        """After a step from base: back off while the hole is hidden, then (unless the workspace
+        clipped the step) close the loop on the goal."""
+        if self.settings.planned_sweeps:
+            self._back_off_until_seen(base, step)
+        if not clipped:
+            self._correct_step(row, goal, tolerance_px, began=began)
+
+    def _retrace(self, start: tuple[Pose, np.ndarray], goal: np.ndarray,
+                 hidden: Exception) -> tuple[np.ndarray, bool]:
+        """The hole was lost after a step: behind the peg's image where a step far off J's
+        prediction ended, and still hidden when backed off. The tracker no longer knows where it
+        is, but this loop does: go back to where the step began, where the hole was seen at
+        `start`'s pixel, select it there again, probe J afresh (the one that mispredicted the
+        step is not to be trusted), and step again. Returns the new step and whether the
+        workspace clipped it."""
+        pose, seen = start
+        self._note(Phase.STEPPING, f'{hidden}: back to where the step began, the hole selected again at '
+                                   f'({seen[0]:.1f}, {seen[1]:.1f}) px, and J probed afresh there')
+        self._move(pose.x, pose.y, pose.z, pose.theta6)
+        self.vision.select(float(seen[0]), float(seen[1]))
+        self._phase(Phase.PROBING)
+        jacobian, p = self._probe(pose)
+        if isinstance(jacobian, JacobianSingularError):
+            raise jacobian
+        self._keep(jacobian, pose.theta6)
+        step, clipped = self._inside_workspace(pose, jacobian.step_to(goal, p))
+        self._phase(Phase.STEPPING)
+        self._last_move = (pose, p)
+        self._move(pose.x + step[0], pose.y + step[1], pose.z, pose.theta6)
+        return step, clipped
 
     def _back_off_until_seen(self, base: Pose, step: np.ndarray):
         """A step aims the hole at the axis image, which lies just beyond the peg's tip in the

@@ -78,6 +78,9 @@ class SyntheticCell(SweepSamples):
         self.workspace = ((0.2, 0.8), (-0.3, 0.3))
         self.theta6_limit = math.radians(266)
         self.ignore_translation = False  # a robot that reports success but does not translate
+        # (gain, min_m): the next translation of at least min_m goes gain times as far, once (a
+        # step far off its prediction, as a J gone wrong makes one)
+        self.overshoot: tuple[float, float] | None = None
         self.occluded = False  # the feature is hidden everywhere (a tracker that lost it for good)
         # The peg's image as a thick segment ((u0, v0), (u1, v1), half-width px), or a list of
         # them: the hole is occluded behind it, as the tracker would report; None = out of view.
@@ -130,6 +133,9 @@ class SyntheticCell(SweepSamples):
         start = self.state
         if self.ignore_translation:
             x, y = start.x, start.y
+        if self.overshoot is not None and math.hypot(x - start.x, y - start.y) >= self.overshoot[1]:
+            gain, self.overshoot = self.overshoot[0], None
+            x, y = start.x + gain * (x - start.x), start.y + gain * (y - start.y)
         target = Pose(x, y, z, theta6)
         if self._collecting:
             n = max(1, math.ceil(abs(theta6 - start.theta6) / self.sample_step_rad))

@@ -151,6 +151,50 @@ def test_probes_that_hide_the_hole_both_ways_are_made_shorter():
     assert math.isfinite(result.positions[0].jacobian[0])
 
 
+def first_step(cell: SyntheticCell) -> tuple[Pose, Pose]:
+    """(start, end) of the first move of 20 mm or more the product loop makes from this cell."""
+    align(cell, PLANNED)
+    poses = [cell.moves[0]] + cell.moves
+    for before, after in zip(poses, poses[1:]):
+        if math.hypot(after.x - before.x, after.y - before.y) >= 0.02:
+            return before, after
+    raise AssertionError('no step of 20 mm')
+
+
+def test_a_step_that_loses_the_hole_behind_the_peg_is_taken_again_from_where_it_began():
+    # The first step goes 60% too far (as a J gone wrong sends it) and ends with the hole behind
+    # the peg's image; so does every back-off, the peg's image lying over the last half of the
+    # way the hole came (but clear of where it is headed).
+    def cell():
+        c = cell_at(0, 2.0, 0.0)
+        c.state = Pose(c.state.x, c.state.y, c.state.z, start_theta_with_hole_in_view(c))
+        return c
+
+    start, end = first_step(cell())
+
+    def at(k):
+        return cell().project(Pose(start.x + k * (end.x - start.x), start.y + k * (end.y - start.y), start.z,
+                                   start.theta6))
+    target = at(1.0)
+    parts = [(tuple(at(0.45)), tuple(at(0.88)), 2.5), (tuple(at(1.55)), tuple(at(1.65)), 4.0)]
+
+    def occluded_cell():
+        c = cell()
+        c.peg_image, c.overshoot = parts, (1.6, 0.02)
+        return c
+
+    c = occluded_cell()
+    assert c.peg_clearance_px(target) > 5.0 and c.peg_clearance_px(at(0.0)) > 20.0
+    assert all(c.peg_clearance_px(at(k)) < 0 for k in (1.6, 0.9, 0.8, 0.65, 0.5))  # landing, back-offs
+    seen = []
+    result = align(c, PLANNED, on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert c.lateral_error_m() < 0.2e-3
+    notes = [fb.message for fb in seen if 'back to where the step began' in fb.message]
+    assert len(notes) == 1 and 'probed afresh' in notes[0], notes
+    assert result.probe_moves == 4  # the first two, and two where the step began again
+
+
 def test_paper_loop_reverses_probes_at_the_workspace_edge_too():
     # The workspace rule is the robot's, not the method's: the paper's loop keeps it.
     cell = edge_cell()

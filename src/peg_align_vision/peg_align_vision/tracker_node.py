@@ -117,8 +117,8 @@ class TrackerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._frame: np.ndarray | None = None
         self._header = None
-        self._detection: threading.Thread | None = None  # the whole-frame detection's thread, if any
-        self._detecting: tuple[Future, tuple, object] | None = None  # its answer, frame shape and header
+        # The whole-frame detection, if any: its answer, frame shape and header, and its thread.
+        self._detecting: tuple[Future, tuple, object, threading.Thread] | None = None
         self._stopping = threading.Event()
         self._size: tuple[int, int] | None = None  # (width, height) of the first frame
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
@@ -269,11 +269,11 @@ class TrackerNode(Node):
             frame, header, mask, config = self._frame, self._header, self._mask.mask, self._tracker.config
             done = Future(executor=self.executor)
             done.add_done_callback(lambda _: None)  # its scheduling wakes the executor to resume this
-            self._detecting = (done, frame.shape, header)
-            self._detection = threading.Thread(target=_settle, name='detect', args=(
+            thread = threading.Thread(target=_settle, name='detect', args=(
                 done, tracker.detect, frame, config, mask, None, self._stopping.is_set))
-            self._detection.start()
-        done, shape, header = self._detecting
+            self._detecting = (done, frame.shape, header, thread)
+            thread.start()
+        done, shape, header, _ = self._detecting
         found = await done
         response.success, response.message = True, f'{len(found)} candidates'
         response.image_height, response.image_width = shape
@@ -284,8 +284,8 @@ class TrackerNode(Node):
         # A detection still running is stopped and waited for: the interpreter must not finalize
         # under a thread that is inside OpenCV (the process would abort).
         self._stopping.set()
-        if self._detection is not None:
-            self._detection.join(timeout=5.0)
+        if self._detecting is not None:
+            self._detecting[3].join(timeout=5.0)
         super().destroy_node()
 
     def _on_select(self, request, response):
