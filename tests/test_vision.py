@@ -136,25 +136,32 @@ def test_select_sweep_and_fit(vision, ros_node):
     assert chosen.success, chosen.message
     assert math.hypot(chosen.feature.u - u0, chosen.feature.v - v0) < 0.2
 
-    started = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.START))
+    # A PAUSE with no sweep open is refused and harmless, so it may be resent until answered;
+    # once it is, the fitter's answers reach this client, and the commands below, which must not
+    # run twice (a second START opens another sweep), are sent once each.
+    assert not call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.PAUSE,
+                                                                  sweep_id=12345)).success
+
+    def command(name, sweep_id=0):
+        request = SweepControl.Request(command=getattr(SweepControl.Request, name), sweep_id=sweep_id)
+        return call_service(ros_node, sweep, request, resend=False)
+
+    started = command('START')
     assert started.success and started.sweep_id > 0
     thetas = np.linspace(0.0, math.pi / 2, 61)
     for theta in thetas[:31]:
         robot.frame(theta, tracked=True)
     # Mid-sweep probe: collection paused while the image shifts (a translation); excluded.
-    assert call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.PAUSE,
-                                                              sweep_id=started.sweep_id)).success
+    assert command('PAUSE', started.sweep_id).success
     for shift in (1.0, 2.0, 3.0, 2.0, 1.0, 0.0):
         robot.shift_px = (shift, 0.0)
         robot.frame(thetas[30], tracked=True)
-    assert call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.RESUME,
-                                                              sweep_id=started.sweep_id)).success
+    assert command('RESUME', started.sweep_id).success
     for theta in thetas[31:]:
         robot.frame(theta, tracked=True)
     robot.tick_clock()
     spin_until(ros_node, lambda: False, timeout=0.2)
-    stopped = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,
-                                                                 sweep_id=started.sweep_id))
+    stopped = command('STOP', started.sweep_id)
     assert stopped.success, stopped.message
     ellipse = stopped.ellipse
     assert ellipse.valid and ellipse.final, ellipse.message
@@ -174,12 +181,11 @@ def test_select_sweep_and_fit(vision, ros_node):
     assert abs(ellipse.theta_span - math.pi / 2) < 0.06
     assert len(ellipse.sample_theta) == ellipse.n_samples
 
-    too_few = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.START))
+    too_few = command('START')
     robot.frame(thetas[-1])
     robot.frame(thetas[-1])
     robot.tick_clock()
-    empty = call_service(ros_node, sweep, SweepControl.Request(command=SweepControl.Request.STOP,
-                                                               sweep_id=too_few.sweep_id))
+    empty = command('STOP', too_few.sweep_id)
     assert empty.success and not empty.ellipse.valid
     assert 'at least 5' in empty.ellipse.message
 

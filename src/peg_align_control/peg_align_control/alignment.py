@@ -732,7 +732,11 @@ class _Procedure:
         self._note(Phase.STEPPING, f'{hidden}: back to where the step began, the hole selected again at '
                                    f'({seen[0]:.1f}, {seen[1]:.1f}) px, and J probed afresh there')
         self._move(pose.x, pose.y, pose.z, pose.theta6)
-        self.vision.select(float(seen[0]), float(seen[1]))
+        self.vision.peek()  # a frame from after the move: the select must not see the arm on its way
+        try:
+            self.vision.select(float(seen[0]), float(seen[1]))
+        except FeatureLost as missing:
+            raise FeatureLost(f'{hidden}; back where the step began: {missing}') from missing
         self._phase(Phase.PROBING)
         jacobian, p = self._probe(pose)
         if isinstance(jacobian, JacobianSingularError):
