@@ -370,9 +370,9 @@ class _Procedure:
         row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
         step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
         self._phase(Phase.STEPPING)
+        start = None  # (pose, px) where the step begins, measured just now (with a kept J)
         if self.kept is not None:
-            self._last_move = self._before_move()  # the step teaches J where it lands
-        start = self._last_move if self.kept is not None else None  # (pose, px) the step leaves
+            self._last_move = start = self._before_move()  # the step teaches J where it lands
         goal = np.array([target.u, target.v])
         began = self._step_start(row, base, p, goal)
         self._undone = ''
@@ -471,6 +471,15 @@ class _Procedure:
         if (row.swept_rad >= LOCATING_ARC_SHARE * self.settings.sweep_angle_rad
                 and radius >= max(SENSE_MIN_RADIUS_PX, SENSE_NOISE_FACTOR * self._noise_px)):
             self.kept.sense = turn_sense((fit.a, fit.b, fit.d, fit.e), jacobian)
+
+    def _probe_afresh(self, base: Pose) -> tuple[ImageJacobian, np.ndarray]:
+        """J and p probed at base, and kept; JacobianSingularError ends the goal."""
+        self._phase(Phase.PROBING)
+        jacobian, p = self._probe(base)
+        if isinstance(jacobian, JacobianSingularError):
+            raise jacobian
+        self._keep(jacobian, base.theta6)
+        return jacobian, p
 
     def _kept_here(self) -> ImageJacobian | None:
         """The kept J at the arm's angle of joint 6, or None: probe (none kept, or it failed)."""
@@ -737,11 +746,7 @@ class _Procedure:
             self.vision.select(float(seen[0]), float(seen[1]))
         except FeatureLost as missing:
             raise FeatureLost(f'{hidden}; back where the step began: {missing}') from missing
-        self._phase(Phase.PROBING)
-        jacobian, p = self._probe(pose)
-        if isinstance(jacobian, JacobianSingularError):
-            raise jacobian
-        self._keep(jacobian, pose.theta6)
+        jacobian, p = self._probe_afresh(pose)
         step, clipped = self._inside_workspace(pose, jacobian.step_to(goal, p))
         self._phase(Phase.STEPPING)
         self._last_move = (pose, p)
@@ -817,11 +822,7 @@ class _Procedure:
             if jacobian is None and not probe:
                 return
             if jacobian is None:
-                self._phase(Phase.PROBING)
-                jacobian, p = self._probe(self.pose)
-                if isinstance(jacobian, JacobianSingularError):
-                    raise jacobian
-                self._keep(jacobian, self.pose.theta6)
+                jacobian, p = self._probe_afresh(self.pose)
             step, clipped = self._inside_workspace(self.pose, jacobian.step_to(target, p))
             self._phase(Phase.STEPPING)
             if self.kept is not None:
