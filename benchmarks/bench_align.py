@@ -1,8 +1,10 @@
 """Alignment benchmark (not a test): N randomised trials of the whole product, end to end.
 
-Each trial draws a simulator scene the way a user would start one: camera mount (seed: offset
-30-80 mm, tilt 0-25 deg, any roll), vertical field of view 70-90 deg, start 50-150 mm from the
-target hole in any direction, target hole, image noise 0-4 grey levels and blur 0-0.6 px. A
+Each trial draws a simulator scene the way a user would start one (USER_DRAWS): camera mount
+(seed: offset 30-80 mm, tilt 0-25 deg, any roll), vertical field of view 60-100 deg, start
+40-160 mm from the target hole in any direction, target hole, image noise 0-6 grey levels and
+blur 0-1.0 px (on a preset, its own noise and blur are a floor: the realistic camera keeps its
+shot noise and is never cleaner than its read noise 1.5 and blur 0.5 px). A
 scene is kept when the target hole is visible and clickable in the first frame (at least
 10 px inside the image and not under the peg's image) and the start is inside the workspace
 and reachable; only scenes that fail one of those are drawn again, and every reason is counted.
@@ -220,21 +222,43 @@ def examine(params: SimParams) -> tuple[str, UserView | None]:
         world.close()
 
 
-def draw_scene(rng) -> dict:
-    distance, direction = rng.uniform(0.05, 0.15), rng.uniform(-math.pi, math.pi)
-    return dict(seed=int(rng.integers(0, 10_000)), camera_fov_rad=math.radians(rng.uniform(70, 90)),
+@dataclass(frozen=True)
+class Draws:
+    """The ranges a benchmark draws its scenes from (uniform; the hole any of the five)."""
+
+    fov_deg: tuple[float, float] = (60.0, 100.0)  # vertical field of view
+    start_m: tuple[float, float] = (0.04, 0.16)  # start's distance from the target hole, any direction
+    noise_sigma: tuple[float, float] = (0.0, 6.0)  # read noise, grey levels
+    blur_sigma_px: tuple[float, float] = (0.0, 1.0)  # optical blur
+    # True: a preset's own noise and blur are a floor under the draws (a camera that noisy at
+    # least); False: the preset's values replace the draws.
+    preset_is_floor: bool = True
+
+
+USER_DRAWS = Draws()  # the cameras and starts users have: bench_align's scenes
+# bench_versus's and bench_soak's scenes: their committed rows were measured on these.
+VERSUS_DRAWS = Draws(fov_deg=(70.0, 90.0), start_m=(0.05, 0.15), noise_sigma=(0.0, 4.0),
+                     blur_sigma_px=(0.0, 0.6), preset_is_floor=False)
+CAMERA_DRAWS = ('noise_sigma', 'blur_sigma_px')
+
+
+def draw_scene(rng, draws: Draws = USER_DRAWS) -> dict:
+    distance, direction = rng.uniform(*draws.start_m), rng.uniform(-math.pi, math.pi)
+    return dict(seed=int(rng.integers(0, 10_000)), camera_fov_rad=math.radians(rng.uniform(*draws.fov_deg)),
                 start_offset_xy=[distance * math.cos(direction), distance * math.sin(direction)],
-                target_hole=int(rng.integers(0, 5)), noise_sigma=float(rng.uniform(0, 4)),
-                blur_sigma_px=float(rng.uniform(0, 0.6)))
+                target_hole=int(rng.integers(0, 5)), noise_sigma=float(rng.uniform(*draws.noise_sigma)),
+                blur_sigma_px=float(rng.uniform(*draws.blur_sigma_px)))
 
 
-def user_scene(rng, preset: dict, redrawn: dict) -> tuple[dict, UserView]:
+def user_scene(rng, preset: dict, redrawn: dict, draws: Draws = USER_DRAWS) -> tuple[dict, UserView]:
     """The next drawn scene a user would start from, and what they meet there; every draw a user
     could not start from is counted in redrawn under examine()'s reason."""
     while True:
-        scene = draw_scene(rng)
-        # A preset's settings (its camera's noise and blur) win over the scene's draws.
-        scene.update({k: v for k, v in preset.items() if k in scene})
+        scene = draw_scene(rng, draws)
+        for key, value in preset.items():  # the preset's camera: a floor under the draws, or the value
+            if key in scene:
+                floor = draws.preset_is_floor and key in CAMERA_DRAWS
+                scene[key] = max(scene[key], value) if floor else value
         why, view = examine(SimParams(**{**preset, **scene}))
         if not why:
             return scene, view

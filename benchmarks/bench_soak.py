@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from bench_align import CLIENT_TIMEOUT_S, describe, examine, machine, user_scene
+from bench_align import CLIENT_TIMEOUT_S, VERSUS_DRAWS, describe, examine, machine, user_scene
 from bench_versus import RETURN_SPEED, Cell
 
 from peg_align_bringup.launcher import (
@@ -105,7 +105,8 @@ def main(argv=None):
     if args.goals <= MEMORY_FROM_GOAL:
         ap.error(f'--goals must be more than {MEMORY_FROM_GOAL}')
     rng = np.random.default_rng(args.seed)
-    scene, _ = user_scene(rng, {}, {})  # the mount and look of the one graph: its default start clickable
+    # The mount and look of the one graph: its default start clickable.
+    scene, _ = user_scene(rng, {}, {}, VERSUS_DRAWS)
     scene_look = {k: scene[k] for k in ('seed', 'camera_fov_rad', 'noise_sigma', 'blur_sigma_px')}
     print(f'bench_soak: {args.goals} goals on one graph, real-time factor {args.rtf:g}, '
           f'rng seed {args.seed}')

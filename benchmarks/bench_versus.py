@@ -49,7 +49,7 @@ import calibrated_pipeline as cal
 import numpy as np
 import taught_servo
 import versus_plan as plan
-from bench_align import CLIENT_TIMEOUT_S, describe, machine, redrawn_summary, user_scene
+from bench_align import CLIENT_TIMEOUT_S, VERSUS_DRAWS, describe, machine, redrawn_summary, user_scene
 
 from peg_align_bringup.launcher import (
     Graph,
@@ -586,7 +586,9 @@ def drawn_scenes(preset: str, count: int, seed: int) -> tuple[tuple[dict, ...], 
     """The first count scenes bench_align draws for preset, each one a user would start from, and
     the draws left out because a user could not start there (redrawn, by reason)."""
     rng, redrawn = np.random.default_rng(seed), {}
-    return tuple(user_scene(rng, _preset_parameters(preset), redrawn)[0] for _ in range(count)), redrawn
+    preset_values = _preset_parameters(preset)
+    scenes = tuple(user_scene(rng, preset_values, redrawn, VERSUS_DRAWS)[0] for _ in range(count))
+    return scenes, redrawn
 
 
 def draws(rows: list[dict], seed: int) -> list[str]:

@@ -14,15 +14,36 @@
    preset's exposure as the arm turns); plus a linear fit of the error
    against the image position (a scale error of the render against the truth shows there).
 
+4. `--detection`: the whole-frame detector (tracker.detect) on first frames rendered by the
+   simulator on both presets, at read noise 0-8 grey levels (on the realistic preset on top of
+   its shot noise) and optical blur drawn from 0-1.0 px (the realistic preset's own blur is a
+   floor), in scenes drawn as bench_align draws them (random mount, field of view, start and
+   target hole; only scenes a user could start from). Per noise level: recall (visible holes,
+   at least 10 px inside the image and 3 px clear of the peg's image, listed within 1 px of the
+   truth), false candidates per frame (listed more than 2 px from every hole in the image) and
+   the time of one whole-frame detection; a figure with one curve per preset. Targets: recall
+   >= 99.5% up to noise 6 and >= 98% at noise 8 on both presets.
+5. `--tracking`: one hole tracked as tracker_node tracks it (frame times, theta, the tool pose,
+   the self-mask learned from the same frames) through a quarter-turn sweep at 0.5 rad/s, a
+   5 mm probe and a 30 mm step at 20 mm/s, rendered at 30 Hz with the preset's motion blur, at
+   noise 0-8 on both presets. Counted: tracks LOST while the truth shows the hole in sight, and
+   frames where the track sat on another feature (more than 2 px from the hole's truth). Target:
+   none of either up to noise 8.
+
     python benchmarks/bench_vision.py [--frames 400] [--arcs 400] [--samples 100] [--noise 0.5]
                                       [--preset realistic]
+    python benchmarks/bench_vision.py --detection [--scenes 60] [--out DIR]
+    python benchmarks/bench_vision.py --tracking [--scenes 8] [--out DIR]
 """
 
 import argparse
 import math
 import os
 import platform
+import sys
 import time
+from dataclasses import replace
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -196,6 +217,242 @@ def bench_sim(seeds, preset: str | None = None) -> None:
               f'{before:.3f} px before, {after:.3f} after')
 
 
+# --- 4, 5: detection and tracking in noise, on simulator frames ---------------------------------
+
+PRESETS = (None, 'realistic')
+DETECTION_NOISE = (0.0, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
+TRACKING_NOISE = (0.0, 4.0, 6.0, 8.0)
+MAX_BLUR_PX = 1.0
+MATCH_PX = 1.0  # a visible hole is listed when a candidate is this close to its truth
+HOLE_PX = 2.0  # a candidate further than this from every hole in the image is false
+OTHER_FEATURE_PX = 2.0  # a tracked position further than this from the hole's truth is another feature
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _user_scenes(preset: str | None, n: int, seed: int):
+    """n scenes as bench_align draws them for a preset, and the draws a user could not start from."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_align
+
+    from puma_sim import presets
+
+    settings = presets.preset_parameters(preset) if preset else {}
+    rng, redrawn = np.random.default_rng(seed), {}
+    scenes = [bench_align.user_scene(rng, settings, redrawn)[0] for _ in range(n)]
+    return settings, scenes, redrawn, bench_align, rng
+
+
+def _noisy(params, settings: dict, noise: float, rng):
+    """The scene's parameters at this read noise, with a blur drawn from 0-1 px (the preset's own
+    blur a floor); the realistic preset's shot noise stays."""
+    blur = max(float(rng.uniform(0.0, MAX_BLUR_PX)), float(settings.get('blur_sigma_px', 0.0)))
+    return replace(params, noise_sigma=float(noise), blur_sigma_px=blur)
+
+
+def _visible(world, params, bench_align) -> tuple[list, list]:
+    """The holes a user sees plainly (bench_align's click rule), and every hole in the image."""
+    seen, shown = [], []
+    for hole in world.hole_truth():
+        if not hole.in_view:
+            continue
+        shown.append((hole.u, hole.v))
+        if (bench_align.border_margin_px(hole.u, hole.v, params) >= bench_align.CLICK_MARGIN_PX
+                and bench_align.probe_clearance_px(world, hole) >= bench_align.PEG_CLEAR_PX):
+            seen.append((hole.u, hole.v))
+    return seen, shown
+
+
+def bench_detection(n_scenes: int, seed: int, out: Path) -> dict:
+    from puma_sim.params import SimParams
+    from puma_sim.world import SimWorld
+
+    print(f'\n[4] tracker.detect on first frames: {n_scenes} scenes per preset (bench_align\'s draws, '
+          f'rng seed {seed}), read noise {", ".join(f"{n:g}" for n in DETECTION_NOISE)} grey levels, '
+          f'blur drawn from 0-{MAX_BLUR_PX:g} px; recall within {MATCH_PX:g} px, false: more than '
+          f'{HOLE_PX:g} px from every hole in the image')
+    results = {}
+    for preset in PRESETS:
+        settings, scenes, redrawn, bench_align, rng = _user_scenes(preset, n_scenes, seed)
+        print(f'    preset {preset or "plain"}: {bench_align.redrawn_summary(len(scenes), redrawn)}')
+        rows = {noise: [0, 0, 0, 0, []] for noise in DETECTION_NOISE}  # hits, visible, false, frames, ms
+        for scene in scenes:
+            params = SimParams(**{**settings, **scene})
+            world = SimWorld(params)
+            try:
+                x, y, z, theta0 = world.start_tip()
+                world.set_joints(world.tool_down_joints(x, y, z, theta0))
+                seen, shown = _visible(world, params, bench_align)
+                for noise in DETECTION_NOISE:
+                    world.update(_noisy(params, settings, noise, rng))
+                    image = world.render()
+                    start = time.perf_counter()
+                    found = tracker.detect(image)
+                    row = rows[noise]
+                    row[4].append(1e3 * (time.perf_counter() - start))
+                    row[0] += sum(any(math.hypot(m.u - u, m.v - v) <= MATCH_PX for m in found)
+                                  for u, v in seen)
+                    row[1] += len(seen)
+                    row[2] += sum(all(math.hypot(m.u - u, m.v - v) > HOLE_PX for u, v in shown)
+                                  for m in found)
+                    row[3] += 1
+            finally:
+                world.close()
+        print(f'    {"noise":>6s} {"recall":>16s} {"false/frame":>12s} {"detect ms median":>17s} {"p90":>6s}')
+        for noise, (hits, visible, false, frames, ms) in rows.items():
+            print(f'    {noise:6.1f} {hits:5d}/{visible:<5d} {100 * hits / visible:5.1f}% '
+                  f'{false / frames:12.2f} {np.median(ms):17.1f} {np.percentile(ms, 90):6.1f}')
+        results[preset or 'plain'] = rows
+    _plot_detection(results, out / 'bench_vision_detection.png')
+    return results
+
+
+def _plot_detection(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, (recall_ax, false_ax) = plt.subplots(1, 2, figsize=(10, 4))
+    for name, rows in results.items():
+        noise = list(rows)
+        recall_ax.plot(noise, [100 * r[0] / r[1] for r in rows.values()], 'o-', label=name)
+        false_ax.plot(noise, [r[2] / r[3] for r in rows.values()], 'o-', label=name)
+    recall_ax.axhline(99.5, color='grey', ls=':', lw=1, label='target 99.5% (noise <= 6)')
+    recall_ax.axhline(98.0, color='grey', ls='--', lw=1, label='target 98% (noise 8)')
+    recall_ax.set(xlabel='read noise (grey levels)', ylabel='recall of visible holes (%)',
+                  title='visible holes listed within 1 px', ylim=(90, 100.5))
+    false_ax.set(xlabel='read noise (grey levels)', ylabel='false candidates per frame',
+                 title='candidates that are no hole')
+    for ax in (recall_ax, false_ax):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f'    figure: {path}')
+
+
+FRAME_S = 1.0 / 30.0
+SWEEP_RATE = 0.5  # rad/s
+MOVE_SPEED = 0.02  # m/s
+PROBE_M, STEP_M = 0.005, 0.03
+
+
+def _motion(world, bench_align, view, hole_xy):
+    """The tool's path (x, y, z, theta6) per frame: a quarter turn the way that keeps the hole
+    clearer of the border and the peg (the truth's view of both ways), a probe along +x (or -x
+    at the workspace's edge), then a step towards the hole, each at the product's speeds with a
+    few still frames after it."""
+    x, y, z, theta0 = world.start_tip()
+    clear = (min(view.sweep_border_px, view.sweep_peg_px), min(view.other_border_px, view.other_peg_px))
+    sign = bench_align.DEFAULT_DIRECTION * (1 if clear[0] >= clear[1] else -1)
+    n = round((math.pi / 2) / SWEEP_RATE / FRAME_S)
+    path = [(x, y, z, theta0 + sign * (math.pi / 2) * k / n) for k in range(n + 1)]
+    theta = path[-1][3]
+    path += [path[-1]] * 5
+    lo, hi = world.params.workspace_min, world.params.workspace_max
+    probe = PROBE_M if x + PROBE_M <= hi[0] else -PROBE_M
+    path += _line(path[-1], (x + probe, y, z, theta))
+    toward = np.array(hole_xy) - np.array([x + probe, y])
+    length = min(STEP_M, max(float(np.linalg.norm(toward)) - 0.01, 0.0))
+    end = np.array([x + probe, y]) + length * toward / max(float(np.linalg.norm(toward)), 1e-9)
+    end = np.clip(end, lo[:2], hi[:2])
+    return path + _line(path[-1], (float(end[0]), float(end[1]), z, theta))
+
+
+def _line(a, b):
+    steps = max(1, math.ceil(math.dist(a[:2], b[:2]) / (MOVE_SPEED * FRAME_S)))
+    return [tuple(a[i] + (b[i] - a[i]) * k / steps for i in range(4)) for k in range(1, steps + 1)] + [b] * 5
+
+
+def _track_once(world, params, bench_align, view) -> dict:
+    """One hole tracked along the motion; what happened to the track."""
+    from peg_align_vision import self_mask
+    from puma_sim.kinematics import quaternion_xyzw
+
+    target = params.target_hole
+    hole = world.hole_truth()[target]
+    path = _motion(world, bench_align, view, (hole.x, hole.y))
+    mask = self_mask.SelfMask()
+    track = tracker.WindowTracker()
+    out = dict(frames=0, tracked=0, occluded=0, lost='', other=0, errors=[])
+    unseen_since_tracked = False
+    for k, (x, y, z, theta) in enumerate(path):
+        world.set_joints(world.tool_down_joints(x, y, z, theta), k * FRAME_S)
+        image = world.render()
+        mask.update(image)
+        T = world.tip_pose()
+        tool = (*T[:3, 3], *quaternion_xyzw(T[:3, :3]))
+        hole = world.hole_truth()[target]
+        in_sight = (bench_align.border_margin_px(hole.u, hole.v, params) >= 0
+                    and bench_align.probe_clearance_px(world, hole) >= 0)
+        if k == 0:
+            result = track.start(image, hole.u, hole.v, 0.0, theta, tool=tool)
+        else:
+            result = track.update(image, k * FRAME_S, theta, mask.mask, mask.scene_moving, tool)
+        out['frames'] += 1
+        unseen_since_tracked |= not in_sight
+        if result.state is tracker.TrackState.TRACKING:
+            unseen_since_tracked = False
+            out['tracked'] += 1
+            error = math.hypot(result.u - hole.u, result.v - hole.v)
+            out['errors'].append(error)
+            out['other'] += error > OTHER_FEATURE_PX
+        elif result.state is tracker.TrackState.OCCLUDED:
+            out['occluded'] += 1
+        else:
+            excused = unseen_since_tracked or not in_sight
+            out['lost'] = (('out of sight (truth): ' if excused else '') + result.reason) or 'lost'
+            out['lost_in_sight'] = not excused
+            break
+    return out
+
+
+def bench_tracking(n_scenes: int, seed: int) -> list[dict]:
+    from puma_sim.params import SimParams
+    from puma_sim.world import SimWorld
+
+    print(f'\n[5] one hole tracked through a quarter turn at {SWEEP_RATE:g} rad/s, a '
+          f'{PROBE_M * 1e3:g} mm probe and a {STEP_M * 1e3:g} mm step at {MOVE_SPEED * 1e3:g} mm/s, 30 Hz '
+          f'with the preset\'s motion blur; {n_scenes} scenes per preset (bench_align\'s draws, '
+          f'rng seed {seed}), read noise '
+          f'{", ".join(f"{n:g}" for n in TRACKING_NOISE)}, blur 0-{MAX_BLUR_PX:g} px')
+    rows = []
+    for preset in PRESETS:
+        settings, scenes, redrawn, bench_align, rng = _user_scenes(preset, n_scenes, seed)
+        print(f'    preset {preset or "plain"}: {bench_align.redrawn_summary(len(scenes), redrawn)}')
+        print(f'    {"scene":>5s} {"noise":>5s} {"frames":>6s} {"tracked":>7s} {"occl":>5s} {"other":>5s} '
+              f'{"err med px":>10s} {"max":>6s}  lost')
+        for index, scene in enumerate(scenes):
+            params = SimParams(**{**settings, **scene})
+            view = bench_align.examine(params)[1]
+            for noise in TRACKING_NOISE:
+                world = SimWorld(_noisy(params, settings, noise, rng))
+                try:
+                    row = _track_once(world, world.params, bench_align, view)
+                finally:
+                    world.close()
+                row.update(preset=preset or 'plain', scene=index, noise=noise)
+                rows.append(row)
+                errors = row['errors'] or [math.nan]
+                print(f'    {index:5d} {noise:5.1f} {row["frames"]:6d} {row["tracked"]:7d} '
+                      f'{row["occluded"]:5d} {row["other"]:5d} {np.median(errors):10.3f} '
+                      f'{np.max(errors):6.3f}  {row["lost"] or "-"}')
+    for preset in PRESETS:
+        name = preset or 'plain'
+        for noise in TRACKING_NOISE:
+            mine = [r for r in rows if r['preset'] == name and r['noise'] == noise]
+            lost = sum(bool(r.get('lost_in_sight')) for r in mine)
+            excused = sum(bool(r['lost']) and not r.get('lost_in_sight') for r in mine)
+            other = sum(r['other'] > 0 for r in mine)
+            errors = np.concatenate([r['errors'] for r in mine if r['errors']] or [[math.nan]])
+            print(f'    {name:9s} noise {noise:3.1f}: {len(mine)} tracks, LOST with the hole in sight '
+                  f'{lost}, on another feature {other}, LOST out of sight {excused}; error median '
+                  f'{np.median(errors):.3f} px, p99 {np.percentile(errors, 99):.3f} px')
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--frames', type=int, default=400)
@@ -205,10 +462,22 @@ def main() -> None:
     parser.add_argument('--seed', type=int, default=1)
     parser.add_argument('--sim-seeds', type=int, nargs='*', default=[-1, 1, 2, 3])
     parser.add_argument('--preset', help="[3] on a simulator preset, e.g. 'realistic'")
+    parser.add_argument('--detection', action='store_true', help='[4] only: detection in noise, both presets')
+    parser.add_argument('--tracking', action='store_true', help='[5] only: tracking in noise, both presets')
+    parser.add_argument('--scenes', type=int, help='[4], [5]: scenes per preset (default 60 and 8)')
+    parser.add_argument('--out', type=Path, default=ROOT / 'out' / 'bench_vision',
+                        help='[4]: the figure\'s folder')
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     cv2.setNumThreads(1)
     print(f'bench_vision: {machine()}; OpenCV threads 1; seed {args.seed}')
+    print(f'command: python benchmarks/bench_vision.py {" ".join(sys.argv[1:])}')
+    if args.detection or args.tracking:
+        if args.detection:
+            bench_detection(args.scenes or 60, args.seed, args.out)
+        if args.tracking:
+            bench_tracking(args.scenes or 8, args.seed)
+        return
     bench_tracker(args.frames, rng)
     bench_fit(args.arcs, args.samples, args.noise, rng)
     bench_sim(args.sim_seeds, args.preset)

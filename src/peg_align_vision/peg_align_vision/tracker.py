@@ -598,40 +598,95 @@ def _distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.hypot(*(p - a - k * ab)))
 
 
+# Whole-frame detection: seeds are the peaks of a dark-blob response at the holes' scale, each
+# measured by `measure`; a candidate is a feature darker than its whole surround.
+DETECT_SMOOTH_PX = 1.0  # Gaussian sigma before the response: averages the read noise over a hole's disc
+DETECT_NOISE_MADS = 4.0  # a seed's response is at least this many robust deviations above the frame's median
+DETECT_FLOOR = 0.25  # ... and at least this share of min_contrast (a noise-free frame has no deviation)
+DETECT_PEAK_PX = 5  # a seed is the largest response in its DETECT_PEAK_PX square
+SURROUND_GAP_PX = 2.0  # the surround ring lies this far outside the feature's radius
+SURROUND_SAMPLES = 16
+SURROUND_DARK = 0.1  # a ring sample this close to the core's grey (share of the contrast) is as dark as it
+SURROUND_MAX_DARK = 0.1  # dark over more than this share of its ring, a feature goes on: not a hole
+_RING = np.exp(1j * np.linspace(0.0, 2.0 * math.pi, SURROUND_SAMPLES, endpoint=False))
+
+
+def smoothed(image: np.ndarray) -> np.ndarray:
+    """The frame smoothed at about a hole's radius (float32): a matched filter for a small disc,
+    which averages the read noise down before anything is thresholded."""
+    return cv2.GaussianBlur(image.astype(np.float32), (0, 0), DETECT_SMOOTH_PX)
+
+
+def blob_response(smooth: np.ndarray, config: TrackerConfig) -> np.ndarray:
+    """Per pixel, how much darker a small blob there is than its surround (grey levels): the
+    black-hat of the smoothed frame, with a disc a little wider than the largest feature (it
+    keeps step edges out of the response)."""
+    size = 2 * math.ceil(config.max_radius_px) + 3
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    return cv2.morphologyEx(smooth, cv2.MORPH_BLACKHAT, kernel)
+
+
+def blob_seeds(response: np.ndarray, config: TrackerConfig, mask: np.ndarray | None = None) -> np.ndarray:
+    """(u, v) of the response's local peaks that stand out of the frame's noise, strongest first."""
+    median = float(np.median(response))
+    deviation = 1.4826 * float(np.median(np.abs(response - median)))  # robust sigma of the frame
+    floor = max(median + DETECT_NOISE_MADS * deviation, DETECT_FLOOR * config.min_contrast)
+    peaks = (response >= floor) & (response >= cv2.dilate(response, np.ones((DETECT_PEAK_PX,) * 2, np.uint8)))
+    if mask is not None:
+        peaks &= mask == 0
+    v, u = np.nonzero(peaks)
+    order = np.argsort(-response[v, u], kind='stable')
+    return np.column_stack((u[order], v[order])).astype(float)
+
+
+def dark_surround_share(smooth: np.ndarray, m: Measurement) -> float:
+    """The share of a ring just outside the feature that is about as dark as the feature's core.
+    A hole on a surface is darker than all of its ring; the corner of a dark region, or the tip
+    of a dark shaft, goes on into something as dark as itself on one side. A hole beside a
+    darker-than-surface edge (the peg's silhouette) keeps a ring much brighter than its core."""
+    rows, cols = smooth.shape
+    ring = complex(m.u, m.v) + (m.radius_px + SURROUND_GAP_PX) * _RING
+    x, y = ring.real, ring.imag
+    if x.min() < 0 or y.min() < 0 or x.max() > cols - 1 or y.max() > rows - 1:
+        return 0.0  # the ring leaves the image: no evidence either way
+    x0, y0 = np.minimum(x.astype(int), cols - 2), np.minimum(y.astype(int), rows - 2)
+    fx, fy = x - x0, y - y0
+    grey = (smooth[y0, x0] * (1 - fx) * (1 - fy) + smooth[y0, x0 + 1] * fx * (1 - fy)
+            + smooth[y0 + 1, x0] * (1 - fx) * fy + smooth[y0 + 1, x0 + 1] * fx * fy)
+    cu, cv_ = int(round(m.u)), int(round(m.v))
+    core = float(smooth[max(cv_ - 1, 0):cv_ + 2, max(cu - 1, 0):cu + 2].min())
+    bright = float(np.percentile(grey, SURROUND_PERCENTILE))
+    return float(np.mean(grey < core + SURROUND_DARK * (bright - core)))
+
+
 def detect(image: np.ndarray, config: TrackerConfig | None = None,
            mask: np.ndarray | None = None, near: tuple[float, float, float] | None = None,
            stop: Callable[[], bool] | None = None) -> list[Measurement]:
     """All candidate point features (small dark round blobs) in a frame, best quality first.
 
-    With the peg's self-mask, nothing on it or touching it is a candidate (the peg's tip, the
-    corners of its silhouette). With `near` = (u, v, r), only the candidates within r px of
-    (u, v) are wanted: a noisy frame has thousands of seeds, and measuring each takes most of
-    a second that the track cannot wait, so seeds too far to measure a feature within r are skipped.
+    Seeds are the peaks of `blob_response` above the frame's own noise level, so read noise
+    does not swamp them; each is measured by `measure` (the tracker's sub-pixel measurement)
+    and kept when its quality reaches min_quality and its surround is brighter all round
+    (`dark_surround_share`). With the peg's self-mask, nothing on it or touching it is a
+    candidate (the peg's tip, the corners of its silhouette). With `near` = (u, v, r), only the
+    candidates within r px of (u, v) are wanted, and seeds too far to measure one are skipped.
     `stop`, asked before each seed, ends a long detection early with DetectionStopped."""
     config = config or TrackerConfig()
-    size = 2 * math.ceil(config.max_radius_px) + 3
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
-    blackhat = cv2.morphologyEx(image, cv2.MORPH_BLACKHAT, kernel)
-    seeds = (blackhat >= config.min_contrast).astype(np.uint8)
-    if mask is not None:
-        seeds[mask > 0] = 0
-    count, _, stats, centroids = cv2.connectedComponentsWithStats(seeds, connectivity=8)
-    max_area = math.pi * (config.max_radius_px + 1) ** 2
-    wanted = np.ones(count, bool)
+    smooth = smoothed(image)
+    seeds = blob_seeds(blob_response(smooth, config), config, mask)
     if near is not None:  # a seed measures the feature nearest it in its window, never further away
         u, v, radius = near
-        wanted = np.hypot(centroids[:, 0] - u, centroids[:, 1] - v) <= radius + config.window_px
+        seeds = seeds[np.hypot(seeds[:, 0] - u, seeds[:, 1] - v) <= radius + config.window_px]
     found: list[Measurement] = []
-    for i in range(1, count):
-        if stats[i, cv2.CC_STAT_AREA] > max_area or not wanted[i]:
-            continue
+    for i, (su, sv) in enumerate(seeds):
         if stop is not None and stop():
-            raise DetectionStopped(f'stopped after {i - 1} of {count - 1} seeds')
+            raise DetectionStopped(f'stopped after {i} of {len(seeds)} seeds')
         try:
-            m = measure(image, float(centroids[i, 0]), float(centroids[i, 1]), config, mask)
+            m = measure(image, float(su), float(sv), config, mask)
         except MeasureFailed:
             continue
-        if m.quality >= config.min_quality and not m.touches_mask:  # never the peg's tip or edge
+        if (m.quality >= config.min_quality and not m.touches_mask  # never the peg's tip or edge
+                and dark_surround_share(smooth, m) <= SURROUND_MAX_DARK):
             found.append(m)
     found.sort(key=lambda m: -m.quality)
     unique: list[Measurement] = []

@@ -143,7 +143,8 @@ def test_detect_never_lists_a_dark_spot_on_the_peg_edge():
     for image in frames:
         mask.update(image)
     spot = (70.0, 120.0 - (2 + 8 * 20 / 90) - 2.0)  # a hole-like spot 2 px outside the silhouette
-    facet = synthetic.render_holes([(*spot, R)], background=0.0, hole_level=100.0)
+    # Much darker than the peg, as a hole is: alone, it is a candidate beside the peg's image.
+    facet = synthetic.render_holes([(*spot, R)], background=0.0, hole_level=170.0)
     image = cv2.subtract(frames[-1], facet)
 
     def listed(found):
