@@ -9,7 +9,7 @@ import pytest
 from synthetic_cell import CameraMount, default_cell
 from test_alignment import align, random_cell
 
-from peg_align_control.alignment import AlignmentSettings, run_alignment
+from peg_align_control.alignment import SENSE_NOISE_FACTOR, AlignmentSettings, run_alignment
 from peg_align_control.alignment_condition import StopRule
 from peg_align_control.image_jacobian import KeptJacobian
 from peg_align_control.protocols import Outcome, Phase
@@ -99,14 +99,26 @@ def test_a_camera_knocked_after_the_first_sweep_has_its_jacobian_probed_afresh()
     assert result.probe_moves >= 4 and cell.lateral_error_m() < 0.2e-3
 
 
-def test_a_noise_sized_first_ellipse_teaches_no_turn_sense():
+def test_a_noise_sized_first_ellipse_teaches_no_turn_sense(monkeypatch):
     # 1 px of tracking noise, 1 mm from the hole: the first ellipse is noise; the sense stays
-    # unknown (J is then probed where needed) rather than learned at random.
+    # unknown (J is then probed where needed) rather than learned at random. What the loop asks
+    # of the kept J is recorded: every request to carry it to another angle finds no sense.
     rng = np.random.default_rng(5)
     cell = default_cell(1.0, 5, CameraMount.random(rng), start_offset_m=0.001)
+    carried, senses = KeptJacobian.at, []
+
+    def recorded(kept, theta6):
+        senses.append(kept.sense)
+        return carried(kept, theta6)
+
+    monkeypatch.setattr(KeptJacobian, 'at', recorded)
     u, v = cell.project(cell.state)
     result = run_alignment(cell, cell, u, v, PRODUCT)
     assert result.outcome == Outcome.ALIGNED, result.message
+    first_radius_px = math.sqrt(result.positions[0].size_px2 / math.pi)
+    assert first_radius_px < SENSE_NOISE_FACTOR * 1.0, first_radius_px  # noise-sized, as set up
+    assert senses and set(senses) == {0}, senses  # asked for, never known
+    assert result.probe_moves >= 2 * len(result.positions), result.probe_moves  # probed where needed
     assert cell.lateral_error_m() < 3e-3  # the noise's own limit here (~1.16 mm/px)
 
 

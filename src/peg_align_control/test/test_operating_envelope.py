@@ -195,11 +195,24 @@ def test_a_step_that_loses_the_hole_behind_the_peg_is_taken_again_from_where_it_
     assert result.probe_moves == 4  # the first two, and two where the step began again
 
 
-def test_paper_loop_reverses_probes_at_the_workspace_edge_too():
-    # The workspace rule is the robot's, not the method's: the paper's loop keeps it.
+@pytest.mark.parametrize('known', [True, False], ids=['box-in-settings', 'robot-refusal'])
+def test_paper_loop_reverses_probes_at_the_workspace_edge_too(known):
+    # The workspace rule is the robot's, not the method's: the paper's loop keeps it. Its X probe
+    # goes -X by the whole probe step (never +X past the edge, never shortened), and J is measured.
     cell = edge_cell()
-    result = align(cell, PAPER)
+    start, edge = cell.state, cell.workspace[0][1]
+    box = ((0.2, -0.3, 0.0), (edge, 0.3, 1.0)) if known else None
+    seen = []
+    result = align(cell, replace(PAPER, workspace_m=box), on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED, result.message
+    notes = [fb.message for fb in seen if 'workspace' in fb.message]
+    assert notes and 'probe -X' in notes[0], notes
+    step = PAPER.probe_step_m
+    probed_x = [m.x for m in cell.moves[:5] if m.x != start.x]  # the probes, before any step
+    assert probed_x == pytest.approx([start.x - step]), cell.moves[:5]
+    assert all(m.x <= edge + 1e-12 for m in cell.moves)
+    first = result.positions[0]
+    assert all(math.isfinite(j) for j in first.jacobian) and first.jacobian[0] != 0.0
 
 
 def test_step_beyond_the_workspace_is_clipped_and_the_loop_goes_on():
