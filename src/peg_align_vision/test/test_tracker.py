@@ -248,13 +248,20 @@ def test_a_neighbour_trailing_a_hidden_hole_through_a_translation_is_not_taken()
     track = WindowTracker()
     start = np.array([60.0, 120.0])
     assert track.start(frame(start), *start, 0.0, 0.3).state is TrackState.TRACKING
+    states = []
     for k in range(1, 40):
         hole = start + (2.0 * k, 0.0)
         neighbour = hole - (20.0, 0.0)
         holes = [neighbour] if k >= 10 else [hole, neighbour]
         result = track.update(frame(*holes, noise=1.0, rng=rng), k / 30.0, 0.3, moving=True)
-        if result.state is TrackState.TRACKING:
+        states.append(result.state)
+        if k < 10:  # in view: followed, on the hole
+            assert result.state is TrackState.TRACKING, (k, result.reason)
             assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)
+    # Hidden for good from frame 10: never tracking again (it could only be the neighbour), but
+    # hidden (the prediction kept) or given up, the reason said.
+    assert states[9] is TrackState.OCCLUDED and set(states[9:]) <= {TrackState.OCCLUDED, TrackState.LOST}, states
+    assert track.last.reason, track.last
 
 
 def test_a_hole_that_slips_behind_again_during_a_translation_is_followed():
