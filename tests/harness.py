@@ -161,6 +161,55 @@ def get_parameters(node, node_name, names):
             for v in map(parameter_value_to_python, values)]
 
 
+def stamp_s(stamp) -> float:
+    """A builtin_interfaces/Time (a header's stamp, a Clock's clock, GetSimTruth's stamp) in s."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def wait_for_camera(node, timeout=30.0):
+    """Until the tracker answers detect with a camera image (before its first frame it says it has
+    none, and the server rejects every goal); the answer. Fails the test when none comes."""
+    from peg_align_common import vision_names
+    from peg_align_interfaces.srv import DetectFeatures
+
+    detect = node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
+    answers = []
+
+    def has_images():
+        answers.append(call_service(node, detect, DetectFeatures.Request(), 10.0))
+        return answers[-1].success
+
+    assert spin_until(node, has_images, timeout), \
+        f'no camera images at the tracker: {answers[-1].message if answers else "no answer"}'
+    return answers[-1]
+
+
+def move_to(node, x, y, z, theta6, speed=0.0, rate=0.0, feedback=None, cancel_after_feedback=None,
+            timeout=60.0):
+    """The robot driver's MoveTo to this tip pose (m, rad; 0 speeds: the driver's defaults), its
+    server found and the goal accepted; its result response (.status, .result). `feedback`, a
+    list, gets the feedback messages; `cancel_after_feedback`: cancel once that many came. One
+    client per test node, kept: a new one would wait for discovery again at every move."""
+    from rclpy.action import ActionClient
+
+    from peg_align_common import contract
+    from peg_align_interfaces.action import MoveTo
+
+    if getattr(node, 'move_to_client_for_test', None) is None:
+        node.move_to_client_for_test = ActionClient(node, MoveTo, contract.MOVE_TO_ACTION)
+    client = node.move_to_client_for_test
+    feedback = [] if feedback is None else feedback
+    assert spin_until(node, client.server_is_ready, 20.0), f'no {contract.MOVE_TO_ACTION} server'
+    goal = MoveTo.Goal(x=float(x), y=float(y), z=float(z), theta6=float(theta6),
+                       max_linear_speed=float(speed), max_turn_rate=float(rate))
+    handle = wait_future(node, client.send_goal_async(goal, lambda m: feedback.append(m.feedback)), 20.0)
+    assert handle.accepted
+    if cancel_after_feedback:
+        assert spin_until(node, lambda: len(feedback) >= cancel_after_feedback, 20.0)
+        wait_future(node, handle.cancel_goal_async())
+    return goal_result(node, handle, timeout)
+
+
 # --- the /align action and the simulator's ground truth, for the end-to-end tests -------------
 
 def sim_truth(node, hole=-1):

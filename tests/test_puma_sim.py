@@ -6,8 +6,8 @@ import time
 import numpy as np
 import pytest
 
-from harness import call_service, get_parameters, goal_result, set_sim_parameters, spin_until, wait_future
-from puma_sim import names
+from harness import get_parameters, move_to, set_sim_parameters, sim_truth, spin_until, stamp_s
+from puma_sim import names, tf_tree
 from puma_sim.params import SimParams
 
 RTF = 4.0  # tests run the simulator faster than real time
@@ -22,26 +22,12 @@ def sim(launch):
 
 
 def _truth(ros_node, target_hole=-1):
-    from peg_align_interfaces.srv import GetSimTruth
-
-    client = ros_node.create_client(GetSimTruth, names.GET_TRUTH_SERVICE)
-    return call_service(ros_node, client, GetSimTruth.Request(target_hole=target_hole))
+    return sim_truth(ros_node, target_hole)
 
 
-def _move(ros_node, client, x, y, z, theta6, speed=0.0, rate=0.0, cancel_after_feedback=None):
-    from peg_align_interfaces.action import MoveTo
-
+def _move(ros_node, x, y, z, theta6, speed=0.0, rate=0.0, cancel_after_feedback=None):
     feedback = []
-    assert spin_until(ros_node, client.server_is_ready, 10)
-    goal = MoveTo.Goal(x=float(x), y=float(y), z=float(z), theta6=float(theta6),
-                       max_linear_speed=float(speed), max_turn_rate=float(rate))
-    future = client.send_goal_async(goal, feedback_callback=lambda m: feedback.append(m.feedback))
-    handle = wait_future(ros_node, future)
-    assert handle.accepted
-    if cancel_after_feedback:
-        assert spin_until(ros_node, lambda: len(feedback) >= cancel_after_feedback, 20)
-        wait_future(ros_node, handle.cancel_goal_async())
-    response = goal_result(ros_node, handle, 60)
+    response = move_to(ros_node, x, y, z, theta6, speed, rate, feedback, cancel_after_feedback)
     return response, feedback
 
 
@@ -58,30 +44,84 @@ def test_the_camera_publishes_reliable_as_rep_2003_asks(sim, ros_node):
     assert spin_until(ros_node, lambda: len(frames) >= 3, 20)
 
 
+def _matrix(position, orientation):
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat([orientation.x, orientation.y, orientation.z, orientation.w]).as_matrix()
+    T[:3, 3] = (position.x, position.y, position.z)
+    return T
+
+
+def _compose(transforms):
+    T = np.eye(4)
+    for _, _, step in transforms:
+        T = T @ step
+    return T
+
+
 def test_robot_description_and_tf(sim, ros_node):
-    """RViz2 can show the arm: the URDF on robot_description (latched), and its TF tree on /tf
-    where tf2_msgs is importable; where not, the simulator says so plainly."""
+    """RViz2 can show the arm: the URDF on robot_description (latched) has the joints the node's
+    joint states name, and the TF tree (puma_sim.tf_tree) over the URDF's frames, at the angles
+    the node publishes, puts the tool frame where the node's tool pose of the same stamp says the
+    peg's tip is (the arm moved first: not a start pose that hides a wrong joint). Where tf2_msgs
+    is importable the node publishes that tree on /tf, frame for frame; where not, it says so
+    plainly and advertises no /tf."""
     import importlib.util
     import xml.etree.ElementTree as ElementTree
 
+    from geometry_msgs.msg import PoseStamped
     from rclpy.qos import DurabilityPolicy, QoSProfile
+    from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
     got = []
     ros_node.create_subscription(String, names.ROBOT_DESCRIPTION_TOPIC, got.append,
                                  QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     assert spin_until(ros_node, lambda: got, 10)
-    links = {link.get('name') for link in ElementTree.fromstring(got[0].data).iter('link')}
+    robot = ElementTree.fromstring(got[0].data)
+    links = {link.get('name') for link in robot.iter('link')}
+    joints = {j.get('name'): (j.find('parent').get('link'), j.find('child').get('link'))
+              for j in robot.iter('joint') if j.get('type') == 'revolute'}
     assert set(names.LINK_FRAMES) | {names.FLANGE_FRAME} <= links
+
+    start = _truth(ros_node).peg_tip.position
+    moved = _move(ros_node, start.x + 0.03, start.y - 0.02, start.z, 0.7)[0].result
+    assert moved.success, moved.message
+    states, tools = {}, {}
+    ros_node.create_subscription(JointState, names.JOINT_STATES_TOPIC,
+                                 lambda m: states.setdefault(stamp_s(m.header.stamp), m), 50)
+    ros_node.create_subscription(PoseStamped, names.TOOL_POSE_TOPIC,
+                                 lambda m: tools.setdefault(stamp_s(m.header.stamp), m), 50)
+    assert spin_until(ros_node, lambda: len(states.keys() & tools.keys()) >= 3, 20), (len(states), len(tools))
+    (probe_length_m,) = get_parameters(ros_node, SIM_NODE, ['probe_length_m'])
+    for t in sorted(states.keys() & tools.keys())[:3]:
+        state, tool = states[t], tools[t]
+        assert set(state.name) == set(joints), (state.name, joints)  # robot_state_publisher's names
+        q = [state.position[list(state.name).index(name)] for name in names.JOINT_NAMES]
+        moving = tf_tree.joint_transforms(q)
+        assert {child: parent for parent, child, _ in moving} == {c: p for p, c in joints.values()}
+        chain = moving + tf_tree.static_transforms(probe_length_m)
+        assert tool.header.frame_id == chain[0][0] and chain[-1][1] == names.TOOL_FRAME
+        np.testing.assert_allclose(_compose(chain), _matrix(tool.pose.position, tool.pose.orientation),
+                                   atol=1e-6, err_msg=f'the TF tree at {t:.3f} s is not the tool pose')
     if importlib.util.find_spec('tf2_msgs') is None:
         sim.wait_for_output('tf2_msgs is not importable here', timeout=5)
+        assert not ros_node.get_publishers_info_by_topic(names.TF_TOPIC)
         return
     from tf2_msgs.msg import TFMessage
 
     tf = []
     ros_node.create_subscription(TFMessage, names.TF_TOPIC, tf.append, 100)
-    assert spin_until(ros_node, lambda: tf, 10)
-    assert [t.child_frame_id for t in tf[-1].transforms] == list(names.LINK_FRAMES[1:])
+    assert spin_until(ros_node, lambda: any(stamp_s(m.transforms[0].header.stamp) in states for m in tf), 10)
+    message = next(m for m in tf if stamp_s(m.transforms[0].header.stamp) in states)
+    state = states[stamp_s(message.transforms[0].header.stamp)]
+    q = [state.position[list(state.name).index(name)] for name in names.JOINT_NAMES]
+    expected = tf_tree.joint_transforms(q)
+    sent_frames = [(t.header.frame_id, t.child_frame_id) for t in message.transforms]
+    assert sent_frames == [(parent, child) for parent, child, _ in expected]
+    for sent, (_, _, T) in zip(message.transforms, expected):
+        np.testing.assert_allclose(_matrix(sent.transform.translation, sent.transform.rotation), T, atol=1e-6)
 
 
 def test_topics_clock_and_truth(sim, ros_node):
@@ -97,7 +137,7 @@ def test_topics_clock_and_truth(sim, ros_node):
 
     js = got['joints'][-1]
     assert tuple(js.name) == names.JOINT_NAMES
-    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got['joints']])
+    stamps = np.array([stamp_s(m.header.stamp) for m in got['joints']])
     assert np.median(np.diff(stamps)) <= 1 / 50 + 1e-9  # >= 50 Hz of simulated time
 
     img = got['images'][-1]
@@ -105,10 +145,10 @@ def test_topics_clock_and_truth(sim, ros_node):
     assert img.header.frame_id == names.CAMERA_OPTICAL_FRAME
     frame = np.frombuffer(img.data, np.uint8).reshape(img.height, img.width)
     assert frame.min() < 40 < 150 < frame.max()  # dark holes on a lit scene
-    istamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in got['images']])
+    istamps = np.array([stamp_s(m.header.stamp) for m in got['images']])
     periods = np.diff(istamps) * 30  # frames 1/30 s of sim time apart (a loaded subscriber may miss one)
     assert np.allclose(periods, np.round(periods), atol=3e-5) and np.median(periods) == pytest.approx(1)
-    assert got['clock'][-1].clock.sec * 1e9 + got['clock'][-1].clock.nanosec > 0
+    assert stamp_s(got['clock'][-1].clock) > 0
 
     truth = _truth(ros_node, target_hole=0)
     defaults = SimParams()
@@ -122,14 +162,11 @@ def test_topics_clock_and_truth(sim, ros_node):
 
 
 def test_move_to_reaches_and_rejects(sim, ros_node):
-    from rclpy.action import ActionClient
-
     from peg_align_interfaces.action import MoveTo
 
-    client = ActionClient(ros_node, MoveTo, names.MOVE_TO_ACTION)
     start = _truth(ros_node).peg_tip.position
     target = (start.x + 0.02, start.y - 0.015, start.z - 0.005, 0.4)
-    response, feedback = _move(ros_node, client, *target, speed=0.05, rate=0.5)
+    response, feedback = _move(ros_node, *target, speed=0.05, rate=0.5)
     result = response.result
     assert result.success and result.error_code == MoveTo.Result.ERROR_NONE, result.message
     assert (result.x, result.y, result.z, result.theta6) == pytest.approx(target, abs=1e-9)
@@ -144,15 +181,15 @@ def test_move_to_reaches_and_rejects(sim, ros_node):
         R.ERROR_JOINT_LIMIT: (start.x, start.y, start.z, math.radians(300)),
     }
     for code, goal in bad.items():
-        result = _move(ros_node, client, *goal)[0].result
+        result = _move(ros_node, *goal)[0].result
         assert not result.success and result.error_code == code, result.message
         assert result.message
-    result = _move(ros_node, client, *target, speed=-1.0)[0].result
+    result = _move(ros_node, *target, speed=-1.0)[0].result
     assert result.error_code == R.ERROR_INVALID
     # Unreachable: widen the workspace box, then ask for a point beyond the arm's reach.
     (widened,) = _set_params(ros_node, {'workspace_max': [1.5, 0.15, 0.22]})
     assert widened.successful, widened.reason
-    result = _move(ros_node, client, 1.2, 0.0, 0.15, 0.0)[0].result
+    result = _move(ros_node, 1.2, 0.0, 0.15, 0.0)[0].result
     assert result.error_code == R.ERROR_UNREACHABLE, result.message
     # The arm did not move on any refusal.
     tip = _truth(ros_node).peg_tip.position
@@ -160,14 +197,11 @@ def test_move_to_reaches_and_rejects(sim, ros_node):
 
 
 def test_cancel_stops_where_it_is(sim, ros_node):
-    from rclpy.action import ActionClient
-
     from peg_align_interfaces.action import MoveTo
 
-    client = ActionClient(ros_node, MoveTo, names.MOVE_TO_ACTION)
     start = _truth(ros_node).peg_tip.position
     # The paper's slow turn: 0.035 rad/s, a quarter turn takes 45 s of simulated time.
-    response, feedback = _move(ros_node, client, start.x, start.y, start.z, math.pi / 2, rate=0.035,
+    response, feedback = _move(ros_node, start.x, start.y, start.z, math.pi / 2, rate=0.035,
                                cancel_after_feedback=4)
     result = response.result
     assert result.error_code == MoveTo.Result.ERROR_CANCELED and not result.success
@@ -186,11 +220,8 @@ def _set_params(ros_node, values):
 
 
 def test_bad_parameters_refused(sim, ros_node):
-    from rclpy.action import ActionClient
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import Image, JointState
-
-    from peg_align_interfaces.action import MoveTo
 
     watched = ('real_time_factor', 'workspace_min', 'camera_fov_rad', 'noise_sigma')
     before = get_parameters(ros_node, SIM_NODE, watched)
@@ -213,8 +244,7 @@ def test_bad_parameters_refused(sim, ros_node):
     ros_node.create_subscription(JointState, names.JOINT_STATES_TOPIC, joints.append, 10)
     assert spin_until(ros_node, lambda: joints, 10)
     tip = _truth(ros_node).peg_tip.position
-    client = ActionClient(ros_node, MoveTo, names.MOVE_TO_ACTION)
-    moved = _move(ros_node, client, 0.50, tip.y, tip.z, joints[-1].position[5])[0].result
+    moved = _move(ros_node, 0.50, tip.y, tip.z, joints[-1].position[5])[0].result
     assert moved.success and moved.x == pytest.approx(0.50), moved.message
 
     # Accepted, and in effect from the next frames: a still arm's frames were identical, now
@@ -223,26 +253,22 @@ def test_bad_parameters_refused(sim, ros_node):
     ros_node.create_subscription(Image, names.IMAGE_TOPIC, frames.append, qos_profile_sensor_data)
 
     def frame_to_frame_std(after_s):
-        assert spin_until(ros_node, lambda: len([f for f in frames if _stamp(f) > after_s]) >= 2, 10)
-        a, b = (np.frombuffer(bytes(f.data), np.uint8).astype(float) for f in
-                [f for f in frames if _stamp(f) > after_s][:2])
+        def later():
+            return [f for f in frames if stamp_s(f.header.stamp) > after_s]
+
+        assert spin_until(ros_node, lambda: len(later()) >= 2, 10)
+        a, b = (np.frombuffer(bytes(f.data), np.uint8).astype(float) for f in later()[:2])
         return float(np.std(a - b))
 
-    assert frame_to_frame_std(_stamp_of(_truth(ros_node))) == 0.0
+    assert frame_to_frame_std(stamp_s(_truth(ros_node).stamp)) == 0.0
     (result,) = _set_params(ros_node, {'noise_sigma': 2.0})
     assert result.successful, result.reason
     assert get_parameters(ros_node, SIM_NODE, ['noise_sigma']) == [2.0]
-    assert frame_to_frame_std(_stamp_of(_truth(ros_node))) > 1.0  # 2 grey levels per frame, some clipped
+    assert frame_to_frame_std(stamp_s(_truth(ros_node).stamp)) > 1.0  # 2 grey levels per frame, some clipped
 
 
 def _pose_matrix(pose):
-    from scipy.spatial.transform import Rotation
-
-    q = pose.orientation
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
-    T[:3, 3] = (pose.position.x, pose.position.y, pose.position.z)
-    return T
+    return _matrix(pose.position, pose.orientation)
 
 
 def test_camera_bump_knocks_the_mount_from_the_next_frame(sim, ros_node):
@@ -259,7 +285,7 @@ def test_camera_bump_knocks_the_mount_from_the_next_frame(sim, ros_node):
     ros_node.create_subscription(Image, names.IMAGE_TOPIC, frames.append, qos_profile_sensor_data)
 
     def hole_in_frame_after(t_s, truth):
-        assert spin_until(ros_node, lambda: frames and _stamp(frames[-1]) > t_s, 10)
+        assert spin_until(ros_node, lambda: frames and stamp_s(frames[-1].header.stamp) > t_s, 10)
         msg = frames[-1]
         image = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width)
         hole = truth.holes[0]
@@ -277,7 +303,7 @@ def test_camera_bump_knocks_the_mount_from_the_next_frame(sim, ros_node):
     np.testing.assert_allclose(_pose_matrix(after.camera_mount), expected, atol=1e-9)
     moved = math.hypot(after.holes[0].u - before.holes[0].u, after.holes[0].v - before.holes[0].v)
     assert moved > 3.0  # a 2-degree knock moves the hole's image by several pixels
-    found, distance = hole_in_frame_after(_stamp_of(after), after)
+    found, distance = hole_in_frame_after(stamp_s(after.stamp), after)
     assert found is not None and distance < 0.5, distance  # the frame shows the knocked camera's view
 
     refused = {'camera_bump_rpy_rad': ([0.6, 0.0, 0.0], 'more than 0.5 rad'),
@@ -298,24 +324,11 @@ def test_camera_bump_knocks_the_mount_from_the_next_frame(sim, ros_node):
 
 
 def test_truth_counts_moves(sim, ros_node):
-    from rclpy.action import ActionClient
-
-    from peg_align_interfaces.action import MoveTo
-
     before = _truth(ros_node).moves
-    client = ActionClient(ros_node, MoveTo, names.MOVE_TO_ACTION)
     for dx in (0.004, 0.0):
-        response, _ = _move(ros_node, client, 0.49 + dx, 0.08, 0.15, 0.0)
+        response, _ = _move(ros_node, 0.49 + dx, 0.08, 0.15, 0.0)
         assert response.result.success, response.result.message
     assert _truth(ros_node).moves == before + 2
-
-
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
-def _stamp_of(truth) -> float:
-    return truth.stamp.sec + truth.stamp.nanosec * 1e-9
 
 
 def test_sigint_exits_cleanly_and_fast(sim):
