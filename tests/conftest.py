@@ -17,7 +17,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from harness import DomainLease, NodeProcess, call_service, spin_until  # noqa: E402
+from harness import DomainLease, NodeProcess, wait_for_camera  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 REAL_TIME_FACTOR = 2.0  # the simulator is kinematic; faster than real time keeps system tests short
@@ -107,8 +107,6 @@ def graph(launch, ros_node):
     the server rejects every goal). Returns the node processes by node name (their output is
     each node's log)."""
     from peg_align_bringup.launcher import GRAPH, default_config, load_config
-    from peg_align_common import vision_names
-    from peg_align_interfaces.srv import DetectFeatures
 
     def start(presets=(), server=None, **sim):
         sim = {'real_time_factor': REAL_TIME_FACTOR, **sim}
@@ -120,11 +118,7 @@ def graph(launch, ros_node):
             node = nodes[spec.name] = launch(spec.package, spec.executable,
                                              config[spec.name]['ros__parameters'], name=spec.name)
             node.wait_for_output(spec.ready, timeout=90.0)
-        detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
-        assert detect.wait_for_service(timeout_sec=10.0)
-        assert spin_until(ros_node, lambda: call_service(ros_node, detect, DetectFeatures.Request(),
-                                                         10.0).success, timeout=30.0), \
-            'no camera images at the tracker'
+        wait_for_camera(ros_node)
         return nodes
 
     return start

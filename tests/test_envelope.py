@@ -24,7 +24,7 @@ import math
 
 import pytest
 
-from harness import align_action, call_service, goal_result, send_goal, sim_truth, wait_future
+from harness import align_action, call_service, goal_result, send_goal, sim_truth
 from peg_align_interfaces.action import Align
 
 SCENES = {
@@ -75,15 +75,11 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     """The tracker alone, on the simulator's behind-peg scene, joint 6 turned through the part
     of the sweep where the hole is hidden: TRACKING, then OCCLUDED (not LOST), then TRACKING
     again on the same hole, with the peg's self-mask learned on the way."""
-    from rclpy.action import ActionClient
-
-    from harness import spin_until
+    from harness import move_to, spin_until, stamp_s
     from peg_align_bringup.launcher import GRAPH, default_config, load_config
     from peg_align_common import vision_names
-    from peg_align_interfaces.action import MoveTo
     from peg_align_interfaces.msg import FeaturePoint
     from peg_align_interfaces.srv import SelectFeature
-    from puma_sim import names as sim_names
 
     params = SCENES['behind-peg']
     # Real time, not the suite's 2x: once, in a fresh-clone CI run at 2x, the track was not picked
@@ -102,13 +98,11 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     assert spin_until(ros_node, lambda: call_service(ros_node, select, SelectFeature.Request(
         u=hole.u, v=hole.v), 10.0).success, timeout=30.0)
     tip = sim_truth(ros_node).peg_tip.position
-    move = ActionClient(ros_node, MoveTo, sim_names.MOVE_TO_ACTION)
-    assert move.wait_for_server(timeout_sec=10.0)
     # hidden from about 22 to 37 deg of this turn (ground truth, see the module docstring)
-    goal = MoveTo.Goal(x=tip.x, y=tip.y, z=tip.z, theta6=math.radians(50.0), max_turn_rate=0.5)
-    handle = wait_future(ros_node, move.send_goal_async(goal), 10.0)
-    assert goal_result(ros_node, handle, 60.0).result.success
-    spin_until(ros_node, lambda: False, 1.0)  # the last frames
+    turned = move_to(ros_node, tip.x, tip.y, tip.z, math.radians(50.0), rate=0.5).result
+    assert turned.success, turned.message
+    stopped_s = stamp_s(sim_truth(ros_node).stamp)  # the last frames: the tracker's, from after the turn
+    assert spin_until(ros_node, lambda: features and stamp_s(features[-1].header.stamp) >= stopped_s, 10.0)
     states = [f.state for f in features]
     runs = [s for i, s in enumerate(states) if i == 0 or s != states[i - 1]]
     assert runs == [FeaturePoint.STATE_TRACKING, FeaturePoint.STATE_OCCLUDED, FeaturePoint.STATE_TRACKING], (

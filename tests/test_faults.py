@@ -19,12 +19,13 @@ import pytest
 from harness import (
     NodeProcess,
     align_action,
-    call_service,
     goal_result,
+    move_to,
     send_goal,
     set_sim_parameters,
     sim_truth,
     spin_until,
+    wait_for_camera,
     wait_future,
 )
 from peg_align_bringup.launcher import GRAPH
@@ -103,15 +104,7 @@ def set_sim(ros_node, **values):
 
 
 def move(ros_node, x, y, z, theta6=0.0):
-    from rclpy.action import ActionClient
-
-    from peg_align_interfaces.action import MoveTo
-
-    client = ActionClient(ros_node, MoveTo, '/puma/move_to')
-    assert client.wait_for_server(timeout_sec=20.0)
-    handle = wait_future(ros_node, client.send_goal_async(MoveTo.Goal(x=x, y=y, z=z, theta6=theta6)), 20.0)
-    assert handle.accepted
-    result = goal_result(ros_node, handle, 60.0).result
+    result = move_to(ros_node, x, y, z, theta6).result
     assert result.success, result.message
 
 
@@ -132,14 +125,7 @@ def start_goal(ros_node, feedback=None):
     """Click the target hole where the simulator shows it and send the default goal, once the
     tracker has camera images (a restarted one has none for a moment, and the server rejects
     every goal until then, saying so)."""
-    from peg_align_common import vision_names
-    from peg_align_interfaces.srv import DetectFeatures
-
-    detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
-    def has_images():
-        return call_service(ros_node, detect, DetectFeatures.Request(), 10.0).success
-
-    assert spin_until(ros_node, has_images, timeout=30.0), 'no camera images at the tracker'
+    wait_for_camera(ros_node)
     truth = sim_truth(ros_node)
     hole = truth.holes[truth.target_hole]
     assert hole.in_view

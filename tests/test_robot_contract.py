@@ -10,11 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import align_action, call_service, goal_result, send_goal, spin_until
+from harness import align_action, goal_result, send_goal, wait_for_camera
 from peg_align_common import vision_names
 from peg_align_control import names as control_names
 from peg_align_interfaces.action import Align
-from peg_align_interfaces.srv import DetectFeatures
 from peg_align_vision import synthetic
 
 SRC = Path(__file__).resolve().parents[1] / 'src'
@@ -103,9 +102,7 @@ def test_the_graph_aligns_against_a_driver_that_is_not_the_simulator(launch, ros
     for node, ready in zip(nodes, (vision_names.TRACKER_READY, vision_names.ELLIPSE_FITTER_READY,
                                    control_names.ALIGN_SERVER_READY)):
         node.wait_for_output(ready, timeout=60)
-    detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
-    assert spin_until(ros_node, lambda: call_service(ros_node, detect, DetectFeatures.Request()).success,
-                      timeout=30.0), 'no camera images at the tracker'
+    wait_for_camera(ros_node)
     u, v = mount.project(x, y, z, theta0, (*HOLES[0], 0.0))  # where the operator clicks
     handle = send_goal(ros_node, align_action(ros_node), feature_u=float(u), feature_v=float(v))
     assert handle.accepted

@@ -5,9 +5,9 @@ The simulator stamps everything with its /clock. A vision node or the align serv
 sweeps collect nothing and goals time out. Each of them names the mismatch once, and how to fix it.
 """
 
-import time
-
 import pytest
+
+from harness import wait_for_camera
 
 MISMATCH = 'use_sim_time is false'
 FIX = '-p use_sim_time:=true'
@@ -34,8 +34,11 @@ def test_a_node_on_wall_time_names_the_mismatch_once(launch, sim, package, execu
     assert 'Traceback' not in output
 
 
-def test_no_such_line_when_the_clocks_agree(launch, sim):
+def test_no_such_line_when_the_clocks_agree(launch, sim, ros_node):
     node = launch('peg_align_vision', 'tracker_node', {'use_sim_time': True})
     node.wait_for_output('tracker ready', timeout=30)
-    time.sleep(3.0)  # frames arrive at 30 Hz: any mismatch would have been named by now
-    assert 'two different clocks' not in node.output()
+    # The tracker has a camera image: its image callback, which judges every frame's stamp
+    # against its clock before it keeps the frame, has run on the simulator's frames.
+    answer = wait_for_camera(ros_node)
+    assert answer.image_width > 0
+    assert 'two different clocks' not in node.output(), node.output()
