@@ -22,12 +22,24 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 
-from harness import align_action, executable_path, goal_result, send_goal, sim_truth, spin_until, wait_future
+from harness import (
+    align_action,
+    executable_path,
+    goal_result,
+    send_goal,
+    set_sim_parameters,
+    sim_truth,
+    spin_until,
+    stamp_s,
+    wait_future,
+)
 from peg_align_common import contract, vision_names
 from peg_align_control import names
 from peg_align_control.axis_image import projective_centre
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import AlignResult, ImageEllipse
+
+CANCEL_LOG = 'cancel requested'  # align_server's line for a cancel that reached a goal
 
 
 @pytest.mark.parametrize('seed, target_hole, encoding', [(-1, 0, 'mono8'), (0, 1, 'mono8'), (2, 2, 'rgb8'),
@@ -84,23 +96,12 @@ class ArmRecord:
 
     def _on_joints(self, msg):
         if contract.THETA_JOINT in msg.name:
-            self.theta6.append((_stamp_s(msg), msg.position[list(msg.name).index(contract.THETA_JOINT)]))
+            theta6 = msg.position[list(msg.name).index(contract.THETA_JOINT)]
+            self.theta6.append((stamp_s(msg.header.stamp), theta6))
 
     def _on_tool(self, msg):
         p = msg.pose.position
-        self.tip.append((_stamp_s(msg), np.array([p.x, p.y, p.z])))
-
-
-def _stamp_s(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-
-
-def stopped(samples, since_s, tol):
-    """(robot time the recorded value last changed by more than tol after since_s, its final value)."""
-    after = [(t, np.asarray(value)) for t, value in samples if t >= since_s]
-    final = after[-1][1]
-    moving = [t for t, value in after if np.max(np.abs(value - final)) > tol]
-    return (moving[-1] if moving else since_s), final
+        self.tip.append((stamp_s(msg.header.stamp), np.array([p.x, p.y, p.z])))
 
 
 def rejections(server) -> list[str]:
@@ -111,19 +112,24 @@ def rejections(server) -> list[str]:
 
 
 def cancel_and_check(node, handle, samples, tol):
-    """Cancel a running goal; check the answer, the outcome, and that the arm stopped within a
-    second of robot time; return where it stopped."""
-    since_s = samples[-1][0]
+    """Cancel a running goal; check the answer and the outcome, and that the arm had stopped by
+    then and stays stopped: the simulator's pose when the outcome came, and after another second
+    of robot time (waited for on the driver's stamps, whatever the machine's load), are the same,
+    and so is every sample of that second. Returns where the arm stopped."""
     response = wait_future(node, handle.cancel_goal_async(), 10.0)
     assert response.return_code == CancelGoal.Response.ERROR_NONE, response
     assert [bytes(g.goal_id.uuid) for g in response.goals_canceling] == [bytes(handle.goal_id.uuid)]
     result = goal_result(node, handle, 30.0)
     assert result.status == GoalStatus.STATUS_CANCELED
     assert result.result.outcome == Align.Result.OUTCOME_CANCELED, result.result.message
-    spin_until(node, lambda: False, 1.0)  # 2 s of robot time: an arm still moving would show it
-    stop_s, where = stopped(samples, since_s, tol)
-    assert stop_s - since_s < 1.0, f'the arm moved on for {stop_s - since_s:.2f} s of robot time'
-    return where
+    answered = sim_truth(node, 0)
+    answered_s = stamp_s(answered.stamp)
+    assert spin_until(node, lambda: samples[-1][0] >= answered_s + 1.0, 30.0), 'the robot clock stood still'
+    assert sim_truth(node, 0).peg_tip == answered.peg_tip, 'the arm moved after the cancel was answered'
+    after = [value for t, value in samples if t >= answered_s]
+    moving = [np.max(np.abs(np.asarray(value) - after[-1])) for value in after]
+    assert max(moving) <= tol, f'the arm moved {max(moving):.2g} after the cancel was answered'
+    return np.asarray(after[-1])
 
 
 def test_bad_goals_are_rejected_and_one_goal_runs_at_a_time_and_cancel_stops(graph, ros_node):
@@ -160,9 +166,6 @@ def test_bad_goals_are_rejected_and_one_goal_runs_at_a_time_and_cancel_stops(gra
     assert spin_until(ros_node, lambda: abs(arm.theta6[-1][1] - theta_start) > 0.05, 10.0)  # turning
     theta_stop = cancel_and_check(ros_node, running, arm.theta6, 1e-6)
     assert abs(theta_stop - theta_start) < math.pi / 2 - 0.5  # well short of the quarter turn
-    stopped_tip = sim_truth(ros_node, 0).peg_tip
-    spin_until(ros_node, lambda: False, 1.0)
-    assert sim_truth(ros_node, 0).peg_tip == stopped_tip  # the arm stays where it stopped, turned too
 
     # After a cancel the server takes a new goal (the hole has moved in the image meanwhile). Its
     # first probe, +X by 50 mm, takes 2.5 s of robot time at 20 mm/s: a cancel once it is under
@@ -229,21 +232,29 @@ def test_launcher_and_align_client_run_the_papers_loop(launch, ros_node, tmp_pat
 
 
 def test_a_simulator_slower_than_real_time_does_not_time_out_its_moves(graph, ros_node):
-    # A quarter-turn sweep at 0.5 rad/s is 3.1 s of robot time, 12.6 s of wall time at a quarter
-    # of real time: more than twice its duration plus timeout_s on the wall. The server judges a
-    # move's duration on the robot's clock, so the sweep completes and the loop goes on.
-    graph(real_time_factor=0.25, server={'timeout_s': 2.0})
+    # The paper's loop sweeps in one move to the quarter turn's middle: 45 deg at 0.5 rad/s is
+    # 1.6 s of robot time, 31 s of wall time at a twentieth of real time, more than twice its bound
+    # (twice its duration plus timeout_s, 13 s) if the server judged it on the wall clock. It judges
+    # a move's duration on the robot's clock, so the move completes and the loop goes on to probe.
+    # (timeout_s stays the product's: a short one would bound every service call too, and time
+    # out on a busy machine; planned sweeps turn in chunks too short to tell the clocks apart.)
+    graph(real_time_factor=0.05, server={'planned_sweeps': False, 'adaptive_sweeps': False})
     hole = sim_truth(ros_node, 0).holes[0]
     feedback = []
     handle = send_goal(ros_node, align_action(ros_node), lambda m: feedback.append(m.feedback),
                        feature_u=hole.u, feature_v=hole.v)
     assert handle.accepted
     result = handle.get_result_async()
-    swept = (Align.Feedback.PHASE_FITTING, Align.Feedback.PHASE_STEPPING)
-    assert spin_until(ros_node, lambda: result.done() or any(f.phase in swept for f in feedback), 90.0)
+    sweeping, probing = Align.Feedback.PHASE_SWEEPING, Align.Feedback.PHASE_PROBING
+
+    def swept_half():
+        phases = [f.phase for f in feedback]
+        return sweeping in phases and probing in phases[phases.index(sweeping):]
+
+    assert spin_until(ros_node, lambda: result.done() or swept_half(), 300.0), [f.phase for f in feedback]
     assert not result.done(), result.result().result.message
     wait_future(ros_node, handle.cancel_goal_async(), 10.0)
-    assert goal_result(ros_node, handle, 30.0).result.outcome == Align.Result.OUTCOME_CANCELED
+    assert goal_result(ros_node, handle, 120.0).result.outcome == Align.Result.OUTCOME_CANCELED
 
 
 def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays_usable(graph, ros_node):
@@ -286,8 +297,6 @@ def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays
     asked = Align.Impl.GetResultService.Request()
     asked.goal_id.uuid = list(uuid.uuid4().bytes)
     assert call_service(ros_node, result_service, asked).status == GoalStatus.STATUS_UNKNOWN
-    spin_until(ros_node, lambda: False, 0.5)
-    assert 'cancel requested' not in server.output()  # no cancel reached a goal: the arm was not stopped
     now = sim_truth(ros_node, 0)
     assert now.peg_tip == tip  # nothing moved
 
@@ -297,24 +306,30 @@ def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays
     assert again.accepted, rejections(server)  # not left busy
     assert spin_until(ros_node, lambda: phases and arm.tip, 30.0)  # running
     cancel_and_check(ros_node, again, arm.tip, 1e-5)
+    # The server logs each cancel that reaches a goal: this one's line is there, and it is the
+    # only one (none of the cancels above reached a goal, so none stopped the arm).
+    assert spin_until(ros_node, lambda: CANCEL_LOG in server.output(), 10.0), server.output()
+    assert server.output().count(CANCEL_LOG) == 1, server.output()
 
 
 def test_align_client_waits_for_a_just_started_trackers_first_image(launch, ros_node):
     """The graph's ready lines come before the camera's first frame: a client started then asks
-    the tracker again until it has one, instead of failing 'no camera image received yet'."""
-    import time
-
+    the tracker again until it has one, saying so, instead of failing 'no camera image received
+    yet'. The simulator's camera drops every frame until the client has said it waits."""
     from peg_align_bringup.launcher import GRAPH, default_config, load_config
+    from peg_align_control.align_client import WAITING_FOR_IMAGE
 
-    config = load_config(default_config(), [])
-    sim, tracker = GRAPH[0], GRAPH[1]
-    launch(tracker.package, tracker.executable, config[tracker.name]['ros__parameters'],
-           name=tracker.name).wait_for_output(tracker.ready, timeout=60.0)
+    config = load_config(default_config(), ['puma_sim_node.fault_drop_frames=1.0'])
+    for spec in GRAPH[:2]:  # the simulator and the tracker
+        assert spec.executable in ('puma_sim_node', 'tracker_node')
+        launch(spec.package, spec.executable, config[spec.name]['ros__parameters'],
+               name=spec.name).wait_for_output(spec.ready, timeout=60.0)
     client = launch(None, 'align_client',
                     command=[str(executable_path('peg_align_control', 'align_client')), '--list'])
-    time.sleep(2.0)  # the client is asking a tracker with no camera yet
+    client.wait_for_output(WAITING_FOR_IMAGE, timeout=60.0)  # it asked, and had no image
     assert client.returncode is None, client.output()
-    launch(sim.package, sim.executable, config[sim.name]['ros__parameters'], name=sim.name)
+    assert all(r.successful for r in set_sim_parameters(ros_node, {'fault_drop_frames': 0.0}))
     assert spin_until(ros_node, lambda: client.returncode is not None, 60.0), client.output()
     assert client.returncode == 0, client.output()
-    assert 'hole 0:' in client.output() and 'no camera image' not in client.output(), client.output()
+    assert 'hole 0:' in client.output() and 'detect failed' not in client.output(), client.output()
+    assert client.output().count(WAITING_FOR_IMAGE) == 1, client.output()

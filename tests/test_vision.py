@@ -12,7 +12,7 @@ import signal
 
 import numpy as np
 import pytest
-from builtin_interfaces.msg import Time
+from helpers.driver_msgs import image_msg, joint_state_msg, time_msg
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
@@ -59,19 +59,12 @@ class FakeRobot:
         stamp = self._stamp()
         self.clock.publish(Clock(clock=stamp))
         reported = float(theta) if joint_theta is None else joint_theta
-        joint = JointState(name=['joint_1', contract.THETA_JOINT], position=[0.3, reported])
-        joint.header.stamp = stamp
-        self.joints.publish(joint)
+        self.joints.publish(joint_state_msg(stamp, ['joint_1', contract.THETA_JOINT], [0.3, reported]))
         u, v = self.truth(theta)
         # A neighbouring hole 9 px away: selection and tracking must stay on the chosen one.
         pixels = synthetic.render_holes([(u, v, HOLE_RADIUS_PX), (u + 9.0, v + 2.0, HOLE_RADIUS_PX)],
                                         width=width, noise_sigma=self.noise_sigma, rng=self.rng)
-        msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding=encoding)
-        msg.header.stamp, msg.header.frame_id = stamp, 'camera'
-        pixels = encoded(pixels, encoding)
-        msg.step = pixels.strides[0]
-        msg.data = pixels.tobytes()
-        self.images.publish(msg)
+        self.images.publish(image_msg(encoded(pixels, encoding), stamp, 'camera', encoding))
         if tracked:
             key = (stamp.sec, stamp.nanosec)
             assert spin_until(self.node, lambda: key in self.features, timeout=10.0, step=0.002), \
@@ -84,8 +77,7 @@ class FakeRobot:
         self.clock.publish(Clock(clock=self._stamp()))
 
     def _stamp(self):
-        sec = int(math.floor(self.t))
-        return Time(sec=sec, nanosec=int(round((self.t - sec) * 1e9)))
+        return time_msg(self.t)
 
 
 def encoded(grey: np.ndarray, encoding: str) -> np.ndarray:

@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 import rclpy
+from driver_msgs import image_msg, joint_state_msg
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -66,9 +67,7 @@ class FakeDriver(Node):
         q = tool.pose.orientation  # tool down (half a turn about x), turned theta about z
         q.x, q.y, q.z, q.w = math.cos(theta / 2), math.sin(theta / 2), 0.0, 0.0
         self.tool_pub.publish(tool)
-        joints = JointState(name=[contract.THETA_JOINT], position=[theta])
-        joints.header.stamp = stamp
-        self.joint_pub.publish(joints)
+        self.joint_pub.publish(joint_state_msg(stamp, [contract.THETA_JOINT], [theta]))
 
     def publish_image(self):
         with self.lock:
@@ -81,10 +80,7 @@ class FakeDriver(Node):
                 depth = math.dist(hole, (pose[0], pose[1], pose[2] + synthetic.TIP_TO_FLANGE_M))
                 discs.append((uv[0], uv[1], self.mount.focal_px * HOLE_DIAMETER_M / 2 / depth))
         pixels = synthetic.render_holes(discs, noise_sigma=1.0, rng=self.rng)
-        msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding='mono8', step=pixels.shape[1],
-                    data=pixels.tobytes())
-        msg.header.stamp, msg.header.frame_id = stamp, 'wrist_camera_optical_frame'
-        self.image_pub.publish(msg)
+        self.image_pub.publish(image_msg(pixels, stamp, 'wrist_camera_optical_frame'))
 
     def execute(self, handle):
         goal, result = handle.request, MoveTo.Result()

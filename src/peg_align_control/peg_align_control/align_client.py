@@ -51,6 +51,7 @@ from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
 GOAL = Align.Goal()  # the interface's defaults, shown in --help
 FIRST_IMAGE_WAIT_S = 10.0  # s (wall), how long a just-started tracker may take to see its first frame
 NO_IMAGE_YET = vision_names.NO_IMAGE_YET
+WAITING_FOR_IMAGE = "waiting for the tracker's first camera image"
 SIM_NODE = 'puma_sim_node'
 
 
@@ -134,14 +135,19 @@ class AlignClient:
     def detect(self, first_image_s: float = FIRST_IMAGE_WAIT_S):
         """The tracker's candidates; a tracker that has no camera image yet (just started, as
         the graph's ready lines come before the camera's first frame) is asked again for up to
-        `first_image_s`."""
+        `first_image_s`, saying so once (a silent client would look hung)."""
         if not self.detect_client.wait_for_service(timeout_sec=10.0):
             raise TimeoutError(f'{vision_names.DETECT_SERVICE} is not available: is the tracker running?')
         deadline = time.monotonic() + first_image_s
+        told = False
         while True:
             response = self.call(self.detect_client, DetectFeatures.Request(), 10.0)
             if response.success or NO_IMAGE_YET not in response.message or time.monotonic() > deadline:
                 break
+            if not told:
+                told = True
+                print(f'{WAITING_FOR_IMAGE} (it says "{NO_IMAGE_YET}"): asking again for up to '
+                      f'{first_image_s:g} s', flush=True)
             self.spin_until(lambda: False, 0.5)
         if not response.success:
             raise RuntimeError(f'detect failed: {response.message}')
