@@ -17,7 +17,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from harness import DomainLease, NodeProcess, wait_for_camera  # noqa: E402
+from harness import DomainLease, NodeProcess, start_graph_nodes, wait_for_camera  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 REAL_TIME_FACTOR = 2.0  # the simulator is kinematic; faster than real time keeps system tests short
@@ -106,18 +106,11 @@ def graph(launch, ros_node):
     for until it logged its ready line, then until the tracker has camera images (before that
     the server rejects every goal). Returns the node processes by node name (their output is
     each node's log)."""
-    from peg_align_bringup.launcher import GRAPH, default_config, load_config
-
     def start(presets=(), server=None, **sim):
         sim = {'real_time_factor': REAL_TIME_FACTOR, **sim}
         overrides = ([f'puma_sim_node.{k}={v}' for k, v in sim.items()]
                      + [f'align_server.{k}={v}' for k, v in (server or {}).items()])
-        config = load_config(default_config(), overrides, presets)
-        nodes = {}
-        for spec in GRAPH:
-            node = nodes[spec.name] = launch(spec.package, spec.executable,
-                                             config[spec.name]['ros__parameters'], name=spec.name)
-            node.wait_for_output(spec.ready, timeout=90.0)
+        nodes = start_graph_nodes(launch, overrides, presets)
         wait_for_camera(ros_node)
         return nodes
 

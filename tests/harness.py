@@ -161,6 +161,25 @@ def get_parameters(node, node_name, names):
             for v in map(parameter_value_to_python, values)]
 
 
+def start_graph_nodes(launch, overrides=(), presets=(), camera_side_only=False, timeout=90.0):
+    """The product's nodes as the launcher starts them (config/align_demo.yaml through its
+    loader, with these `node.parameter=value` overrides and presets), each waited for until it
+    logged its ready line; with `camera_side_only`, only the simulator and the tracker. `launch`
+    is the fixture's. The node processes by node name."""
+    from peg_align_bringup.launcher import GRAPH, default_config, load_config
+
+    config = load_config(default_config(), list(overrides), presets)
+    specs = GRAPH[:2] if camera_side_only else GRAPH
+    if camera_side_only:
+        assert [spec.executable for spec in specs] == ['puma_sim_node', 'tracker_node'], specs
+    nodes = {}
+    for spec in specs:
+        nodes[spec.name] = launch(spec.package, spec.executable, config[spec.name]['ros__parameters'],
+                                  name=spec.name)
+        nodes[spec.name].wait_for_output(spec.ready, timeout=timeout)
+    return nodes
+
+
 def stamp_s(stamp) -> float:
     """A builtin_interfaces/Time (a header's stamp, a Clock's clock, GetSimTruth's stamp) in s."""
     return stamp.sec + stamp.nanosec * 1e-9

@@ -31,6 +31,7 @@ from harness import (
     sim_truth,
     spin_until,
     stamp_s,
+    start_graph_nodes,
     wait_future,
 )
 from peg_align_common import contract, vision_names
@@ -316,14 +317,9 @@ def test_align_client_waits_for_a_just_started_trackers_first_image(launch, ros_
     """The graph's ready lines come before the camera's first frame: a client started then asks
     the tracker again until it has one, saying so, instead of failing 'no camera image received
     yet'. The simulator's camera drops every frame until the client has said it waits."""
-    from peg_align_bringup.launcher import GRAPH, default_config, load_config
     from peg_align_control.align_client import WAITING_FOR_IMAGE
 
-    config = load_config(default_config(), ['puma_sim_node.fault_drop_frames=1.0'])
-    for spec in GRAPH[:2]:  # the simulator and the tracker
-        assert spec.executable in ('puma_sim_node', 'tracker_node')
-        launch(spec.package, spec.executable, config[spec.name]['ros__parameters'],
-               name=spec.name).wait_for_output(spec.ready, timeout=60.0)
+    start_graph_nodes(launch, ['puma_sim_node.fault_drop_frames=1.0'], camera_side_only=True)
     client = launch(None, 'align_client',
                     command=[str(executable_path('peg_align_control', 'align_client')), '--list'])
     client.wait_for_output(WAITING_FOR_IMAGE, timeout=60.0)  # it asked, and had no image

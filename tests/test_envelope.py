@@ -75,8 +75,7 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     """The tracker alone, on the simulator's behind-peg scene, joint 6 turned through the part
     of the sweep where the hole is hidden: TRACKING, then OCCLUDED (not LOST), then TRACKING
     again on the same hole, with the peg's self-mask learned on the way."""
-    from harness import move_to, spin_until, stamp_s
-    from peg_align_bringup.launcher import GRAPH, default_config, load_config
+    from harness import move_to, spin_until, stamp_s, start_graph_nodes
     from peg_align_common import vision_names
     from peg_align_interfaces.msg import FeaturePoint
     from peg_align_interfaces.srv import SelectFeature
@@ -85,11 +84,7 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     # Real time, not the suite's 2x: once, in a fresh-clone CI run at 2x, the track was not picked
     # up again (cause not found; 5 of 5 runs here passed, one under load).
     overrides = [f'puma_sim_node.{k}={v}' for k, v in {'real_time_factor': 1.0, **params}.items()]
-    config = load_config(default_config(), overrides)
-    for spec in GRAPH[:2]:  # the simulator and the tracker
-        assert spec.executable in ('puma_sim_node', 'tracker_node')
-        launch(spec.package, spec.executable, config[spec.name]['ros__parameters'],
-               name=spec.name).wait_for_output(spec.ready, timeout=90.0)
+    start_graph_nodes(launch, overrides, camera_side_only=True)
     features = []
     ros_node.create_subscription(FeaturePoint, vision_names.FEATURE_TOPIC, features.append, 100)
     hole = sim_truth(ros_node, params['target_hole']).holes[params['target_hole']]

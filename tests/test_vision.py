@@ -64,7 +64,7 @@ class FakeRobot:
         # A neighbouring hole 9 px away: selection and tracking must stay on the chosen one.
         pixels = synthetic.render_holes([(u, v, HOLE_RADIUS_PX), (u + 9.0, v + 2.0, HOLE_RADIUS_PX)],
                                         width=width, noise_sigma=self.noise_sigma, rng=self.rng)
-        self.images.publish(image_msg(encoded(pixels, encoding), stamp, 'camera', encoding))
+        self.images.publish(image_msg(pixels, stamp, 'camera', encoding))
         if tracked:
             key = (stamp.sec, stamp.nanosec)
             assert spin_until(self.node, lambda: key in self.features, timeout=10.0, step=0.002), \
@@ -78,19 +78,6 @@ class FakeRobot:
 
     def _stamp(self):
         return time_msg(self.t)
-
-
-def encoded(grey: np.ndarray, encoding: str) -> np.ndarray:
-    """A grey frame as a camera driver would send it in `encoding` (raw rows)."""
-    if encoding in ('rgb8', 'bgr8', 'rgba8', 'bgra8'):
-        return np.dstack([grey] * 3 + ([np.full_like(grey, 255)] if encoding.endswith('a8') else []))
-    if encoding in ('mono16', '16UC1'):
-        return grey.astype(np.uint16) * 256
-    if encoding == 'yuv422_yuy2':  # Y U Y V, no colour
-        packed = np.full((grey.shape[0], 2 * grey.shape[1]), 128, np.uint8)
-        packed[:, 0::2] = grey
-        return packed
-    return grey  # mono8, and the bytes of encodings the tracker refuses
 
 
 @pytest.fixture
