@@ -260,7 +260,8 @@ def test_a_neighbour_trailing_a_hidden_hole_through_a_translation_is_not_taken()
             assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)
     # Hidden for good from frame 10: never tracking again (it could only be the neighbour), but
     # hidden (the prediction kept) or given up, the reason said.
-    assert states[9] is TrackState.OCCLUDED and set(states[9:]) <= {TrackState.OCCLUDED, TrackState.LOST}, states
+    assert states[9] is TrackState.OCCLUDED, states
+    assert set(states[9:]) <= {TrackState.OCCLUDED, TrackState.LOST}, states
     assert track.last.reason, track.last
 
 
