@@ -90,7 +90,7 @@ def graph_profiles() -> tuple[Profile, ...]:
     image, truth = _relative(contract.IMAGE_TOPIC), _relative(contract.SIM_TRUTH_SERVICE)
     feature, ellipse = _relative(vision_names.FEATURE_TOPIC), _relative(vision_names.ELLIPSE_TOPIC)
     select, detect = _relative(vision_names.SELECT_SERVICE), _relative(vision_names.DETECT_SERVICE)
-    sweep = _relative(vision_names.SWEEP_SERVICE)
+    sweep, mask = _relative(vision_names.SWEEP_SERVICE), _relative(vision_names.SELF_MASK_TOPIC)
     return (
         Profile(SIM_NODE, sim_time=False, reply=(truth,), execute=(move_to,),
                 publish=(contract.CLOCK_TOPIC, joints, tool, image,
@@ -101,7 +101,7 @@ def graph_profiles() -> tuple[Profile, ...]:
                 reply=(_private(vision_names.SELECT_SERVICE), _private(vision_names.DETECT_SERVICE))),
         Profile(FITTER_NODE, subscribe=(joints, feature), publish=(_private(vision_names.ELLIPSE_TOPIC),),
                 reply=(_private(vision_names.SWEEP_SERVICE),)),
-        Profile(control_names.ALIGN_SERVER_NODE, subscribe=(tool, joints, feature),
+        Profile(control_names.ALIGN_SERVER_NODE, subscribe=(tool, joints, feature, mask),
                 publish=(_relative(control_names.RESULT_TOPIC),), request=(select, detect, sweep),
                 execute=(align,), call=(move_to,)),
         # The operator: goals, the candidate list, the figures' inputs, the server's refusals

@@ -53,6 +53,7 @@ import numpy as np
 from peg_align_control import adaptive_sweep
 from peg_align_control.alignment_condition import AlignmentCondition, StopRule
 from peg_align_control.axis_image import AxisImage, axis_image
+from peg_align_control.clear_aim import ClearAim, PegImage, aim, reachable_target
 from peg_align_control.image_jacobian import (
     MIN_LEARNING_MOTION_PX,
     SAME_ANGLE_RAD,
@@ -256,6 +257,7 @@ class _Procedure:
         self._undone = ''  # what the last step's corrections undid, if anything
         self._noise_px = 0.0  # the last fit's rms: the tracking noise, once a sweep has shown it
         self._running_fits = True  # the fitter answers FIT (adaptive sweeps)
+        self._aim_rule = ClearAim(border_margin_px=settings.view_margin_px)
 
     # --- small helpers: every robot/vision call goes through the cancel check -----------------
     def _check_cancel(self):
@@ -368,12 +370,14 @@ class _Procedure:
         is the last step, back off if the hole ends hidden, then close the loop on the target.
         Where the hole is lost all the same, take the step once more (`_retrace`)."""
         row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
-        step, clipped = self._inside_workspace(base, jacobian.step_to((target.u, target.v), p))
+        goal = np.array([target.u, target.v])
+        if not last_step:  # only the last step may put the hole where the peg's image hides it
+            goal = self._reachable(goal)
+        step, clipped = self._inside_workspace(base, jacobian.step_to(self._aimed(goal, p, not last_step), p))
         self._phase(Phase.STEPPING)
         start = None  # (pose, px) where the step begins, measured just now (with a kept J)
         if self.kept is not None:
             self._last_move = start = self._before_move()  # the step teaches J where it lands
-        goal = np.array([target.u, target.v])
         began = self._step_start(row, base, p, goal)
         self._undone = ''
         self._move(base.x + step[0], base.y + step[1], base.z, self.pose.theta6)
@@ -393,7 +397,8 @@ class _Procedure:
             # kept J only (no probe at the aligned pose). Where the aligned hole sits against the
             # peg's tip it may show hidden, or a correction be refused: the step stands then.
             try:
-                self._correct_step(row, goal, self._last_step_tolerance_px(row), probe=False, began=began)
+                self._correct_step(row, goal, self._last_step_tolerance_px(row), probe=False, began=began,
+                                   clear=False)
             except (FeatureLost, RobotRefused) as failed:
                 self._note(Phase.STEPPING, f'the last step is not corrected: {failed}')
         row.step_x, row.step_y = self.pose.x - base.x, self.pose.y - base.y
@@ -747,7 +752,7 @@ class _Procedure:
         except FeatureLost as missing:
             raise FeatureLost(f'{hidden}; back where the step began: {missing}') from missing
         jacobian, p = self._probe_afresh(pose)
-        step, clipped = self._inside_workspace(pose, jacobian.step_to(goal, p))
+        step, clipped = self._inside_workspace(pose, jacobian.step_to(self._aimed(goal, p), p))
         self._phase(Phase.STEPPING)
         self._last_move = (pose, p)
         self._move(pose.x + step[0], pose.y + step[1], pose.z, pose.theta6)
@@ -768,7 +773,7 @@ class _Procedure:
             self._move(base.x + (1 - back) * step[0], base.y + (1 - back) * step[1], base.z, self.pose.theta6)
 
     def _correct_step(self, row: PositionRow, target: np.ndarray, tolerance_px: float | None = None,
-                      probe: bool = True, began: tuple[float, Pose, float] | None = None):
+                      probe: bool = True, began: tuple[float, Pose, float] | None = None, clear: bool = True):
         """Close the loop on a step at the frozen end angle: the axis image does not move with
         theta6 or with translations, so where the feature lands after the step shows the step's
         error directly. Over a ~100 mm first step the perspective makes J, measured at the
@@ -783,7 +788,8 @@ class _Procedure:
         `_step_start`) shows J wrong here, whatever made it so (a sense
         learned from a bad probe, a hole half hidden by the peg): it is undone, back to where the
         feature came nearest, and J is probed afresh there, or (`probe` False) the step stands
-        there."""
+        there. `clear`: each correction is aimed to land clear of the peg's image (`_aimed`).
+        """
         s = self.settings
         kept = self.kept is not None and s.max_step_corrections > 0
         budget = s.kept_max_corrections if kept else s.max_step_corrections
@@ -823,7 +829,8 @@ class _Procedure:
                 return
             if jacobian is None:
                 jacobian, p = self._probe_afresh(self.pose)
-            step, clipped = self._inside_workspace(self.pose, jacobian.step_to(target, p))
+            aimed = self._aimed(target, p, clear)
+            step, clipped = self._inside_workspace(self.pose, jacobian.step_to(aimed, p))
             self._phase(Phase.STEPPING)
             if self.kept is not None:
                 self._last_move = (self.pose, p)
@@ -832,6 +839,24 @@ class _Procedure:
             row.corrections += 1
             if clipped:
                 return
+
+    def _peg_image(self) -> PegImage | None:
+        """The peg's image as the tracker's self-mask shows it now (planned sweeps only: the
+        paper's loop knows nothing of it), or None."""
+        if not self.settings.planned_sweeps:
+            return None
+        mask = self.vision.self_mask()
+        return None if mask is None else PegImage(mask)
+
+    def _reachable(self, goal: np.ndarray) -> np.ndarray:
+        """The goal of the moves before the last: the target, or the nearest point clear of the
+        peg's image (clear_aim.reachable_target)."""
+        return reachable_target(self._peg_image(), goal, self._aim_rule)
+
+    def _aimed(self, goal: np.ndarray, p: np.ndarray, clear: bool = True) -> np.ndarray:
+        """Where a move of the feature from p towards `goal` is aimed: with `clear`, where its
+        landing is in view whatever its error (clear_aim.aim)."""
+        return aim(self._peg_image(), goal, p, self._aim_rule) if clear else np.asarray(goal, float)
 
     def _insert(self) -> str:
         pose = self.pose

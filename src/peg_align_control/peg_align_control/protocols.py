@@ -165,6 +165,10 @@ class Vision(Protocol):
     def image_size(self) -> tuple[int, int]:
         """(width, height) of the camera image, px."""
 
+    def self_mask(self):
+        """The peg's self-mask as the tracker learned it in this goal (a 2-D array, non-zero on
+        the peg's image), or None while it has not learned one. Does not wait."""
+
     def start_sweep(self) -> int:
         """Begin collecting (theta6, u, v) samples for a new image-ellipse; returns its id."""
 

@@ -22,13 +22,14 @@ import time
 from collections import deque
 from collections.abc import Callable
 
+import numpy as np
 from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Image, JointState
 
 from peg_align_common import contract, vision_names
-from peg_align_common.node_support import RESEND_S, TimeBaseCheck, call_with_resend, relative
+from peg_align_common.node_support import LATCHED, RESEND_S, TimeBaseCheck, call_with_resend, relative
 from peg_align_control.action_client import SerializedActionClient
 from peg_align_control.input_watch import InputWatch
 from peg_align_control.protocols import (
@@ -300,6 +301,22 @@ class RosVision:
         self._image_size: tuple[int, int] | None = None
         node.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 50,
                                  callback_group=group)
+        self._mask: Image | None = None  # the tracker's newest self-mask message
+        node.create_subscription(Image, relative(vision_names.SELF_MASK_TOPIC), self._on_mask, LATCHED,
+                                 callback_group=group)
+
+    def _on_mask(self, msg: Image):
+        self._mask = msg
+
+    def self_mask(self):
+        """The tracker's self-mask of this goal's track (0/255 mono8 as an array), or None: none
+        learned yet, or one from before the select (the tracker learns one per track)."""
+        msg = self._mask
+        if (msg is None or msg.encoding != 'mono8' or msg.width * msg.height == 0
+                or len(msg.data) < msg.step * msg.height or stamp_s(msg.header.stamp) < self._track_start_s):
+            return None
+        rows = np.frombuffer(msg.data, np.uint8)[:msg.step * msg.height].reshape(msg.height, msg.step)
+        return rows[:, :msg.width]
 
     def _on_feature(self, msg: FeaturePoint):
         if msg.state != FeaturePoint.STATE_CANDIDATE:  # a track's frame (candidates answer detect)

@@ -85,6 +85,7 @@ class SyntheticCell(SweepSamples):
         # The peg's image as a thick segment ((u0, v0), (u1, v1), half-width px), or a list of
         # them: the hole is occluded behind it, as the tracker would report; None = out of view.
         self.peg_image: tuple | None = None
+        self.mask_learned = True  # the tracker has learned the peg's image as its self-mask
         self.moves: list[Pose] = []
         super().__init__()
 
@@ -171,6 +172,21 @@ class SyntheticCell(SweepSamples):
 
     def image_size(self) -> tuple[int, int]:
         return IMAGE_W, IMAGE_H
+
+    def self_mask(self) -> np.ndarray | None:
+        """The peg's image rasterised, as the tracker's self-mask (None without one, or when the
+        tracker is not to have learned it: `mask_learned` False)."""
+        if self.peg_image is None or not self.mask_learned:
+            return None
+        v, u = np.mgrid[0:IMAGE_H, 0:IMAGE_W]
+        pixels = np.column_stack([u.ravel(), v.ravel()]).astype(float)
+        parts = self.peg_image if isinstance(self.peg_image, list) else [self.peg_image]
+        hidden = np.zeros(len(pixels), bool)
+        for start, end, half in parts:
+            a, b = np.array(start, float), np.array(end, float)
+            k = np.clip((pixels - a) @ (b - a) / float((b - a) @ (b - a)), 0.0, 1.0)
+            hidden |= np.hypot(*(pixels - a - k[:, None] * (b - a)).T) < half
+        return hidden.reshape(IMAGE_H, IMAGE_W).astype(np.uint8)
 
     def start_sweep(self) -> int:
         uv = self._observe(self.state)

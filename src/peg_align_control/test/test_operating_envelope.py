@@ -181,6 +181,7 @@ def test_a_step_that_loses_the_hole_behind_the_peg_is_taken_again_from_where_it_
     def occluded_cell():
         c = cell()
         c.peg_image, c.overshoot = parts, (1.6, 0.02)
+        c.mask_learned = False  # a peg the self-mask missed: no step can be aimed clear of it
         return c
 
     c = occluded_cell()

@@ -29,7 +29,8 @@ class FakeNode:
         return object()
 
     def create_subscription(self, msg_type, topic, callback, *args, **kwargs):
-        self.on_feature = callback
+        if msg_type is FeaturePoint:  # (the self-mask's subscription is not exercised here)
+            self.on_feature = callback
 
     def get_clock(self):
         return SimpleNamespace(now=lambda: SimpleNamespace(nanoseconds=int(CLOCK_S * 1e9)))
