@@ -588,6 +588,7 @@ class _Procedure:
             if clear[-1] is not looks[-1]:  # back to where the hole was last clear: steps start there
                 self._move(base.x, base.y, base.z, clear[-1].theta)
                 arc = abs(clear[-1].theta - base.theta6)
+                self._see_again(clear[-1])
             if arc > 0:
                 turned, last_direction = turned + arc, side
             if reason:
@@ -614,6 +615,18 @@ class _Procedure:
                 self._running_fits = False
                 self._note(Phase.SWEEPING, f'sweeps run their whole angle in this goal: {failed}')
             return ''  # (else too few samples yet)
+
+    def _see_again(self, look: Look):
+        """Back at an angle where the sweep saw the hole clear, the hole is where it was then (a
+        turn of joint 6 is repeatable). A tracker that still holds it hidden (its prediction went
+        on behind the peg's image, and the hole is not found there) would give it up after its
+        occlusion limit: select it again where it was seen."""
+        view = self.vision.peek()
+        if view.state == 'tracking':
+            return
+        self._note(Phase.SWEEPING, f'the hole is reported {view.state} back where the sweep last saw it '
+                                   f'clear: selected again at ({look.u:.1f}, {look.v:.1f}) px')
+        self.vision.select(look.u, look.v)
 
     def _look(self) -> Look:
         view = self.vision.peek()

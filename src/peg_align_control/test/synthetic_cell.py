@@ -86,6 +86,10 @@ class SyntheticCell(SweepSamples):
         # them: the hole is occluded behind it, as the tracker would report; None = out of view.
         self.peg_image: tuple | None = None
         self.mask_learned = True  # the tracker has learned the peg's image as its self-mask
+        # A tracker whose prediction goes on behind the peg: once the hole is hidden it is held
+        # hidden (not found again where it reappears) until it is selected again.
+        self.sticky_occlusion = False
+        self._held_hidden = False
         self.moves: list[Pose] = []
         super().__init__()
 
@@ -118,7 +122,10 @@ class SyntheticCell(SweepSamples):
         if uv is None:
             raise FeatureLost('feature lost: the hole left the image')
         if self.peg_clearance_px(uv) < 0:
+            self._held_hidden = self.sticky_occlusion
             raise FeatureOccluded('feature occluded: behind the peg')
+        if self._held_hidden:
+            raise FeatureOccluded('feature occluded: not found where the tracker predicts it')
         return uv + self.rng.normal(0.0, self.noise_px, 2)
 
     # --- Robot ----------------------------------------------------------------------------
@@ -157,6 +164,7 @@ class SyntheticCell(SweepSamples):
         uv = self.project(self.state)
         if uv is None or math.hypot(uv[0] - u, uv[1] - v) > 10.0:
             raise FeatureLost(f'no feature within 10 px of ({u:.1f}, {v:.1f})')
+        self._held_hidden = False
         return float(uv[0]), float(uv[1])
 
     def feature(self):
@@ -168,7 +176,9 @@ class SyntheticCell(SweepSamples):
         if uv is None:
             return FeatureView('lost', math.nan, math.nan, math.inf, 'the hole left the image')
         clearance = self.peg_clearance_px(uv)
-        return FeatureView('occluded' if clearance < 0 else 'tracking', float(uv[0]), float(uv[1]), clearance)
+        hidden = clearance < 0 or self._held_hidden
+        told = clearance if self.mask_learned else math.inf  # the tracker's word: from its mask
+        return FeatureView('occluded' if hidden else 'tracking', float(uv[0]), float(uv[1]), told)
 
     def image_size(self) -> tuple[int, int]:
         return IMAGE_W, IMAGE_H

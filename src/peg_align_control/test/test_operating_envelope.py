@@ -297,3 +297,19 @@ def test_next_chunk_keeps_clear_of_the_mask_and_stops_when_occluded():
     assert slow.turn_rad == pytest.approx(0.15)  # approaching at 10 px/rad (its speed), not 15
     assert next_chunk([near, Look(0.035, 100.0, 100.0, 1.5)], math.pi / 2, LIMITS).turn_rad == 0.0
     assert next_chunk([Look(0.0, 100.0, 100.0)], 0.01, LIMITS).turn_rad == 0.01
+
+
+def test_a_sweep_that_carries_the_hole_behind_an_unmasked_peg_turns_back_and_finds_it_again():
+    # The self-mask missed the peg here (no warning), and the tracker, its prediction carried on
+    # behind the peg's image, holds the hole hidden where it reappears until it is selected again.
+    cell, seen = peg_cell(), []
+    cell.mask_learned, cell.sticky_occlusion = False, True
+    result = align(cell, PLANNED, on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    notes = [fb.message for fb in seen if 'selected again' in fb.message]
+    assert len(notes) == 1 and fb_position(seen, notes[0]) == 1, notes
+
+
+def fb_position(seen, message):
+    return next(fb.position for fb in seen if fb.message == message)
