@@ -299,10 +299,25 @@ def test_next_chunk_keeps_clear_of_the_mask_and_stops_when_occluded():
     assert next_chunk([Look(0.0, 100.0, 100.0)], 0.01, LIMITS).turn_rad == 0.01
 
 
-def test_a_sweep_that_carries_the_hole_behind_an_unmasked_peg_turns_back_and_finds_it_again():
+def border_and_peg_cell():
+    """border_cell's first side reaches the image border; the peg's image lies across the other
+    side's path 5 deg from the start."""
+    cell = border_cell()
+    s = cell.state
+    way = -first_sweep_direction(s.theta6, math.pi / 2, (-cell.theta6_limit, cell.theta6_limit))
+    mid = cell.project(Pose(s.x, s.y, s.z, s.theta6 + way * math.radians(5)))
+    ahead = cell.project(Pose(s.x, s.y, s.z, s.theta6 + way * (math.radians(5) + 0.05)))
+    across = np.array([-(ahead - mid)[1], (ahead - mid)[0]])
+    across *= 25.0 / np.hypot(*across)
+    cell.peg_image = (tuple(mid - across), tuple(mid + across), 3.0)
+    return cell
+
+
+@pytest.mark.parametrize('make', [peg_cell, border_and_peg_cell])
+def test_a_sweep_that_carries_the_hole_behind_an_unmasked_peg_turns_back_and_finds_it_again(make):
     # The self-mask missed the peg here (no warning), and the tracker, its prediction carried on
     # behind the peg's image, holds the hole hidden where it reappears until it is selected again.
-    cell, seen = peg_cell(), []
+    cell, seen = make(), []
     cell.mask_learned, cell.sticky_occlusion = False, True
     result = align(cell, PLANNED, on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED, result.message
