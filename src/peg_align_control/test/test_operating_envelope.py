@@ -181,6 +181,7 @@ def test_a_step_that_loses_the_hole_behind_the_peg_is_taken_again_from_where_it_
     def occluded_cell():
         c = cell()
         c.peg_image, c.overshoot = parts, (1.6, 0.02)
+        c.mask_learned = False  # a peg the self-mask missed: no step can be aimed clear of it
         return c
 
     c = occluded_cell()
@@ -309,3 +310,34 @@ def test_next_chunk_keeps_clear_of_the_mask_and_stops_when_occluded():
     assert slow.turn_rad == pytest.approx(0.15)  # approaching at 10 px/rad (its speed), not 15
     assert next_chunk([near, Look(0.035, 100.0, 100.0, 1.5)], math.pi / 2, LIMITS).turn_rad == 0.0
     assert next_chunk([Look(0.0, 100.0, 100.0)], 0.01, LIMITS).turn_rad == 0.01
+
+
+def border_and_peg_cell():
+    """border_cell's first side reaches the image border; the peg's image lies across the other
+    side's path 5 deg from the start."""
+    cell = border_cell()
+    s = cell.state
+    way = -first_sweep_direction(s.theta6, math.pi / 2, (-cell.theta6_limit, cell.theta6_limit))
+    mid = cell.project(Pose(s.x, s.y, s.z, s.theta6 + way * math.radians(5)))
+    ahead = cell.project(Pose(s.x, s.y, s.z, s.theta6 + way * (math.radians(5) + 0.05)))
+    across = np.array([-(ahead - mid)[1], (ahead - mid)[0]])
+    across *= 25.0 / np.hypot(*across)
+    cell.peg_image = (tuple(mid - across), tuple(mid + across), 3.0)
+    return cell
+
+
+@pytest.mark.parametrize('make', [peg_cell, border_and_peg_cell])
+def test_a_sweep_that_carries_the_hole_behind_an_unmasked_peg_turns_back_and_finds_it_again(make):
+    # The self-mask missed the peg here (no warning), and the tracker, its prediction carried on
+    # behind the peg's image, holds the hole hidden where it reappears until it is selected again.
+    cell, seen = make(), []
+    cell.mask_learned, cell.sticky_occlusion = False, True
+    result = align(cell, PLANNED, on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    notes = [fb.message for fb in seen if 'selected again' in fb.message]
+    assert len(notes) == 1 and fb_position(seen, notes[0]) == 1, notes
+
+
+def fb_position(seen, message):
+    return next(fb.position for fb in seen if fb.message == message)
