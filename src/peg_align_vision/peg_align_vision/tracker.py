@@ -607,7 +607,7 @@ DETECT_PEAK_PX = 5  # a seed is the largest response in its DETECT_PEAK_PX squar
 SURROUND_GAP_PX = 2.0  # the surround ring lies this far outside the feature's radius
 SURROUND_SAMPLES = 16
 SURROUND_DARK = 0.1  # a ring sample this close to the core's grey (share of the contrast) is as dark as it
-SURROUND_MAX_DARK = 0.1  # dark over more than this share of its ring, a feature goes on: not a hole
+SURROUND_MAX_DARK = 0.125  # dark over more of its ring than this (45 deg), a feature goes on: not a hole
 _RING = np.exp(1j * np.linspace(0.0, 2.0 * math.pi, SURROUND_SAMPLES, endpoint=False))
 
 
