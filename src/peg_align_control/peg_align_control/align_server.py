@@ -22,6 +22,7 @@ from dataclasses import replace
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from peg_align_common import contract
@@ -31,7 +32,7 @@ from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feed
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
 from peg_align_control.input_watch import InputWatch
 from peg_align_control.protocols import AlignmentFailure, Outcome
-from peg_align_control.ros_adapters import RosRobot, RosVision, stream_descriptions
+from peg_align_control.ros_adapters import RosRobot, RosVision, node_clock, stream_descriptions
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import AlignResult, PositionRecord
 
@@ -80,10 +81,13 @@ PARAMS = (
     Spec('timeout_s', 10.0, 's (wall clock), bound on every service call, goal acceptance and sensor '
          'wait; a move gets twice its commanded duration plus this on the robot\'s clock (sim time '
          'under use_sim_time), and this much wall time while that clock stands still', 0.5, 600.0),
-    Spec('max_input_age_s', 2.0, 's of the robot\'s clock: while a goal runs, joint states or tracked '
-         'features older than this (a stream that stopped or lags) end it STALE_INPUT', 0.1, 60.0),
+    Spec('max_input_age_s', 2.0, 's, on the robot\'s clock and on the wall clock both: while a goal runs, '
+         'joint states, tool pose or tracked features that bring nothing new for this long (a stream '
+         'that stopped; one that is only late still advances) end it STALE_INPUT', 0.1, 60.0),
 )
 
+
+CLOCK_SAMPLE_S = 0.1  # wall s between looks at the robot's clock (ClockWatch)
 
 LOOP_PARAMS = ('projective_centre', 'max_step_corrections', 'step_tolerance_px',
                'planned_sweeps', 'kept_jacobian', 'kept_step_tolerance_px', 'kept_max_corrections',
@@ -149,12 +153,18 @@ class AlignServer(Node):
         self._workspace = workspace_box(self.p['workspace_min_m'], self.p['workspace_max_m'])
         group = ReentrantCallbackGroup()
         self.watch = InputWatch(self.p['max_input_age_s'], stream_descriptions(self.p['joint_name']))
+        # When the robot's clock last moved, looked at on the wall clock all the time: a wait
+        # that times out says whether the robot stalled, however long before it that began.
+        self.clock = node_clock(self, self.p['timeout_s'])
+        self.create_timer(CLOCK_SAMPLE_S, self.clock.sample, callback_group=group,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.robot = RosRobot(self, group, joint_name=self.p['joint_name'],
                               linear_speed=self.p['linear_speed_m_s'], turn_rate=self.p['turn_rate_rad_s'],
-                              timeout_s=self.p['timeout_s'], watch=self.watch)
+                              timeout_s=self.p['timeout_s'], watch=self.watch, clock=self.clock)
         self.vision = RosVision(self, group, probe_frames=self.p['probe_frames'],
                                 settle_frames=self.p['settle_frames'], timeout_s=self.p['timeout_s'],
-                                select_radius_px=self.p['select_radius_px'], watch=self.watch)
+                                select_radius_px=self.p['select_radius_px'], watch=self.watch,
+                                clock=self.clock)
         self._result_pub = self.create_publisher(AlignResult, relative(names.RESULT_TOPIC), LATCHED)
         self._busy_lock = threading.Lock()
         self._busy = False
@@ -210,6 +220,7 @@ class AlignServer(Node):
         try:
             result = self._align(goal_handle, goal)
         finally:
+            lags = self.watch.lags()
             self.watch.disarm()
             self._release()
         for row in result.positions:
@@ -224,7 +235,7 @@ class AlignServer(Node):
         message = result_message(result, now - self._phase_times.start_s)
         self.get_logger().info(f'{result.outcome.name}: {result.message} ({result.probe_moves} probe moves, '
                                f'{message.swept_angle:.2f} rad swept, {message.duration:.1f} s: '
-                               f'{self._phase_times.summary(now)})')
+                               f'{self._phase_times.summary(now)}; inputs late by at most: {lags or "-"})')
         # before the terminal status, which clients react to
         self._result_pub.publish(published_result(message))
         if result.outcome == Outcome.ALIGNED:

@@ -10,8 +10,10 @@ single-threaded executor.
 What the robot "knows" is what its driver reports (the tool pose, the final joint's angle, the
 results of its moves), never the simulator's ground truth.
 
-Both adapters share the server's InputWatch: a goal ends STALE_INPUT when the joint states or
-the tracker's features stop, fall behind the robot's clock, or the camera freezes.
+Both adapters share the server's InputWatch: a goal ends STALE_INPUT when the joint states, the
+tool pose or the tracker's features stop (nothing new on the robot's clock and the wall clock
+both), or the camera freezes; and its ClockWatch: every wait that times out says what the
+robot's clock did meanwhile (it stood still: the robot stalled; or it ran).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from sensor_msgs.msg import JointState
 from peg_align_common import contract, vision_names
 from peg_align_common.node_support import RESEND_S, TimeBaseCheck, call_with_resend, relative
 from peg_align_control.action_client import SerializedActionClient
+from peg_align_control.clock_watch import CLOCK_STILL_S, ClockWatch
 from peg_align_control.input_watch import InputWatch
 from peg_align_control.protocols import (
     Canceled,
@@ -61,68 +64,81 @@ def stream_descriptions(joint_name: str) -> dict[str, str]:
                              f'or the tracker: see its log)'}
 
 
-def _done_within(future, timeout_s: float) -> bool:
-    """Block (bounded) until an rclpy future is done (the executor's other threads complete it)."""
+POLL_S = 0.05  # wall s between looks at the robot's clock while a wait blocks
+
+
+def _done_within(future, timeout_s: float, clock: ClockWatch | None = None) -> bool:
+    """Block (bounded) until an rclpy future is done (the executor's other threads complete it),
+    sampling `clock` meanwhile."""
     done = threading.Event()
     future.add_done_callback(lambda _f: done.set())
-    return future.done() or done.wait(timeout_s)
+    deadline = time.monotonic() + timeout_s
+    while not (future.done() or done.is_set()):
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return False
+        done.wait(min(left, POLL_S))
+        if clock is not None:
+            clock.sample()
+    return True
 
 
-def wait_for(future, timeout_s: float, what: str):
-    """Block (bounded) until an rclpy future is done; its result, or WaitTimeout."""
-    if not _done_within(future, timeout_s):
-        raise WaitTimeout(f'timeout: {what} did not answer within {timeout_s:g} s')
+def wait_for(future, timeout_s: float, what: str, clock: ClockWatch):
+    """Block (bounded) until an rclpy future is done; its result, or WaitTimeout saying what the
+    robot's clock did meanwhile."""
+    start = clock.begin()
+    if not _done_within(future, timeout_s, clock):
+        raise clock.timeout(f'{what} did not answer within {timeout_s:g} s', start)
     return future.result()
 
 
-def wait_on_clock(future, clock, limit_s: float, stall_s: float, what: str, poll_s: float = 0.05,
-                  check: Callable[[], None] | None = None):
-    """Block until an rclpy future is done, `limit_s` judged on `clock` (the robot's: sim time
+def wait_on_clock(future, clock: ClockWatch, limit_s: float, stall_s: float, what: str,
+                  poll_s: float = POLL_S, check: Callable[[], None] | None = None):
+    """Block until an rclpy future is done, `limit_s` judged on the robot's clock (sim time
     under use_sim_time, which may run far slower than the wall), or WaitTimeout. A clock that
     stands still for `stall_s` of wall time (a stalled simulator) also ends the wait. `check` is
     called at every poll and may raise (stale input)."""
     done = threading.Event()
     future.add_done_callback(lambda _f: done.set())
-    start = last = clock.now().nanoseconds
-    last_moved = time.monotonic()
+    start = clock.begin()
     while not (future.done() or done.wait(poll_s)):
-        now = clock.now().nanoseconds
-        if now != last:
-            last, last_moved = now, time.monotonic()
-        elif time.monotonic() - last_moved > stall_s:
-            raise WaitTimeout(f'timeout: {what}: the robot clock stood still for {stall_s:g} s')
-        if (now - start) * 1e-9 > limit_s:
-            raise WaitTimeout(f'timeout: {what} did not come within {limit_s:g} s of robot time')
+        now = clock.sample()
+        if clock.still_for() > stall_s:
+            raise clock.timeout(f'{what} did not come', start)
+        if now - start.robot_s > limit_s:
+            raise clock.timeout(f'{what} did not come within {limit_s:g} s of robot time', start)
         if check is not None:
             check()
     return future.result()
 
 
-def call_service(client, request, timeout_s: float, what: str, resend: bool = True):
-    """The service's response, or WaitTimeout. A fresh client's request is resent while
-    unanswered (call_with_resend), unless `resend` is False: for one that must not run twice."""
+def call_service(client, request, timeout_s: float, what: str, clock: ClockWatch, resend: bool = True):
+    """The service's response, or WaitTimeout saying what the robot's clock did meanwhile. A
+    fresh client's request is resent while unanswered (call_with_resend), unless `resend` is
+    False: for one that must not run twice."""
+    start = clock.begin()
     if not client.wait_for_service(timeout_sec=timeout_s):
-        raise WaitTimeout(f'timeout: service {client.srv_name} ({what}) is not available '
-                          f'after {timeout_s:g} s: is the node running?')
+        raise clock.timeout(f'service {client.srv_name} ({what}) is not available after {timeout_s:g} s: '
+                            f'is the node running?', start)
     try:
-        return call_with_resend(client, request, timeout_s, _done_within, RESEND_S if resend else None)
+        return call_with_resend(client, request, timeout_s,
+                                lambda future, left: _done_within(future, left, clock),
+                                RESEND_S if resend else None)
     except TimeoutError as err:
-        raise WaitTimeout(f'timeout: {what} did not answer: {err}') from err
+        raise clock.timeout(f'{what} did not answer: {err}', start) from err
 
 
-# A robot clock that has not moved for this long (wall) at the end of a feature wait is the cause
-# of the wait's timeout: the simulator or driver stalled (it ticks many times a second).
-CLOCK_STILL_S = 2.0
 CLOCK_JUMP_BACK_S = 5.0  # a stamp this much older than the newest: the robot's clock restarted
-
-
-def stalled(seconds: float) -> str:
-    """What a wait that saw the robot's clock stand still tells the user."""
-    return f'the robot clock stood still for {seconds:g} s (the robot driver or simulator is stalled)'
 
 
 def clock_s(node) -> float:
     return node.get_clock().now().nanoseconds * 1e-9
+
+
+def node_clock(node, timeout_s: float) -> ClockWatch:
+    """A ClockWatch on the node's clock (the robot's), a stall being CLOCK_STILL_S of it standing
+    still, or most of `timeout_s` when that is shorter (a wait must be able to say so)."""
+    return ClockWatch(lambda: clock_s(node), min(CLOCK_STILL_S, 0.9 * timeout_s))
 
 
 def stamp_s(stamp) -> float:
@@ -135,9 +151,10 @@ class RosRobot:
     (JointState) for the pose. No kinematics: the driver knows its arm and its tool."""
 
     def __init__(self, node, group, *, joint_name: str, linear_speed: float, turn_rate: float,
-                 timeout_s: float, watch: InputWatch):
+                 timeout_s: float, watch: InputWatch, clock: ClockWatch | None = None):
         self._node = node
         self._watch = watch
+        self._clock = clock or node_clock(node, timeout_s)
         self._joint_name = joint_name
         self._linear_speed, self._turn_rate = linear_speed, turn_rate
         self._timeout_s = timeout_s
@@ -163,7 +180,7 @@ class RosRobot:
             stamp = stamp_s(msg.header.stamp)  # (a restarted robot clock starts afresh)
             restarted = stamp < self._newest_s - CLOCK_JUMP_BACK_S
             self._newest_s = stamp if restarted else max(self._newest_s, stamp)
-        self._watch.note(TOOL_STREAM, stamp_s(msg.header.stamp))
+        self._watch.note(TOOL_STREAM, stamp_s(msg.header.stamp), clock_s(self._node))
 
     def _on_joints(self, msg: JointState):
         names = list(msg.name)
@@ -173,7 +190,7 @@ class RosRobot:
             if math.isfinite(theta):  # a NaN angle is no pose: the last good one stands
                 with self._lock:
                     self._theta = theta
-                self._watch.note(JOINTS_STREAM, stamp_s(msg.header.stamp))
+                self._watch.note(JOINTS_STREAM, stamp_s(msg.header.stamp), clock_s(self._node))
 
     def now_s(self) -> float:
         """The robot's clock now: this node's, or the newest stamp the driver sent if that is
@@ -191,6 +208,7 @@ class RosRobot:
         """Where the driver says the tool is: StaleInput if its own streams are stale (not for a
         frozen camera, so that a goal ended by one still reports where the arm is)."""
         self._watch.check(clock_s(self._node), (JOINTS_STREAM, TOOL_STREAM))
+        start = self._clock.begin()
         deadline = time.monotonic() + self._timeout_s
         while True:
             with self._lock:
@@ -203,9 +221,10 @@ class RosRobot:
                     missing.append(f'tool pose on {resolve(relative(contract.TOOL_POSE_TOPIC))}')
                 if theta is None:
                     missing.append(f'{self._joint_name} on {resolve(relative(contract.JOINT_STATES_TOPIC))}')
-                raise WaitTimeout(f'timeout: no {" and no ".join(missing)} within {self._timeout_s:g} s: '
-                                  f'is the robot driver running?')
+                raise self._clock.timeout(f'no {" and no ".join(missing)} within {self._timeout_s:g} s: '
+                                          f'is the robot driver running?', start)
             time.sleep(0.02)
+            self._clock.sample()
         if tool.header.frame_id != contract.BASE_FRAME and not self._frame_warned:
             self._frame_warned = True  # goals go out in the driver's frame all the same
             self._node.get_logger().warning(
@@ -224,20 +243,15 @@ class RosRobot:
     def move_to(self, x, y, z, theta6, linear_speed: float | None = None) -> Pose:
         if self._canceled:
             raise Canceled('canceled by request')
+        start = self._clock.begin()
         if not self._client.wait_for_server(timeout_sec=self._timeout_s):
-            raise WaitTimeout(f'timeout: action {contract.MOVE_TO_ACTION} is not available after '
-                              f'{self._timeout_s:g} s: is the robot driver running?')
+            raise self._clock.timeout(f'action {contract.MOVE_TO_ACTION} is not available after '
+                                      f'{self._timeout_s:g} s: is the robot driver running?', start)
         speed = linear_speed or self._linear_speed
         here = self.pose()  # before the goal goes out: a stale stream stops nothing half-sent
         goal = MoveTo.Goal(x=x, y=y, z=z, theta6=theta6, max_linear_speed=speed,
                            max_turn_rate=self._turn_rate)
-        sent_ns = self._node.get_clock().now().nanoseconds
-        try:
-            handle = wait_for(self._client.send_goal_async(goal), self._timeout_s, 'move_to goal')
-        except WaitTimeout as unanswered:
-            if self._node.get_clock().now().nanoseconds == sent_ns:  # nothing ran: a stalled driver
-                raise WaitTimeout(f'{unanswered}, and {stalled(self._timeout_s)}') from None
-            raise
+        handle = wait_for(self._client.send_goal_async(goal), self._timeout_s, 'move_to goal', self._clock)
         if not handle.accepted:
             raise RobotRefused(f'the robot rejected the move to ({x:.4f}, {y:.4f}, {z:.4f}) m, '
                                f'theta6 {math.degrees(theta6):.1f} deg (see the driver log)')
@@ -251,7 +265,7 @@ class RosRobot:
                     + abs(theta6 - here.theta6) / self._turn_rate)
         limit = 2.0 * duration + self._timeout_s
         try:
-            response = wait_on_clock(self._client.result(handle), self._node.get_clock(), limit,
+            response = wait_on_clock(self._client.result(handle), self._clock, limit,
                                      self._timeout_s, 'move_to result', check=self.check_inputs)
         except StaleInput:
             self.stop()  # nothing to steer by: the arm stops where it is
@@ -281,9 +295,10 @@ class RosVision:
     """Vision protocol: the tracker's select service and feature stream, the fitter's sweeps."""
 
     def __init__(self, node, group, *, probe_frames: int, settle_frames: int, timeout_s: float,
-                 select_radius_px: float, watch: InputWatch):
+                 select_radius_px: float, watch: InputWatch, clock: ClockWatch | None = None):
         self._node = node
         self._watch = watch
+        self._clock = clock or node_clock(node, timeout_s)
         self._frames, self._settle = probe_frames, settle_frames
         self._timeout_s = timeout_s
         self._select_radius_px = select_radius_px
@@ -303,7 +318,7 @@ class RosVision:
 
     def _on_feature(self, msg: FeaturePoint):
         if msg.state != FeaturePoint.STATE_CANDIDATE:  # a track's frame (candidates answer detect)
-            self._watch.note(FEATURES_STREAM, stamp_s(msg.header.stamp))
+            self._watch.note(FEATURES_STREAM, stamp_s(msg.header.stamp), clock_s(self._node))
             self._watch.fault(FEATURES_STREAM, f'the camera froze: {msg.message}'
                               if msg.state == FeaturePoint.STATE_STALE else None)
         with self._arrived:
@@ -311,7 +326,8 @@ class RosVision:
             self._arrived.notify_all()
 
     def detect(self) -> DetectFeatures.Response:
-        response = call_service(self._detect, DetectFeatures.Request(), self._timeout_s, 'tracker detect')
+        response = call_service(self._detect, DetectFeatures.Request(), self._timeout_s, 'tracker detect',
+                                self._clock)
         if not response.success:
             raise FeatureLost(f'the tracker cannot list features: {response.message}')
         self._image_size = (response.image_width, response.image_height)
@@ -324,7 +340,7 @@ class RosVision:
 
     def select(self, u, v):
         request = SelectFeature.Request(u=float(u), v=float(v), max_distance_px=self._select_radius_px)
-        response = call_service(self._select, request, self._timeout_s, 'tracker select')
+        response = call_service(self._select, request, self._timeout_s, 'tracker select', self._clock)
         if not response.success:
             raise FeatureLost(f'feature not selected: {response.message}')
         # Until the select, the tracker went on publishing its last track's state (a LOST on every
@@ -336,14 +352,12 @@ class RosVision:
     def _fresh(self, enough) -> list[FeaturePoint]:
         """Features of this goal's track from frames captured after this call began, until
         `enough(fresh)` or one is LOST (bounded wait)."""
-        since, track_start = clock_s(self._node), self._track_start_s
+        start, track_start = self._clock.begin(), self._track_start_s
+        since = start.robot_s
         deadline = time.monotonic() + self._timeout_s
-        clock_then, clock_moved = since, time.monotonic()
         with self._arrived:
             while True:
-                now = clock_s(self._node)
-                if now != clock_then:
-                    clock_then, clock_moved = now, time.monotonic()
+                now = self._clock.sample()
                 self._watch.check(now)
                 fresh = [f for f in self._features
                          if stamp_s(f.header.stamp) >= since and stamp_s(f.header.stamp) > track_start]
@@ -351,15 +365,15 @@ class RosVision:
                     return fresh
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    # A robot that stalled part-way through the wait: frames stopped with its clock.
-                    still_s = time.monotonic() - clock_moved
-                    still_enough = min(CLOCK_STILL_S, 0.9 * self._timeout_s)  # (a short timeout_s)
-                    still = f', and {stalled(round(still_s, 1))}' if still_s >= still_enough else ''
+                    # (A robot that stalled part-way through the wait: frames stopped with its clock.)
+                    timeout = self._clock.timeout(
+                        f'{len(fresh)} frames, not enough tracked ones, on {vision_names.FEATURE_TOPIC} '
+                        f'within {self._timeout_s:g} s', start)
                     if now <= track_start:  # the track's frames are all ahead of this clock
-                        still += (f'; the robot clock ({now:.3f} s) is back before the frame the track '
-                                  f'started on ({track_start:.3f} s): was the robot restarted?')
-                    raise WaitTimeout(f'timeout: {len(fresh)} frames, not enough tracked ones, on '
-                                      f'{vision_names.FEATURE_TOPIC} within {self._timeout_s:g} s{still}')
+                        raise WaitTimeout(f'{timeout}; the robot clock ({now:.3f} s) is back before the '
+                                          f'frame the track started on ({track_start:.3f} s): was the robot '
+                                          f'restarted?')
+                    raise timeout
                 self._arrived.wait(min(left, 0.1))
 
     def feature(self):
@@ -400,7 +414,7 @@ class RosVision:
         # STOP and FIT wait for frames still in flight on the fitter's side: extra time. Never
         # resent: a second START would open another sweep than the one whose id is taken.
         response = call_service(self._sweep, request, self._timeout_s + 2.0, f'sweep {names[command]}',
-                                resend=False)
+                                self._clock, resend=False)
         if not response.success:
             lost = (f' (it no longer has sweep {self._sweep_id}: was it restarted?)'
                     if command != SweepControl.Request.START and self._sweep_id else '')

@@ -13,6 +13,7 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
 from peg_align_control import ros_adapters  # noqa: E402
+from peg_align_control.clock_watch import CLOCK_STILL_S, ClockWatch  # noqa: E402
 from peg_align_control.input_watch import InputWatch  # noqa: E402
 from peg_align_interfaces.msg import FeaturePoint  # noqa: E402
 from peg_align_interfaces.srv import SelectFeature  # noqa: E402
@@ -40,12 +41,14 @@ def feature(t, state, u=50.0, message=''):
     return FeaturePoint(header=Header(stamp=stamp), u=u, v=40.0, quality=0.9, state=state, message=message)
 
 
-def selected(monkeypatch, timeout_s, before=()):
+def selected(monkeypatch, timeout_s, before=(), still_s=CLOCK_STILL_S):
     """A RosVision on a fake node whose track was just selected on the frame at SELECT_FRAME_S,
-    the features `before` having come first; (node, vision)."""
+    the features `before` having come first, a stall being `still_s` of its clock standing
+    still; (node, vision)."""
     node = FakeNode()
+    clock = ClockWatch(lambda: ros_adapters.clock_s(node), still_s)
     vision = ros_adapters.RosVision(node, None, probe_frames=2, settle_frames=1, timeout_s=timeout_s,
-                                    select_radius_px=10.0, watch=InputWatch(2.0, {}))
+                                    select_radius_px=10.0, watch=InputWatch(2.0, {}), clock=clock)
     for msg in before:
         node.on_feature(msg)
     started = feature(SELECT_FRAME_S, FeaturePoint.STATE_TRACKING)
@@ -82,8 +85,7 @@ def test_a_clock_gone_back_before_the_track_says_so(monkeypatch):
 def test_a_robot_that_stalls_part_way_through_a_feature_wait_is_named_as_the_cause(monkeypatch):
     """Two frames came, then the simulator stopped with its clock: the timeout says it stalled
     (before, only a wait whose clock never moved at all said so)."""
-    node, vision = selected(monkeypatch, 1.0)
-    monkeypatch.setattr(ros_adapters, 'CLOCK_STILL_S', 0.3)  # of the 0.85 s it stands still
+    node, vision = selected(monkeypatch, 1.0, still_s=0.3)  # of the 0.85 s it stands still
     began = time.monotonic()
 
     def robot_clock():  # ticks for 0.15 s, then stands still
@@ -98,8 +100,7 @@ def test_a_robot_that_stalls_part_way_through_a_feature_wait_is_named_as_the_cau
 
 
 def test_a_clock_that_keeps_moving_is_not_called_stalled(monkeypatch):
-    node, vision = selected(monkeypatch, 0.4)
-    monkeypatch.setattr(ros_adapters, 'CLOCK_STILL_S', 0.2)
+    node, vision = selected(monkeypatch, 0.4, still_s=0.2)
     began = time.monotonic()
     monkeypatch.setattr(node, 'get_clock', lambda: SimpleNamespace(now=lambda: SimpleNamespace(
         nanoseconds=int((SELECT_FRAME_S + time.monotonic() - began) * 1e9))))
