@@ -152,10 +152,13 @@ def result_of(ros_node, handle, timeout_s=GOAL_TIMEOUT_S):
     return goal_result(ros_node, handle, timeout_s).result
 
 
-def when_sweeping(ros_node, feedback, after_s=1.0):
-    """Spin until the goal's first sweep has run `after_s` of wall time."""
+def when_sweeping(ros_node, feedback, fits):
+    """Spin until the goal's first sweep is under way: the fitter has published a running fit of
+    it (`fits`: the ImageEllipse messages heard), so samples are coming in. (Not a fixed time
+    into the sweep: on a busy machine a 1.6 s sweep may be over by then.)"""
     assert spin_until(ros_node, lambda: any(f.phase == Align.Feedback.PHASE_SWEEPING for f in feedback), 90)
-    spin_until(ros_node, lambda: False, after_s)
+    fits.clear()  # (nothing from an earlier goal's sweeps)
+    assert spin_until(ros_node, lambda: any(not e.final for e in fits), 30), 'no running fit of the sweep'
 
 
 def assert_next_goal_aligns(cell, ros_node, restarted=None):
@@ -169,27 +172,31 @@ def assert_next_goal_aligns(cell, ros_node, restarted=None):
 
 def faulted_goal(cell, ros_node, inject, timeout_s=GOAL_TIMEOUT_S):
     """A goal from the recovery start, `inject()` called while its first sweep runs; its result."""
+    from peg_align_common import vision_names
+    from peg_align_interfaces.msg import ImageEllipse
+
     to_start(cell, ros_node)
-    feedback = []
+    feedback, fits = [], []
+    subscription = ros_node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC, fits.append, 10)
     handle = start_goal(ros_node, lambda m: feedback.append(m.feedback))
     finished = False
     try:
-        when_sweeping(ros_node, feedback)
-        began = time.monotonic()
+        when_sweeping(ros_node, feedback, fits)
         inject()
         result = result_of(ros_node, handle, timeout_s)
         finished = True
     finally:
+        ros_node.destroy_subscription(subscription)
         if not finished:  # a failed check must not leave a goal running into the next test
             with contextlib.suppress(Exception):
                 wait_future(ros_node, handle.cancel_goal_async(), 10.0)
-    return result, time.monotonic() - began
+    return result
 
 
 @pytest.mark.parametrize('node', ['tracker', 'ellipse_fitter'])
 def test_a_vision_node_killed_mid_sweep_is_respawned(cell, ros_node, node):
     victim = cell.pid(node)
-    result, _ = faulted_goal(cell, ros_node, lambda: os.kill(victim, signal.SIGKILL))
+    result = faulted_goal(cell, ros_node, lambda: os.kill(victim, signal.SIGKILL))
     if node == 'tracker':  # its features stop: the server does not fit what it has
         assert result.outcome == Align.Result.OUTCOME_STALE_INPUT, result.message
         assert 'no tracked feature' in result.message and 'tracker' in result.message, result.message
@@ -240,7 +247,7 @@ def test_a_simulator_stalled_for_20_s_times_out_and_the_next_goal_aligns(cell, r
         finally:
             os.kill(sim, signal.SIGCONT)
 
-    result, _ = faulted_goal(cell, ros_node, stall)
+    result = faulted_goal(cell, ros_node, stall)
     assert result.outcome == Align.Result.OUTCOME_TIMEOUT, result.message
     assert 'robot clock stood still' in result.message, result.message
     assert cell.pids()['puma_sim_node'] == [sim]  # stalled, not replaced
@@ -253,12 +260,11 @@ def test_a_simulator_stalled_for_20_s_times_out_and_the_next_goal_aligns(cell, r
 ], ids=['camera frozen', 'joint states stopped'])
 def test_a_stale_sensor_ends_the_goal_stale_input(cell, ros_node, fault, words):
     try:
-        result, seconds = faulted_goal(cell, ros_node, lambda: set_sim(ros_node, **fault))
+        result = faulted_goal(cell, ros_node, lambda: set_sim(ros_node, **fault))
     finally:
         set_sim(ros_node, **{name: False for name in fault})
     assert result.outcome == Align.Result.OUTCOME_STALE_INPUT, result.message
-    assert words in result.message, result.message
-    assert seconds < 30.0  # within the goal's own bounds, not at the client's patience
+    assert words in result.message, result.message  # the goal's own watch ended it, not the client's patience
     assert_next_goal_aligns(cell, ros_node)
 
 
