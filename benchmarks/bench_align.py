@@ -31,7 +31,11 @@ Targets (issue 14), product loop, the same 50 scenes: median probe moves <= 2, m
 angle <= pi rad, median duration <= 12 s simulated, with success and accuracy as above.
 
     python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops product,envelope,paper]
-                                     [--rtf 2] [--only N,M] [--preset realistic]
+                                     [--rtf 2] [--only N,M] [--preset realistic] [--load N]
+
+`--load N` runs N busy processes (benchmarks/cpu_load.py) beside the graph for the whole
+benchmark, from before the first trial to the end (also when it fails or is interrupted): a
+robot's computer is never idle, and the outcomes must not depend on a spare core.
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from cpu_load import CpuLoad
 
 from peg_align_bringup.launcher import (
     Graph,
@@ -73,6 +78,7 @@ DEFAULT_DIRECTION = +1
 PROBE_STEP_M = 0.005
 SWEEP_SAMPLES = 91  # one per degree
 CLIENT_TIMEOUT_S = 900
+LOAD_LIMIT_S = 7 * 24 * 3600  # cpu_load's own bound; the benchmark stops it when it ends
 NO_IMAGE_RETRIES = 5
 
 LOOPS = {  # name: (align_client options, parameter overrides)
@@ -407,7 +413,11 @@ def main(argv=None):
     ap.add_argument('--preset', help="a simulator preset over the scenes, e.g. 'realistic'")
     ap.add_argument('--only', type=lambda s: {int(t) for t in s.split(',')}, default=None, metavar='N,M',
                     help='run only these trials (the scenes are drawn as in the full run: to reproduce one)')
+    ap.add_argument('--load', type=int, default=0, metavar='N',
+                    help='run N busy processes (cpu_load.py) beside the graph for the whole benchmark')
     args = ap.parse_args(argv)
+    if args.load < 0:
+        ap.error('--load must be >= 0')
     interrupt_on_signals()  # Ctrl-C or SIGTERM ends the benchmark with the trial's graph stopped
     os.environ.setdefault('ROS_DOMAIN_ID', '126')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -418,8 +428,14 @@ def main(argv=None):
     started = time.monotonic()
     import pybullet  # noqa: F401  (it prints its build time when imported: before the table, not in it)
 
+    # The load runs until the benchmark ends, however it ends (the block stops it).
+    with CpuLoad(args.load, seconds=LOAD_LIMIT_S) as load:
+        run(args, loops, rng, preset, started, load)
+
+
+def run(args, loops, rng, preset, started, load):
     print(f'bench_align: {args.trials} trials, loops {", ".join(loops)}, real-time factor {args.rtf:g}, '
-          f'rng seed {args.seed}, ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}')
+          f'rng seed {args.seed}, ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, {load.describe()}')
     print(f'machine: {machine()}')
     print(f'simulator preset: {args.preset}: ' + ', '.join(f'{k} {v}' for k, v in preset.items())
           + ' (over the scene draws)' if args.preset else 'simulator preset: none (the plain scene)')

@@ -9,6 +9,8 @@ import time
 
 import numpy as np
 import pytest
+import yaml
+from rclpy.duration import Duration
 from rclpy.qos import qos_profile_sensor_data
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -40,12 +42,18 @@ def test_record_then_sigterm_leaves_a_complete_bag(launch, ros_node, tmp_path):
     rec.wait_for_output('bag_record ready')
     rec.wait_for_output(f'recording {vision_names.FEATURE_TOPIC}', timeout=20)
     rec.wait_for_output(f'recording {sim_names.IMAGE_TOPIC}', timeout=20)
-    spin_until(ros_node, lambda: False, timeout=1.0)  # let the subscriptions match
+    # The recorder's subscriptions matched by these very publishers (DDS's count, not a pause).
+    assert spin_until(ros_node, lambda: images.get_subscription_count() >= 1
+                      and features.get_subscription_count() >= 1, timeout=20), 'the recorder never matched'
     for k in range(N_FRAMES):
         images.publish(image(k))
         features.publish(FeaturePoint(u=float(k), v=0.5, state=FeaturePoint.STATE_TRACKING))
         spin_until(ros_node, lambda: False, timeout=0.02)
-    spin_until(ros_node, lambda: False, timeout=1.0)
+    # Every feature received (reliable: acknowledged) and written (the recorder's checkpoint
+    # counts it) before the SIGTERM.
+    assert features.wait_for_all_acked(Duration(seconds=20)), 'features not acknowledged'
+    assert spin_until(ros_node, lambda: checkpointed(out, vision_names.FEATURE_TOPIC) == N_FRAMES,
+                      timeout=20), checkpointed(out, vision_names.FEATURE_TOPIC)
     rec.proc.terminate()  # SIGTERM
     assert rec.proc.wait(10) == 0, rec.output()
     assert 'bag_record closed' in rec.output()
@@ -57,6 +65,16 @@ def test_record_then_sigterm_leaves_a_complete_bag(launch, ros_node, tmp_path):
     assert [m.u for _, m in got] == [float(k) for k in range(N_FRAMES)]  # reliable: every one, in order
     assert len(frames) >= N_FRAMES // 2 and bytes(frames[-1][1].data[:1]) == bytes([N_FRAMES - 1])
     assert qos and qos[0].reliability == QosReliability.BEST_EFFORT  # the camera's offered QoS
+
+
+def checkpointed(bag, topic) -> int:
+    """How many messages of `topic` the recording bag's last checkpoint holds (its metadata)."""
+    try:
+        info = yaml.safe_load((bag / bag_io.METADATA).read_text())['rosbag2_bagfile_information']
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return 0
+    return sum(t['message_count'] for t in info['topics_with_message_count']
+               if t['topic_metadata']['name'] == topic)
 
 
 def test_record_refuses_an_existing_output(tmp_path):

@@ -49,6 +49,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
@@ -266,6 +267,9 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
     ros_node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC,
                                  lambda m: ellipses.append(m) if m.final else None, 10)
     clock = ros_node.create_publisher(Clock, sim_names.CLOCK_TOPIC, 10)
+    # (both vision nodes run on sim time: the clock's acknowledgement below needs them matched)
+    assert spin_until(ros_node, lambda: clock.get_subscription_count() >= 2, timeout=30), \
+        clock.get_subscription_count()
     detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
     select = ros_node.create_client(SelectFeature, vision_names.SELECT_SERVICE)
     sweep = ros_node.create_client(SweepControl, vision_names.SWEEP_SERVICE)
@@ -298,7 +302,9 @@ def test_live_replay_into_fresh_vision_nodes_gives_the_recorded_ellipses(launch,
             if what in ('pause', 'stop'):  # the run's last frame has been tracked and delivered
                 spin_until(ros_node, lambda s=stamp - EDGE_NS: s in features, timeout=5)
             clock.publish(stamp_msg(stamp))
-            spin_until(ros_node, lambda: False, timeout=1.0)  # the fitter takes the clock first (also loaded)
+            # The fitter has the clock before the command (which it stamps with it): received
+            # by every subscriber (reliable: acknowledged) before the command goes out.
+            assert clock.wait_for_all_acked(Duration(seconds=20)), 'the clock was not acknowledged'
             # Not resent: a second START would skip a sweep id, a second resume (below) a pause.
             answer = call_service(ros_node, sweep, SweepControl.Request(command=commands[what]), timeout=10,
                                   resend=False)

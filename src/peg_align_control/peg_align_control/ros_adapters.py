@@ -52,6 +52,11 @@ from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
 
 JOINTS_STREAM, TOOL_STREAM, FEATURES_STREAM = 'joints', 'tool', 'features'
+# The tracker's features, reliable but shallow: a server that falls behind (a busy computer)
+# takes the newest frames, not a second and a half of old ones queued behind them (50 deep, as
+# before, at 30 frames a second). Every wait wants frames from after it began; the fitter, which
+# needs every sample, keeps its own deep queue.
+FEATURES_DEPTH = 10
 
 
 def stream_descriptions(joint_name: str) -> dict[str, str]:
@@ -313,8 +318,8 @@ class RosVision:
         self._sweep_id = 0
         self._track_start_s = -math.inf  # the stamp of the frame the goal's track started on
         self._image_size: tuple[int, int] | None = None
-        node.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 50,
-                                 callback_group=group)
+        node.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature,
+                                 FEATURES_DEPTH, callback_group=group)
 
     def _on_feature(self, msg: FeaturePoint):
         if msg.state != FeaturePoint.STATE_CANDIDATE:  # a track's frame (candidates answer detect)
