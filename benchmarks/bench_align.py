@@ -53,6 +53,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from bench_domain import use_own_domain
 from cpu_load import CpuLoad
 
 from peg_align_bringup.launcher import (
@@ -419,9 +420,7 @@ def main(argv=None):
     if args.load < 0:
         ap.error('--load must be >= 0')
     interrupt_on_signals()  # Ctrl-C or SIGTERM ends the benchmark with the trial's graph stopped
-    os.environ.setdefault('ROS_DOMAIN_ID', '126')
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    use_own_domain()  # (not a fixed default: two benchmarks at once must not share one)
     loops = args.loops
     rng = np.random.default_rng(args.seed)
     preset = presets.preset_parameters(args.preset) if args.preset else {}

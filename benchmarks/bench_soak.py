@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 from bench_align import CLIENT_TIMEOUT_S, describe, examine, machine, user_scene
+from bench_domain import use_own_domain
 from bench_versus import RETURN_SPEED, Cell
 
 from peg_align_bringup.launcher import (
@@ -114,6 +115,7 @@ def main(argv=None):
     print(f'command: python benchmarks/{Path(__file__).name} {given}')
     print(f'scene: {describe(scene)} (mount and look for every goal; hole and start drawn per goal)')
     interrupt_on_signals()
+    print(f'ROS_DOMAIN_ID {use_own_domain()}')
     args.out.mkdir(parents=True, exist_ok=True)
     sim = {**scene, 'real_time_factor': args.rtf}
     overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in sim.items()]

@@ -50,6 +50,7 @@ import numpy as np
 import taught_servo
 import versus_plan as plan
 from bench_align import CLIENT_TIMEOUT_S, describe, machine, redrawn_summary, user_scene
+from bench_domain import use_own_domain
 
 from peg_align_bringup.launcher import (
     Graph,
@@ -739,9 +740,7 @@ def main(argv=None):
     if args.remeasure and not args.resume:
         ap.error('--remeasure goes with --resume (it measures again rows the rows file has)')
     interrupt_on_signals()
-    os.environ.setdefault('ROS_DOMAIN_ID', '127')
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    use_own_domain()  # (not a fixed default: two benchmarks at once must not share one)
     args.out.mkdir(parents=True, exist_ok=True)
     rows_file = args.rows or args.out / 'rows.jsonl'
     commit = _commit()

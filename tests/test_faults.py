@@ -130,17 +130,20 @@ def to_start(cell, ros_node, offset=RECOVERY_OFFSET_M):
 
 def start_goal(ros_node, feedback=None):
     """Click the target hole where the simulator shows it and send the default goal, once the
-    tracker has camera images (a restarted one has none for a moment, and the server rejects
-    every goal until then, saying so)."""
+    tracker has a camera image from after the arm came to rest (a restarted tracker has none for
+    a moment, and the server rejects every goal until then, saying so; a late camera's newest
+    frame may show the arm still moving)."""
     from peg_align_common import vision_names
     from peg_align_interfaces.srv import DetectFeatures
 
+    truth = sim_truth(ros_node)  # the arm stands where the goal starts
     detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
     def has_images():
-        return call_service(ros_node, detect, DetectFeatures.Request(), 10.0).success
+        answer = call_service(ros_node, detect, DetectFeatures.Request(), 10.0)
+        return answer.success and any((c.header.stamp.sec, c.header.stamp.nanosec)
+                                      >= (truth.stamp.sec, truth.stamp.nanosec) for c in answer.candidates)
 
-    assert spin_until(ros_node, has_images, timeout=30.0), 'no camera images at the tracker'
-    truth = sim_truth(ros_node)
+    assert spin_until(ros_node, has_images, timeout=30.0), 'no camera image of the arm at rest at the tracker'
     hole = truth.holes[truth.target_hole]
     assert hole.in_view
     handle = send_goal(ros_node, align_action(ros_node), feedback, feature_u=hole.u, feature_v=hole.v)
@@ -268,14 +271,20 @@ def test_a_stale_sensor_ends_the_goal_stale_input(cell, ros_node, fault, words):
     assert_next_goal_aligns(cell, ros_node)
 
 
-def test_a_goal_with_30_percent_of_the_frames_dropped_still_aligns(cell, ros_node):
+@pytest.mark.parametrize('fault', [
+    dict(fault_drop_frames=0.3),
+    # Late is not stopped: every frame published 2.5 s of simulated time after its stamp, more
+    # than max_input_age_s (2 s) behind the robot's clock, but the stream still advances.
+    dict(fault_image_latency_s=2.5),
+], ids=['30 percent of the frames dropped', 'every frame 2.5 s late'])
+def test_a_goal_with_a_lossy_or_late_camera_still_aligns(cell, ros_node, fault):
     try:
-        set_sim(ros_node, fault_drop_frames=0.3)
+        set_sim(ros_node, **fault)
         to_start(cell, ros_node)
         result = result_of(ros_node, start_goal(ros_node))
         assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
         truth = sim_truth(ros_node)
         assert truth.lateral_error <= 0.2e-3 and truth.inserted, truth.verdict
     finally:
-        set_sim(ros_node, fault_drop_frames=0.0)
+        set_sim(ros_node, **{name: 0.0 for name in fault})  # (both off at 0)
     assert_next_goal_aligns(cell, ros_node)
