@@ -45,6 +45,13 @@ def spin(seconds: float, parent_pid: int) -> None:
             check = now + PARENT_CHECK_S
 
 
+def ready_pids(line: str) -> list[int]:
+    """The children's pids from the line printed once they run (READY), or ValueError."""
+    if not line.startswith(READY):
+        raise ValueError(f'cpu_load did not start: {line.strip() or "no output"}')
+    return [int(p) for p in line.split('pids ', 1)[1].split(', for')[0].split()]
+
+
 class _Stop(Exception):
     pass
 
@@ -105,11 +112,11 @@ class CpuLoad:
         self.proc = subprocess.Popen(
             [sys.executable, str(Path(__file__).resolve()), '--procs', str(self.procs), '--seconds',
              str(self.seconds)], stdout=subprocess.PIPE, stderr=self._log, text=True, start_new_session=True)
-        line = self.proc.stdout.readline()  # blocks until every child runs (or the process failed)
-        if not line.startswith(READY):
+        try:
+            self.pids = ready_pids(self.proc.stdout.readline())  # once every child runs
+        except ValueError as err:
             self.__exit__(None, None, None)
-            raise RuntimeError(f'cpu_load did not start: {line.strip() or "no output"}')
-        self.pids = [int(p) for p in line.split('pids ', 1)[1].split(', for')[0].split()]
+            raise RuntimeError(str(err)) from None
         return self
 
     def __exit__(self, *_exc) -> None:

@@ -1,6 +1,7 @@
 """benchmarks/cpu_load.py: N processes really spin, and none is left once it ends (its time up,
 SIGINT, SIGTERM, or the CpuLoad block left by an exception). No ROS."""
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -69,49 +70,44 @@ def test_an_exception_in_the_block_still_stops_them():
     assert wait_gone(pids) == []
 
 
-def start(procs, seconds):
+@contextlib.contextmanager
+def started(procs, seconds):
+    """cpu_load.py as a script: (its process, its children's pids); killed, with any child left,
+    when the block ends."""
     proc = subprocess.Popen([sys.executable, str(BENCHMARKS / 'cpu_load.py'), '--procs', str(procs),
                              '--seconds', str(seconds)], stdout=subprocess.PIPE, text=True)
-    line = proc.stdout.readline()
-    assert line.startswith(cpu_load.READY), line
-    return proc, [int(p) for p in line.split('pids ', 1)[1].split(', for')[0].split()]
+    pids = []
+    try:
+        pids = cpu_load.ready_pids(proc.stdout.readline())
+        yield proc, pids
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stdout.close()
+        for pid in pids:  # (a failed check must not leave one spinning)
+            if alive(pid):
+                os.kill(pid, signal.SIGKILL)
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_a_signal_stops_the_children_and_the_script_exits_cleanly(sig):
-    proc, pids = start(2, 120)
-    try:
+    with started(2, 120) as (proc, pids):
         assert all(s >= 0.3 for s in wait_busy(pids).values())
         proc.send_signal(sig)
         assert proc.wait(30) == 0
         assert 'stopped 2 process(es)' in proc.stdout.read()
         assert wait_gone(pids) == []
-    finally:
-        proc.kill()
-        proc.wait()
-        proc.stdout.close()
 
 
 def test_the_time_limit_ends_it():
-    proc, pids = start(1, 1.0)
-    try:
+    with started(1, 1.0) as (proc, pids):
         assert proc.wait(60) == 0
         assert wait_gone(pids) == []
-    finally:
-        proc.kill()
-        proc.wait()
-        proc.stdout.close()
 
 
 def test_a_child_whose_parent_was_killed_stops_itself():
-    proc, pids = start(1, 120)
-    try:
+    with started(1, 120) as (proc, pids):
         wait_busy(pids)
         proc.kill()  # SIGKILL: no clean-up in the parent
         proc.wait()
         assert wait_gone(pids) == []
-    finally:
-        proc.stdout.close()
-        for pid in pids:
-            if alive(pid):
-                os.kill(pid, signal.SIGKILL)
