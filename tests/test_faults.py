@@ -19,13 +19,13 @@ import pytest
 from harness import (
     NodeProcess,
     align_action,
+    call_service,
     goal_result,
     move_to,
     send_goal,
     set_sim_parameters,
     sim_truth,
     spin_until,
-    wait_for_camera,
     wait_future,
 )
 from peg_align_bringup.launcher import GRAPH
@@ -123,10 +123,20 @@ def to_start(cell, ros_node, offset=RECOVERY_OFFSET_M):
 
 def start_goal(ros_node, feedback=None):
     """Click the target hole where the simulator shows it and send the default goal, once the
-    tracker has camera images (a restarted one has none for a moment, and the server rejects
-    every goal until then, saying so)."""
-    wait_for_camera(ros_node)
-    truth = sim_truth(ros_node)
+    tracker has a camera image from after the arm came to rest (a restarted tracker has none for
+    a moment, and the server rejects every goal until then, saying so; a late camera's newest
+    frame may show the arm still moving)."""
+    from peg_align_common import vision_names
+    from peg_align_interfaces.srv import DetectFeatures
+
+    truth = sim_truth(ros_node)  # the arm stands where the goal starts
+    detect = ros_node.create_client(DetectFeatures, vision_names.DETECT_SERVICE)
+    def has_images():
+        answer = call_service(ros_node, detect, DetectFeatures.Request(), 10.0)
+        return answer.success and any((c.header.stamp.sec, c.header.stamp.nanosec)
+                                      >= (truth.stamp.sec, truth.stamp.nanosec) for c in answer.candidates)
+
+    assert spin_until(ros_node, has_images, timeout=30.0), 'no camera image of the arm at rest at the tracker'
     hole = truth.holes[truth.target_hole]
     assert hole.in_view
     handle = send_goal(ros_node, align_action(ros_node), feedback, feature_u=hole.u, feature_v=hole.v)
@@ -138,10 +148,13 @@ def result_of(ros_node, handle, timeout_s=GOAL_TIMEOUT_S):
     return goal_result(ros_node, handle, timeout_s).result
 
 
-def when_sweeping(ros_node, feedback, after_s=1.0):
-    """Spin until the goal's first sweep has run `after_s` of wall time."""
+def when_sweeping(ros_node, feedback, fits):
+    """Spin until the goal's first sweep is under way: the fitter has published a running fit of
+    it (`fits`: the ImageEllipse messages heard), so samples are coming in. (Not a fixed time
+    into the sweep: on a busy machine a 1.6 s sweep may be over by then.)"""
     assert spin_until(ros_node, lambda: any(f.phase == Align.Feedback.PHASE_SWEEPING for f in feedback), 90)
-    spin_until(ros_node, lambda: False, after_s)
+    fits.clear()  # (nothing from an earlier goal's sweeps)
+    assert spin_until(ros_node, lambda: any(not e.final for e in fits), 30), 'no running fit of the sweep'
 
 
 def assert_next_goal_aligns(cell, ros_node, restarted=None):
@@ -155,27 +168,31 @@ def assert_next_goal_aligns(cell, ros_node, restarted=None):
 
 def faulted_goal(cell, ros_node, inject, timeout_s=GOAL_TIMEOUT_S):
     """A goal from the recovery start, `inject()` called while its first sweep runs; its result."""
+    from peg_align_common import vision_names
+    from peg_align_interfaces.msg import ImageEllipse
+
     to_start(cell, ros_node)
-    feedback = []
+    feedback, fits = [], []
+    subscription = ros_node.create_subscription(ImageEllipse, vision_names.ELLIPSE_TOPIC, fits.append, 10)
     handle = start_goal(ros_node, lambda m: feedback.append(m.feedback))
     finished = False
     try:
-        when_sweeping(ros_node, feedback)
-        began = time.monotonic()
+        when_sweeping(ros_node, feedback, fits)
         inject()
         result = result_of(ros_node, handle, timeout_s)
         finished = True
     finally:
+        ros_node.destroy_subscription(subscription)
         if not finished:  # a failed check must not leave a goal running into the next test
             with contextlib.suppress(Exception):
                 wait_future(ros_node, handle.cancel_goal_async(), 10.0)
-    return result, time.monotonic() - began
+    return result
 
 
 @pytest.mark.parametrize('node', ['tracker', 'ellipse_fitter'])
 def test_a_vision_node_killed_mid_sweep_is_respawned(cell, ros_node, node):
     victim = cell.pid(node)
-    result, _ = faulted_goal(cell, ros_node, lambda: os.kill(victim, signal.SIGKILL))
+    result = faulted_goal(cell, ros_node, lambda: os.kill(victim, signal.SIGKILL))
     if node == 'tracker':  # its features stop: the server does not fit what it has
         assert result.outcome == Align.Result.OUTCOME_STALE_INPUT, result.message
         assert 'no tracked feature' in result.message and 'tracker' in result.message, result.message
@@ -226,7 +243,7 @@ def test_a_simulator_stalled_for_20_s_times_out_and_the_next_goal_aligns(cell, r
         finally:
             os.kill(sim, signal.SIGCONT)
 
-    result, _ = faulted_goal(cell, ros_node, stall)
+    result = faulted_goal(cell, ros_node, stall)
     assert result.outcome == Align.Result.OUTCOME_TIMEOUT, result.message
     assert 'robot clock stood still' in result.message, result.message
     assert cell.pids()['puma_sim_node'] == [sim]  # stalled, not replaced
@@ -239,23 +256,28 @@ def test_a_simulator_stalled_for_20_s_times_out_and_the_next_goal_aligns(cell, r
 ], ids=['camera frozen', 'joint states stopped'])
 def test_a_stale_sensor_ends_the_goal_stale_input(cell, ros_node, fault, words):
     try:
-        result, seconds = faulted_goal(cell, ros_node, lambda: set_sim(ros_node, **fault))
+        result = faulted_goal(cell, ros_node, lambda: set_sim(ros_node, **fault))
     finally:
         set_sim(ros_node, **{name: False for name in fault})
     assert result.outcome == Align.Result.OUTCOME_STALE_INPUT, result.message
-    assert words in result.message, result.message
-    assert seconds < 30.0  # within the goal's own bounds, not at the client's patience
+    assert words in result.message, result.message  # the goal's own watch ended it, not the client's patience
     assert_next_goal_aligns(cell, ros_node)
 
 
-def test_a_goal_with_30_percent_of_the_frames_dropped_still_aligns(cell, ros_node):
+@pytest.mark.parametrize('fault', [
+    dict(fault_drop_frames=0.3),
+    # Late is not stopped: every frame published 2.5 s of simulated time after its stamp, more
+    # than max_input_age_s (2 s) behind the robot's clock, but the stream still advances.
+    dict(fault_image_latency_s=2.5),
+], ids=['30 percent of the frames dropped', 'every frame 2.5 s late'])
+def test_a_goal_with_a_lossy_or_late_camera_still_aligns(cell, ros_node, fault):
     try:
-        set_sim(ros_node, fault_drop_frames=0.3)
+        set_sim(ros_node, **fault)
         to_start(cell, ros_node)
         result = result_of(ros_node, start_goal(ros_node))
         assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
         truth = sim_truth(ros_node)
         assert truth.lateral_error <= 0.2e-3 and truth.inserted, truth.verdict
     finally:
-        set_sim(ros_node, fault_drop_frames=0.0)
+        set_sim(ros_node, **{name: 0.0 for name in fault})  # (both off at 0)
     assert_next_goal_aligns(cell, ros_node)
