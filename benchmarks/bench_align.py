@@ -34,6 +34,11 @@ angle <= pi rad, median duration <= 12 s simulated, with success and accuracy as
 
     python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops product,envelope,paper]
                                      [--rtf 2] [--only N,M] [--preset realistic] [--load N]
+                                     [--rows FILE] [--resume]
+
+Every finished trial is appended to the rows file at once (with the commit, machine, preset,
+load and real-time factor it ran under); `--resume` takes the rows already there for the same
+scene, loop, preset and load, so a long run stopped part-way goes on where it stopped.
 
 `--load N` runs N busy processes (benchmarks/cpu_load.py) beside the graph for the whole
 benchmark, from before the first trial to the end (also when it fails or is interrupted): a
@@ -440,7 +445,13 @@ def main(argv=None):
                     help='run only these trials (the scenes are drawn as in the full run: to reproduce one)')
     ap.add_argument('--load', type=int, default=0, metavar='N',
                     help='run N busy processes (cpu_load.py) beside the graph for the whole benchmark')
+    ap.add_argument('--rows', type=Path, default=None,
+                    help='the rows file (JSON lines, one per finished trial; default OUT/rows.jsonl)')
+    ap.add_argument('--resume', action='store_true',
+                    help='take the trials already in the rows file (same scene, loop, preset and load) '
+                         'instead of running them again')
     args = ap.parse_args(argv)
+    args.rows = args.rows or args.out / 'rows.jsonl'
     if args.load < 0:
         ap.error('--load must be >= 0')
     interrupt_on_signals()  # Ctrl-C or SIGTERM ends the benchmark with the trial's graph stopped
@@ -454,6 +465,39 @@ def main(argv=None):
     # The load runs until the benchmark ends, however it ends (the block stops it).
     with CpuLoad(args.load, seconds=LOAD_LIMIT_S) as load:
         run(args, loops, rng, preset, started, load)
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=ROOT, capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return 'unknown'
+
+
+def _done_rows(path: Path, preset: str | None, load: int) -> dict:
+    """The rows already measured under these conditions, by (trial, loop, scene)."""
+    done = {}
+    if not path.exists():
+        return done
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        try:
+            row = json.loads(line)
+        except ValueError:
+            print(f'{path}:{number}: not a JSON row (an interrupted write?): left out', file=sys.stderr)
+            continue
+        if row.get('preset') == preset and row.get('load', 0) == load:
+            done[(row['trial'], row['loop'], json.dumps(row['scene'], sort_keys=True))] = row
+    return done
+
+
+def _append_row(path: Path, row: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cut = path.exists() and path.stat().st_size > 0 and not path.read_bytes().endswith(b'\n')
+    with path.open('a') as rows:
+        rows.write(('\n' if cut else '') + json.dumps(row) + '\n')  # after a line a stop cut short
+        rows.flush()
+        os.fsync(rows.fileno())
 
 
 def run(args, loops, rng, preset, started, load):
@@ -470,14 +514,19 @@ def run(args, loops, rng, preset, started, load):
     print(f'{"trial":>5} {"loop":<8} {"mount":>5} {"fov":>4} {"start":>6} {"hole":>4} {"noise":>5} '
           f'{"meets":>5} {"outcome":<18} {"pos":>3} {"probes":>6} {"swept":>6} {"error":>8} {"ins":>3} '
           f'{"goal s":>6} {"wall s":>6}')
+    done = _done_rows(args.rows, args.preset, args.load) if args.resume else {}
+    conditions = dict(preset=args.preset, load=args.load, rtf=args.rtf, commit=_commit(), machine=machine())
     for trial in range(args.trials):
         scene, view = user_scene(rng, preset, redrawn)
         if args.only is not None and trial not in args.only:
             continue
         for loop in loops:
-            r = run_trial(scene, loop, args.rtf, args.out / f'trial{trial}-{loop}', args.preset)
-            r.update(trial=trial, loop=loop, scene=scene, hazards=view.hazards(), tags=view.tags(),
-                     view=view.__dict__)
+            r = done.get((trial, loop, json.dumps(scene, sort_keys=True)))
+            if r is None:
+                r = run_trial(scene, loop, args.rtf, args.out / f'trial{trial}-{loop}', args.preset)
+                r.update(trial=trial, loop=loop, scene=scene, hazards=view.hazards(), tags=view.tags(),
+                         view=view.__dict__, **conditions)
+                _append_row(args.rows, r)
             rows.append(r)
             err = r.get('lateral_error_m', math.nan) * 1e3
             print(f'{trial:5d} {loop:<8} {scene["seed"]:5d} {math.degrees(scene["camera_fov_rad"]):4.0f} '
@@ -485,7 +534,7 @@ def run(args, loops, rng, preset, started, load):
                   f'{scene["noise_sigma"]:5.1f} {r["tags"]:>5} {r["outcome"]:<18} {r["positions"]:3d} '
                   f'{r["probe_moves"]:6d} {r.get("swept_angle_rad", math.nan):6.2f} {err:7.3f}m '
                   f'{"yes" if r.get("inserted") else "no":>3} {r.get("duration_s", math.nan):6.1f} '
-                  f'{r.get("wall_s", math.nan):6.1f}', flush=True)
+                  f'{r.get("wall_s", math.nan):6.1f}  {r.get("commit", "")}', flush=True)
     print('\n(start: mm from the target hole; swept: rad of joint 6; goal s: the goal\'s duration on the '
           'robot\'s clock;')
     print(' error: mm, simulator ground truth; noise: grey levels;')
