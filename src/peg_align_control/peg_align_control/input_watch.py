@@ -8,7 +8,7 @@ stream (the tracker's features, one per camera frame; the joint states; the tool
 its stamp last advanced, on both clocks; a stream silent for longer than `max_age_s` on both
 ends the goal STALE_INPUT, with a message naming the stream and the silence it measured.
 
-Why not the age of the newest stamp, as before: that age is the whole pipeline's lag (the
+Why not the age of the newest stamp: that age is the whole pipeline's lag (the
 driver stamps a frame before rendering it, DDS, the tracker's processing, the queues), which a
 busy computer stretches while the stream still flows; judged against 2 s of the robot's clock,
 which at real-time factor 2 is 1 s of wall time, it ended goals on a slow machine whose every
