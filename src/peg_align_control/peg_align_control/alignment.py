@@ -854,9 +854,10 @@ class _Procedure:
                 return
 
     def _peg_image(self) -> PegImage | None:
-        """The peg's image as the tracker's self-mask shows it now (planned sweeps only: the
-        paper's loop knows nothing of it), or None."""
-        if not self.settings.planned_sweeps:
+        """The peg's image as the tracker's self-mask shows it now, or None. Only with planned
+        sweeps and step corrections: a move aimed clear of the peg lands off its target by
+        design, and only the corrections close in on it (the paper's loop knows nothing of it)."""
+        if not self.settings.planned_sweeps or self.settings.max_step_corrections == 0:
             return None
         mask = self.vision.self_mask()
         return None if mask is None else PegImage(mask)
