@@ -42,6 +42,7 @@ class FakeRobot:
         self.rng = np.random.default_rng(4)
         self.shift_px = (0.0, 0.0)  # an extra image shift, as a probe translation would make
         self.noise_sigma = 1.0  # grey levels
+        self.specks: np.ndarray | None = None  # grey levels a still layer of dark specks takes off
         self.features = {}  # the tracker's, by frame stamp: frame(..., tracked=True) waits for its own
         node.create_subscription(FeaturePoint, names.FEATURE_TOPIC, lambda m: self.features.setdefault(
             (m.header.stamp.sec, m.header.stamp.nanosec), m), 100)
@@ -64,6 +65,8 @@ class FakeRobot:
         # A neighbouring hole 9 px away: selection and tracking must stay on the chosen one.
         pixels = synthetic.render_holes([(u, v, HOLE_RADIUS_PX), (u + 9.0, v + 2.0, HOLE_RADIUS_PX)],
                                         width=width, noise_sigma=self.noise_sigma, rng=self.rng)
+        if self.specks is not None:
+            pixels = np.clip(pixels.astype(float) - self.specks, 0, 255).astype(np.uint8)
         self.images.publish(image_msg(pixels, stamp, 'camera', encoding))
         if tracked:
             key = (stamp.sec, stamp.nanosec)
@@ -172,17 +175,19 @@ def test_select_sweep_and_fit(vision, ros_node):
 
 
 def test_a_whole_frame_detection_does_not_hold_up_the_track(vision, ros_node):
-    # At 3.5 grey levels of noise the black-hat threshold has thousands of seeds: measuring them
-    # all takes seconds here. align_server's pixel check, align_client and the console ask for
-    # it; a goal's frames must go on being tracked meanwhile.
+    # A surface speckled with some two thousand hole-like specks: each is a candidate the detector
+    # measures, which takes a second or more here. align_server's pixel check, align_client and
+    # the console ask for it; a goal's frames must go on being tracked meanwhile.
     robot = FakeRobot(ros_node, synthetic.PinholeSweep())
-    robot.noise_sigma = 3.5
+    u0, v0 = robot.truth(0.0)
+    grid = [(u, v, 1.0) for u in np.arange(4.0, synthetic.IMAGE_WIDTH - 4, 6.0)
+            for v in np.arange(4.0, synthetic.IMAGE_HEIGHT - 4, 6.0) if math.hypot(u - u0, v - v0) > 25]
+    robot.specks = 150.0 - synthetic.render_holes(grid, hole_level=90.0).astype(float)
     select = ros_node.create_client(SelectFeature, names.SELECT_SERVICE)
     detect = ros_node.create_client(DetectFeatures, names.DETECT_SERVICE)
     assert select.wait_for_service(timeout_sec=10.0) and detect.wait_for_service(timeout_sec=10.0)
     for _ in range(10):
         robot.frame(0.0, spin_s=0.1)
-    u0, v0 = robot.truth(0.0)
     chosen = call_service(ros_node, select, SelectFeature.Request(u=u0, v=v0))
     assert chosen.success, chosen.message
     events = []
@@ -198,6 +203,7 @@ def test_a_whole_frame_detection_does_not_hold_up_the_track(vision, ros_node):
     assert spin_until(ros_node, lambda: listing.done() and again.done(), timeout=60.0)
     found, shared = listing.result(), again.result()
     assert found.success and min(math.hypot(c.u - u0, c.v - v0) for c in found.candidates) < 0.5
+    assert len(found.candidates) > 1000, 'the test needs a detection with many candidates to measure'
     assert [(c.u, c.v) for c in shared.candidates] == [(c.u, c.v) for c in found.candidates]
     assert shared.candidates[0].header.stamp == found.candidates[0].header.stamp  # the same frame's
     # Stopped while a detection runs: it ends cleanly, not aborted under the detection's thread.
