@@ -32,6 +32,7 @@ No ROS here: numpy and OpenCV on 2-D uint8 arrays.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -46,6 +47,21 @@ INNER_PIECE_FACTOR = 2
 # motion: the motion field's direction is estimated to within about 20 degrees, so an edge the
 # scene slid along may seem crossed by up to a third of the slide.
 CROSS_SHARE = 0.4
+# Read noise: the motion and stability tests count a change only when it stands out of it. A
+# 3x3-averaged pixel carries a third of the frame's noise; a change between two frames of them,
+# sqrt(2) times that; its range over hundreds of frames, about seven times it.
+MOTION_NOISE_SIGMAS = 4.0
+STABLE_NOISE_SIGMAS = 8.0
+_NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)  # unit gain on noise x 6
+
+
+def noise_sigma(image: np.ndarray) -> float:
+    """The frame's read noise (grey levels, a robust estimate): the median absolute response of
+    a second-difference operator that cancels smooth shading and straight edges (Immerkaer's),
+    scaled to a Gaussian's sigma. Edges and texture touch a minority of pixels; the median
+    leaves them out."""
+    response = cv2.filter2D(image.astype(np.float32), -1, _NOISE_KERNEL)[1:-1, 1:-1]
+    return 1.4826 * float(np.median(np.abs(response))) / 6.0
 
 
 @dataclass(frozen=True)
@@ -102,6 +118,7 @@ class SelfMask:
         self._grid = self._sobel = None
         self.motion_frames = 0
         self.frames_since_motion = 0  # frames since the last one that showed scene motion
+        self.noise = 0.0  # the largest read noise seen in a frame since the reset (grey levels)
         self._mask: np.ndarray | None = None
         self._clearance: np.ndarray | None = None
         self.version = 0  # increases whenever `mask` changes
@@ -128,13 +145,16 @@ class SelfMask:
             self.reset()
         smooth = cv2.blur(image, (3, 3))  # sensor noise and the tip's flicker average down
         gradient = cv2.morphologyEx(smooth, cv2.MORPH_GRADIENT, _KERNEL_3)
+        self.noise = max(self.noise, noise_sigma(image))
         if self._reference is None:
             self._low, self._high, self._edge = smooth.copy(), smooth.copy(), gradient
             self._across_low, self._across_high, self._moved_most = (np.zeros(smooth.shape, np.float32)
                                                                      for _ in range(3))
             self._reference = smooth
             return
-        moved = cv2.absdiff(smooth, self._reference) > self.config.motion_grey
+        # A noisy camera's still frames differ by its noise: only a change beyond it is motion.
+        threshold = max(self.config.motion_grey, MOTION_NOISE_SIGMAS * math.sqrt(2.0) / 3.0 * self.noise)
+        moved = cv2.absdiff(smooth, self._reference) > threshold
         if np.count_nonzero(moved) < self.config.motion_fraction * moved.size:
             self.frames_since_motion += 1
             return  # the scene has not moved: this frame is no new evidence
@@ -177,7 +197,8 @@ class SelfMask:
 
     def _recompute(self) -> None:
         config = self.config
-        stable = cv2.subtract(self._high, self._low) <= config.stable_grey
+        still = max(config.stable_grey, STABLE_NOISE_SIGMAS / 3.0 * self.noise)
+        stable = cv2.subtract(self._high, self._low) <= still
         across = cv2.subtract(self._across_high, self._across_low)
         crossed = (across >= config.cross_motion_px) & (across >= CROSS_SHARE * self._moved_most)
         stable_edge = (stable & crossed & (self._edge >= config.edge_grey)).view(np.uint8)

@@ -49,23 +49,23 @@ def test_a_hole_near_a_dark_corner_is_still_measured():
         assert math.hypot(m.u - u, m.v - v) < 0.12
 
 
-def peg_frames(n=30, seed=1):
+def peg_frames(n=30, seed=1, noise=1.0, turn=0.02):
     """A grey tapered peg entering from the left border (fixed in the image) over a moving
-    textured scene: holes and a block edge that turn about an image point."""
+    textured scene: holes and a block edge that turn about an image point (`turn` rad a frame)."""
     rng = np.random.default_rng(seed)
     rows, cols = np.mgrid[0:synthetic.IMAGE_HEIGHT, 0:synthetic.IMAGE_WIDTH]
     peg = (cols < 90) & (np.abs(rows - 120) < 2 + 8 * (90 - cols) / 90)
     holes = [(40.0, 30.0), (180.0, 60.0), (150.0, 190.0), (60.0, 200.0)]
     frames = []
     for k in range(n):
-        a = 0.02 * k
+        a = turn * k
         c, s = math.cos(a), math.sin(a)
         moved = [(128 + c * (u - 128) - s * (v - 121), 121 + s * (u - 128) + c * (v - 121), R)
                  for u, v in holes]
-        image = synthetic.render_holes(moved, background=200.0, noise_sigma=1.0, rng=rng).astype(float)
+        image = synthetic.render_holes(moved, background=200.0, noise_sigma=noise, rng=rng).astype(float)
         block = (c * (cols - 128) + s * (rows - 121)) > 60  # a darker block face beyond a moving edge
         image[block] -= 90
-        image[peg] = 110 + rng.normal(0, 1.0, peg.sum())
+        image[peg] = 110 + rng.normal(0, noise, peg.sum())
         frames.append(np.clip(image, 0, 255).astype(np.uint8))
     return frames, peg
 
@@ -127,6 +127,26 @@ def test_self_mask_needs_the_scene_to_move_across_an_edge():
     learned = mask.mask.astype(bool)
     assert not (learned & edge_band).any()
     assert (learned & peg).sum() >= 0.95 * peg.sum()
+
+
+@pytest.mark.parametrize('noise', [6.0, 8.0])
+def test_a_noisy_still_scene_is_no_motion_and_a_noisy_moving_one_still_gives_the_peg(noise):
+    still, _ = peg_frames(n=40, noise=noise, turn=0.0)
+    mask = SelfMask()
+    for image in still:
+        mask.update(image)
+    assert mask.motion_frames == 0 and not mask.ready and mask.scene_moving is False
+    assert mask.noise == pytest.approx(noise, rel=0.25)
+    learned = {}
+    for level in (1.0, noise):  # the same motion in a clean camera and in this one
+        frames, peg = peg_frames(n=40, noise=level)
+        mask = SelfMask()
+        for image in frames:
+            mask.update(image)
+        assert mask.ready and mask.scene_moving
+        learned[level] = mask.mask.astype(bool)
+    assert (learned[noise] & peg).sum() >= 0.95 * peg.sum()
+    assert (learned[noise] & ~peg).sum() <= 1.1 * (learned[1.0] & ~peg).sum()  # the hull's margin, no more
 
 
 def test_self_mask_ignores_a_still_scene():
