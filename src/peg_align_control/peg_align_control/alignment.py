@@ -90,6 +90,8 @@ BACK_OFF_FRACTIONS = (0.1, 0.2, 0.35, 0.5)  # of a step that ended with the hole
 LOCATING_ARC_SHARE = 1 / 3
 RECENTRE_MARGIN_SHARE = 0.25
 MAX_RECENTRES = 2  # then the sweep is judged as it is (the workspace may keep the hole at the border)
+RECENTRE_PEG_CLEARANCE_PX = 20.0  # a hole the peg's image kept from sweeping is stepped this clear of it
+CLEAR_OF_PEG = 'clear of peg'  # the target model of that step (not an axis image)
 # A step or correction that lands further than this share of its predicted image motion from
 # where the kept J predicted shows J wrong (a knocked camera, a far start's perspective): probe.
 REPROBE_SHARE = 0.5
@@ -319,8 +321,10 @@ class _Procedure:
                 try:
                     direction = self._planned_sweep(row, base, direction)
                 except FitFailed as refused:
-                    # The border cut the sweep to a few degrees, too few for any fit.
-                    recentre = None if axis_checked else self._recentre_target(row, p, recentres)
+                    # The border or the peg's image cut the sweep to a few degrees, too few for
+                    # any fit: step the hole further inside, or clear of the peg's image.
+                    recentre = None if axis_checked else (self._recentre_target(row, p, recentres)
+                                                          or self._clear_of_peg_target(p, recentres))
                     if recentre is None or isinstance(jacobian, JacobianSingularError):
                         raise
                     self._recentre(row, base, jacobian, p, recentre, f'{refused}')
@@ -427,9 +431,10 @@ class _Procedure:
 
     def _recentre(self, row: PositionRow, base: Pose, jacobian: ImageJacobian, p: np.ndarray,
                   target: AxisImage, why: str) -> None:
+        where = "clear of the peg's image" if target.model == CLEAR_OF_PEG else 'further inside the image'
         self._note(Phase.STEPPING, f'the sweep turned only {math.degrees(row.swept_rad):.0f} deg ({why}): '
-                                   f'stepping the hole to ({target.u:.0f}, {target.v:.0f}) px, further '
-                                   f'inside the image, to sweep again there')
+                                   f'stepping the hole to ({target.u:.0f}, {target.v:.0f}) px, {where}, '
+                                   f'to sweep again there')
         self._step(row, base, jacobian, p, target, recentre=True)
 
     def _sweep_and_probe(self, row: PositionRow, base: Pose, theta_a: float, theta_b: float):
@@ -650,6 +655,20 @@ class _Procedure:
             return None
         return AxisImage(u, v, 'recentre')
 
+    def _clear_of_peg_target(self, p: np.ndarray, recentres: int) -> AxisImage | None:
+        """Where to step a hole that starts so close to the peg's image that no sweep side could
+        turn (the tracker reports it hidden there): the nearest point RECENTRE_PEG_CLEARANCE_PX
+        clear of the peg's image and inside the image, or None (no mask, none found within
+        reach, or MAX_RECENTRES made already)."""
+        peg = self._peg_image()
+        if recentres >= MAX_RECENTRES or peg is None or peg.empty:
+            return None
+        clear = peg.nearest_clear(p, RECENTRE_PEG_CLEARANCE_PX, self.settings.view_margin_px,
+                                  self._aim_rule.max_shift_px)
+        if clear is None or math.hypot(*(clear - p)) < 1.0:
+            return None
+        return AxisImage(float(clear[0]), float(clear[1]), CLEAR_OF_PEG)
+
     def _check_axis_in_view(self, axis: AxisImage):
         """The point under the peg must be where the tracker can follow the hole to."""
         width, height = self.vision.image_size()
@@ -704,7 +723,14 @@ class _Procedure:
                                           f'instead: {why}')
             signed.append(step * d)
             self._move(base.x, base.y, base.z, base.theta6)
-            at_base.append(self._feature())  # also lets frames from the probe pose drain away
+            try:
+                at_base.append(self._feature())  # also lets frames from the probe pose drain away
+            except FeatureOccluded as hidden:
+                # Beside the peg's image (whose mask the probe may just have taught the tracker)
+                # the hole can show hidden back at the base: the base as measured before stands.
+                self._note(Phase.PROBING, f'the feature is hidden back at the probes\' base ({hidden}): '
+                                          f'J is measured against the base as seen before')
+                at_base.append(at_base[-1])
         p = np.mean(at_base, axis=0)
         # Each probe against the base measurement just before it: slow drift cancels.
         du1, du2 = probed[0] - at_base[0], probed[1] - at_base[1]

@@ -90,6 +90,10 @@ class SyntheticCell(SweepSamples):
         # hidden (not found again where it reappears) until it is selected again.
         self.sticky_occlusion = False
         self._held_hidden = False
+        # A hole this close to the peg's image (px) flickers: every look (peek) and every sweep
+        # sample reports it occluded, as the tracker's partly-hidden rule does beside the self-mask
+        # in noise, while a measurement at rest (several frames) still finds it.
+        self.flicker_within_px = 0.0
         self.moves: list[Pose] = []
         super().__init__()
 
@@ -117,10 +121,12 @@ class SyntheticCell(SweepSamples):
             gaps.append(float(np.hypot(*(uv - a - k * (b - a)))) - half)
         return min(gaps)
 
-    def _observe(self, pose: Pose) -> np.ndarray:
+    def _observe(self, pose: Pose, at_rest: bool = False) -> np.ndarray:
         uv = None if self.occluded else self.project(pose)
         if uv is None:
             raise FeatureLost('feature lost: the hole left the image')
+        if not at_rest and 0 <= self.peg_clearance_px(uv) < self.flicker_within_px:
+            raise FeatureOccluded('feature occluded: partly hidden beside the peg')
         if self.peg_clearance_px(uv) < 0:
             self._held_hidden = self.sticky_occlusion
             raise FeatureOccluded('feature occluded: behind the peg')
@@ -168,7 +174,7 @@ class SyntheticCell(SweepSamples):
         return float(uv[0]), float(uv[1])
 
     def feature(self):
-        frames = [self._observe(self.state) for _ in range(self.frames_per_feature)]
+        frames = [self._observe(self.state, at_rest=True) for _ in range(self.frames_per_feature)]
         return tuple(np.mean(frames, axis=0))
 
     def peek(self) -> FeatureView:
@@ -176,7 +182,7 @@ class SyntheticCell(SweepSamples):
         if uv is None:
             return FeatureView('lost', math.nan, math.nan, math.inf, 'the hole left the image')
         clearance = self.peg_clearance_px(uv)
-        hidden = clearance < 0 or self._held_hidden
+        hidden = clearance < self.flicker_within_px or clearance < 0 or self._held_hidden
         told = clearance if self.mask_learned else math.inf  # the tracker's word: from its mask
         return FeatureView('occluded' if hidden else 'tracking', float(uv[0]), float(uv[1]), told)
 
@@ -199,7 +205,10 @@ class SyntheticCell(SweepSamples):
         return hidden.reshape(IMAGE_H, IMAGE_W).astype(np.uint8)
 
     def start_sweep(self) -> int:
-        uv = self._observe(self.state)
+        try:
+            uv = self._observe(self.state)
+        except FeatureOccluded:
+            return super().start_sweep()
         return super().start_sweep(first=[(self.state.theta6, uv[0], uv[1])])
 
 

@@ -84,3 +84,18 @@ def test_the_first_step_lands_clear_of_the_pegs_image():
         for move in cell.moves:
             uv = cell.project(move)
             assert uv is not None and cell.peg_clearance_px(uv) > 0.0
+
+
+def test_a_hole_that_starts_beside_the_pegs_image_is_stepped_clear_before_it_is_swept():
+    """The hole starts 3 px beside the peg's shaft, where the tracker reports it hidden at every
+    look (in noise its darkness there flickers under the partly-hidden rule) though it measures
+    it at rest: no sweep side can turn. The goal first steps it clear of the shaft."""
+    cell = default_cell(0.05, 0)
+    u, v = cell.project(cell.state)
+    cell.peg_image = ((u - 80.0, v + 6.0), (u + 8.0, v + 6.0), 3.0)  # its edge 3 px below the hole
+    cell.flicker_within_px = 6.0
+    seen = []
+    result = align(cell, AlignmentSettings(insert=False), on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    assert any("clear of the peg's image" in fb.message for fb in seen), [fb.message for fb in seen]

@@ -32,6 +32,7 @@ No ROS here: numpy and OpenCV on 2-D uint8 arrays, (u, v) = (column, row) in pix
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import math
 from collections import deque
@@ -242,6 +243,15 @@ TRANSLATION_PX = 1.0  # the feature moved this far at constant theta: the arm tr
 HISTORY_SAMPLES = 400  # tracked (theta, u, v) kept for the image-ellipse prediction
 NOMINAL_FRAME_S = 1.0 / 30.0  # occlusion time per frame when frames carry no times
 DARKNESS_FRAMES = 15  # tracked frames whose median darkness is the track's reference
+# A track's closing kernel is sized for the hole's radius at its start and grows only when the
+# hole images this much larger: a kernel that follows the measured radius flips between two
+# sizes as noise moves it across a whole pixel, the darkness with it (by 15-20%), and the
+# partly-hidden rule then holds a hole at rest OCCLUDED in a third of its frames.
+CLOSING_RADIUS_GROWTH = 0.25
+# A hole is partly hidden only when its darkness falls this many times its own frame-to-frame
+# noise below the reference too: in a noisy, blurred camera a faint hole's darkness varies by
+# 8-12% from frame to frame at rest.
+DARKNESS_NOISE_SIGMAS = 3.0
 MAX_VELOCITY_EXTRAPOLATION_S = 1.0  # an occlusion predicted by image velocity holds after this
 REACQUIRE_GROWTH_PX_S = 4.0  # px per second of occlusion added to the jump bound on re-acquisition
 TOUCHING_DARKNESS_RATIO = 0.95  # the share a hole beside the self-mask must show to be measured
@@ -274,6 +284,7 @@ class WindowTracker:
         self._in_move = False  # the feature was last measured moving, and that move has not ended
         self._jacobian = translation.TranslationJacobian()  # image motion per tool translation, this goal
         self._measured: tuple | None = None  # (u, v, theta, tool) of the last measurement
+        self._closing_radius: float | None = None  # px: the radius this track's closing kernel is sized for
 
     def reconfigure(self, config: TrackerConfig) -> None:
         config.validate()
@@ -297,7 +308,7 @@ class WindowTracker:
         self._anchor, self._rate, self._history = None, None, []
         self._darkness.clear()
         self._jacobian.reset()
-        self._measured = None
+        self._measured, self._closing_radius = None, None
         self._image_size = image.shape
         self._before = (image, theta)
         try:
@@ -308,6 +319,9 @@ class WindowTracker:
             return self._lose(f'no feature within {self.config.window_px // 2} px of ({u:.1f}, {v:.1f})')
         if m.quality < self.config.min_quality:
             return self._lose(f'quality {m.quality:.2f} below {self.config.min_quality:g}')
+        self._closing_radius = m.radius_px
+        with contextlib.suppress(MeasureFailed):  # its darkness as the track's own kernel measures it
+            m = measure(image, m.u, m.v, self.config, mask, radius_px=self._closing_radius)
         return self._track(m, theta, tool)
 
     def update(self, image: np.ndarray, t: float | None = None, theta: float | None = None,
@@ -488,7 +502,7 @@ class WindowTracker:
         limit = self.config.max_jump_px if limit_px is None else limit_px
         try:
             m = measure(image, float(centre[0]), float(centre[1]), self.config, mask,
-                        radius_px=self._last.radius_px or None)
+                        radius_px=self._closing_radius)
         except MeasureFailed as err:
             return str(err)
         jump = _distance_to_segment(np.array([m.u, m.v]), near, far)
@@ -515,11 +529,17 @@ class WindowTracker:
         # Beside the mask, its zero-darkness pixels may hide part of the rim: only a hole that
         # shows nearly all its darkness is measured there.
         ratio = TOUCHING_DARKNESS_RATIO if m.touches_mask else self.config.min_darkness_ratio
-        if m.darkness < ratio * reference:
+        limit = min(ratio * reference, reference - DARKNESS_NOISE_SIGMAS * self._darkness_noise())
+        if m.darkness < limit:
             where = ' beside the peg\'s self-mask' if m.touches_mask else ''
             return (f'partly hidden{where}: {100 * m.darkness / reference:.0f}% of the darkness the hole '
-                    f'showed (below {100 * ratio:.0f}%)')
+                    f'showed (below {100 * limit / reference:.0f}%)')
         return self._darker(m, reference) if reacquiring else ''
+
+    def _darkness_noise(self) -> float:
+        """The frame-to-frame noise of the track's darkness (robust standard deviation)."""
+        darkness = np.asarray(self._darkness)
+        return 1.4826 * float(np.median(np.abs(darkness - np.median(darkness))))
 
     @staticmethod
     def _darker(m: Measurement, reference: float) -> str:
@@ -529,6 +549,9 @@ class WindowTracker:
         return ''
 
     def _track(self, m: Measurement, theta: float | None, tool=None) -> TrackResult:
+        if self._closing_radius is None or m.radius_px > (1 + CLOSING_RADIUS_GROWTH) * self._closing_radius:
+            self._closing_radius = m.radius_px
+            self._darkness.clear()  # darkness measured with the larger kernel from the next frame on
         self._darkness.append(m.darkness)
         translating = False  # this frame and the last were measured with joint 6 at the same angle
         if self.state is TrackState.TRACKING and self._measured is not None:

@@ -282,3 +282,20 @@ def test_a_hole_fading_clear_of_the_peg_is_still_tracked_but_a_faint_mark_is_not
     assert tracked(mask).update(smaller, t=6 / 30, mask=mask).state is TrackState.TRACKING
     faint = synthetic.render_holes([(101.2, 100.0, 1.6)], hole_level=115.0)  # a mark, 27% as dark
     assert tracked(mask).update(faint, t=6 / 30, mask=mask).state is TrackState.OCCLUDED
+
+
+@pytest.mark.parametrize('seed', [3, 4])
+def test_a_faint_blurred_hole_at_rest_in_noise_is_not_taken_for_partly_hidden(seed):
+    # A faint hole (50 grey levels below the table), blurred by 1 px and 3 grey levels of read
+    # noise: its measured radius moves across 2 px from frame to frame. Nothing covers it, so
+    # (almost) every frame is TRACKING: the darkness of a still hole varies only by its noise.
+    rng = np.random.default_rng(seed)
+    u, v = 100.3, 80.6
+    clean = cv2.GaussianBlur(synthetic.render_holes([(u, v, 2.0)], hole_level=100.0).astype(float), (0, 0), 1.0)
+    frames = [np.clip(np.round(clean + rng.normal(0.0, 3.0, clean.shape)), 0, 255).astype(np.uint8)
+              for _ in range(90)]
+    track = WindowTracker()
+    assert track.start(frames[0], u, v, t=0.0, theta=0.0).state is TrackState.TRACKING
+    states = [track.update(frame, t=k / 30, theta=0.0).state for k, frame in enumerate(frames[1:], 1)]
+    assert TrackState.LOST not in states
+    assert states.count(TrackState.OCCLUDED) <= 3, f'{states.count(TrackState.OCCLUDED)} of {len(states)} frames'
