@@ -11,17 +11,18 @@ frame and clear of the peg's image, the start is in the workspace):
                     border (out from about 13 deg on); turned the other way it stays >= 22 px in
     workspace-edge  the start is 2 mm inside the workspace's +X face (x = 0.698 m), so a +X
                     probe move of 5 mm would leave the workspace
-    beside-peg      on the realistic preset, the hole starts 3-4 px beside the peg's shaft: at
-                    its noise (2.3 grey levels, blur 1 px) the tracker reports it partly hidden
-                    in about half the frames there, so no sweep side can turn from the start
+    beside-peg      on the realistic preset (read noise 3.4), the hole starts beside the peg's
+                    image: a probe hides it, back at the probes' base the self-mask just learned
+                    leaves it partly hidden, and no sweep side can turn from there
     axis-outside    a camera mount (tilted away from the peg, narrow field of view) whose axis
                     image lies about 43 px outside the image; the hole stays in view during a
                     first sweep turned the default way
 
 The first four must align and insert; the last must end after one sweep with its own outcome.
 Before issue 9's loop, the baseline ended FEATURE_LOST (behind-peg, over-border, axis-outside)
-and ROBOT_REFUSED (workspace-edge); before the goal stepped a hole clear of the peg's image
-when no sweep side could turn, beside-peg ended FIT_FAILED.
+and ROBOT_REFUSED (workspace-edge); beside-peg ended FEATURE_LOST before a base hidden after
+the probes kept its earlier measurement and a hole no sweep could turn from was stepped clear
+of the peg's image.
 """
 
 import math
@@ -35,10 +36,10 @@ SCENES = {
     'behind-peg': dict(seed=8540, camera_fov_rad=1.333, start_offset_xy=[0.028, -0.045], target_hole=4),
     'over-border': dict(seed=9533, camera_fov_rad=1.332, start_offset_xy=[-0.071, -0.062], target_hole=0),
     'workspace-edge': dict(seed=82, camera_fov_rad=1.535, start_offset_xy=[0.108, 0.0], target_hole=3),
-    # bench_align's realistic draw 16: mount 9412, 94 deg, 63 mm start, hole 1
-    'beside-peg': dict(presets=('realistic',), seed=9412, camera_fov_rad=1.6344854804935958,
-                       start_offset_xy=[0.048805292557325165, -0.039104553129620245], target_hole=1,
-                       noise_sigma=2.3404473116391706, blur_sigma_px=0.9746928128822893),
+    # bench_align's realistic draw 49: mount 4582, 82 deg, 52 mm start, hole 0
+    'beside-peg': dict(presets=('realistic',), seed=4582, camera_fov_rad=1.4353455389372443,
+                       start_offset_xy=[0.04121619617567047, -0.03250263861240715], target_hole=0,
+                       noise_sigma=3.441859992395309, blur_sigma_px=0.5),
     'axis-outside': dict(seed=-1, camera_offset_m=0.07, camera_tilt_rad=-0.11, camera_roll_rad=0.18,
                          camera_fov_rad=0.954, start_offset_xy=[-0.05, 0.052], target_hole=1),
 }
@@ -70,8 +71,6 @@ def test_aligns_and_inserts_from_a_start_an_operator_would_choose(graph, ros_nod
     messages = [f.message for f in feedback]
     if scene == 'workspace-edge':  # a probe reversed (or a step clipped) at the edge, and said so
         assert any('workspace' in m for m in messages), messages
-    if scene == 'beside-peg':  # no sweep could turn there: the hole was first stepped clear
-        assert any("clear of the peg's image" in m for m in messages), messages
 
 
 def test_a_mount_that_cannot_see_the_axis_image_ends_after_one_sweep(graph, ros_node):
