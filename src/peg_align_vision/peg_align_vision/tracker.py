@@ -248,9 +248,9 @@ DARKNESS_FRAMES = 15  # tracked frames whose median darkness is the track's refe
 # sizes as noise moves it across a whole pixel, the darkness with it (by 15-20%), and the
 # partly-hidden rule then holds a hole at rest OCCLUDED in a third of its frames.
 CLOSING_RADIUS_GROWTH = 0.25
-# A hole is partly hidden only when its darkness falls this many times its own frame-to-frame
-# noise below the reference too: in a noisy, blurred camera a faint hole's darkness varies by
-# 8-12% from frame to frame at rest.
+# Off the self-mask, a hole is partly hidden only when its darkness falls this many times its own
+# frame-to-frame noise below the reference too: in a noisy, blurred camera a faint hole's
+# darkness varies by 8-12% from frame to frame at rest.
 DARKNESS_NOISE_SIGMAS = 3.0
 MAX_VELOCITY_EXTRAPOLATION_S = 1.0  # an occlusion predicted by image velocity holds after this
 REACQUIRE_GROWTH_PX_S = 4.0  # px per second of occlusion added to the jump bound on re-acquisition
@@ -527,9 +527,14 @@ class WindowTracker:
                         f'below {100 * CLEAR_DARKNESS_RATIO:.0f}%) clear of the peg: not taken for the hole')
             return self._darker(m, reference) if reacquiring else ''
         # Beside the mask, its zero-darkness pixels may hide part of the rim: only a hole that
-        # shows nearly all its darkness is measured there.
-        ratio = TOUCHING_DARKNESS_RATIO if m.touches_mask else self.config.min_darkness_ratio
-        limit = min(ratio * reference, reference - DARKNESS_NOISE_SIGMAS * self._darkness_noise())
+        # shows nearly all its darkness is measured there (the aligned hole sits there, against
+        # the peg's tip: a sample short of part of its rim would bias the last step). Off the
+        # mask, a hole within its own darkness noise of the reference is whole.
+        if m.touches_mask:
+            limit = TOUCHING_DARKNESS_RATIO * reference
+        else:
+            limit = min(self.config.min_darkness_ratio * reference,
+                        reference - DARKNESS_NOISE_SIGMAS * self._darkness_noise())
         if m.darkness < limit:
             where = ' beside the peg\'s self-mask' if m.touches_mask else ''
             return (f'partly hidden{where}: {100 * m.darkness / reference:.0f}% of the darkness the hole '
