@@ -323,8 +323,7 @@ class _Procedure:
                 except FitFailed as refused:
                     # The border or the peg's image cut the sweep to a few degrees, too few for
                     # any fit: step the hole further inside, or clear of the peg's image.
-                    recentre = None if axis_checked else (self._recentre_target(row, p, recentres)
-                                                          or self._clear_of_peg_target(p, recentres))
+                    recentre = None if axis_checked else self._recentre_after_no_fit(row, p, recentres)
                     if recentre is None or isinstance(jacobian, JacobianSingularError):
                         raise
                     self._recentre(row, base, jacobian, p, recentre, f'{refused}')
@@ -654,6 +653,15 @@ class _Procedure:
         if math.hypot(u - p[0], v - p[1]) < 1.0:
             return None
         return AxisImage(u, v, 'recentre')
+
+    def _recentre_after_no_fit(self, row: PositionRow, p: np.ndarray, recentres: int) -> AxisImage | None:
+        """Where to step a hole whose sweep could not turn far enough for a fit: clear of the
+        peg's image when the tracker holds the hole hidden there (a step further inside the
+        image could carry it behind the peg), else further inside the image."""
+        border, peg = self._recentre_target(row, p, recentres), self._clear_of_peg_target(p, recentres)
+        if self.vision.peek().state == 'occluded':
+            return peg or border
+        return border or peg
 
     def _clear_of_peg_target(self, p: np.ndarray, recentres: int) -> AxisImage | None:
         """Where to step a hole that starts so close to the peg's image that no sweep side could
