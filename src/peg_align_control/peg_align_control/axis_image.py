@@ -32,7 +32,8 @@ PROJECTIVE_MIN_SIZE_PX2 = 100.0  # radius ~5.6 px
 class AxisImage:
     u: float
     v: float
-    model: str  # 'projective' or 'affine' (or 'recentre', 'clear of peg': not an axis image, a point to step a hole to)
+    # 'projective' or 'affine' (or 'recentre', 'clear of peg': not an axis image, a point to step a hole to)
+    model: str
 
 
 def projective_centre(theta, u, v) -> tuple[float, float]:

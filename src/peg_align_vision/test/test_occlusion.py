@@ -291,11 +291,13 @@ def test_a_faint_blurred_hole_at_rest_in_noise_is_not_taken_for_partly_hidden(se
     # (almost) every frame is TRACKING: the darkness of a still hole varies only by its noise.
     rng = np.random.default_rng(seed)
     u, v = 100.3, 80.6
-    clean = cv2.GaussianBlur(synthetic.render_holes([(u, v, 2.0)], hole_level=100.0).astype(float), (0, 0), 1.0)
+    sharp = synthetic.render_holes([(u, v, 2.0)], hole_level=100.0).astype(float)
+    clean = cv2.GaussianBlur(sharp, (0, 0), 1.0)
     frames = [np.clip(np.round(clean + rng.normal(0.0, 3.0, clean.shape)), 0, 255).astype(np.uint8)
               for _ in range(90)]
     track = WindowTracker()
     assert track.start(frames[0], u, v, t=0.0, theta=0.0).state is TrackState.TRACKING
     states = [track.update(frame, t=k / 30, theta=0.0).state for k, frame in enumerate(frames[1:], 1)]
     assert TrackState.LOST not in states
-    assert states.count(TrackState.OCCLUDED) <= 3, f'{states.count(TrackState.OCCLUDED)} of {len(states)} frames'
+    hidden = states.count(TrackState.OCCLUDED)
+    assert hidden <= 3, f'{hidden} of {len(states)} frames'
