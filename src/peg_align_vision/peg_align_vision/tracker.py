@@ -534,17 +534,17 @@ class WindowTracker:
             limit = TOUCHING_DARKNESS_RATIO * reference
         else:
             limit = min(self.config.min_darkness_ratio * reference,
-                        reference - DARKNESS_NOISE_SIGMAS * self._darkness_noise())
+                        reference - DARKNESS_NOISE_SIGMAS * self._darkness_noise(reference))
         if m.darkness < limit:
             where = ' beside the peg\'s self-mask' if m.touches_mask else ''
             return (f'partly hidden{where}: {100 * m.darkness / reference:.0f}% of the darkness the hole '
                     f'showed (below {100 * limit / reference:.0f}%)')
         return self._darker(m, reference) if reacquiring else ''
 
-    def _darkness_noise(self) -> float:
-        """The frame-to-frame noise of the track's darkness (robust standard deviation)."""
-        darkness = np.asarray(self._darkness)
-        return 1.4826 * float(np.median(np.abs(darkness - np.median(darkness))))
+    def _darkness_noise(self, reference: float) -> float:
+        """The frame-to-frame noise of the track's darkness about its median `reference`
+        (robust standard deviation)."""
+        return 1.4826 * float(np.median(np.abs(np.asarray(self._darkness) - reference)))
 
     @staticmethod
     def _darker(m: Measurement, reference: float) -> str:
