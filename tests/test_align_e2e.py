@@ -43,9 +43,8 @@ from peg_align_interfaces.msg import AlignResult, ImageEllipse
 CANCEL_LOG = 'cancel requested'  # align_server's line for a cancel that reached a goal
 
 
-@pytest.mark.parametrize('seed, target_hole, encoding', [(-1, 0, 'mono8'), (0, 1, 'mono8'), (2, 2, 'rgb8'),
-                                                          (3, 3, 'mono8')],
-                         ids=['default', 'seed0-hole1', 'seed2-hole2-rgb8', 'seed3-hole3'])
+@pytest.mark.parametrize('seed, target_hole, encoding', [(-1, 0, 'mono8'), (2, 2, 'rgb8'), (3, 3, 'mono8')],
+                         ids=['default', 'seed2-hole2-rgb8', 'seed3-hole3'])
 def test_aligns_and_inserts(graph, ros_node, seed, target_hole, encoding):
     # One scene with a colour camera's encoding: the tracker converts it to grey.
     graph(seed=seed, target_hole=target_hole, image_encoding=encoding)

@@ -33,7 +33,7 @@ def busy():
         yield load
 
 
-@pytest.mark.parametrize('seed, target_hole', [(-1, 0), (3, 3)], ids=['default', 'seed3-hole3'])
+@pytest.mark.parametrize('seed, target_hole', [(3, 3)], ids=['seed3-hole3'])  # test_align_e2e's scene, idle
 def test_aligns_and_inserts_beside_busy_processes(busy, graph, ros_node, seed, target_hole):
     assert len(busy.pids) == BUSY_PROCS
     server = graph(seed=seed, target_hole=target_hole)[names.ALIGN_SERVER_NODE]

@@ -6,12 +6,15 @@ against the tracker's candidates), must not take the noise of a still scene for 
 self-mask, learned from motion, would then cover the still scene and hide the hole), and must
 track it through the sweeps, probes and steps. Real node processes over DDS, the product's
 own configuration; the scenes are one of bench_align's draws (a goal the noise once refused)
-and the realistic preset's default mount.
+and the realistic preset's default mount (`launcher --preset realistic`: a textured block and
+table under a fixed light, a lens with barrel distortion and vignetting, motion blur over a
+10 ms exposure, shot noise on top of the read noise).
 """
 
+import numpy as np
 import pytest
 
-from harness import align_action, goal_result, send_goal, sim_truth
+from harness import align_action, goal_result, send_goal, sim_truth, spin_until
 from peg_align_control.protocols import Outcome
 from peg_align_interfaces.action import Align
 
@@ -29,6 +32,8 @@ SCENES = {
 def test_a_plainly_visible_hole_in_a_noisy_camera_is_aligned_and_inserted(graph, ros_node, scene):
     presets, sim = SCENES[scene]
     graph(presets=presets, **sim)
+    if 'realistic' in presets:
+        assert_textured(ros_node)
     truth = sim_truth(ros_node)
     hole = truth.holes[truth.target_hole]
     assert hole.in_view
@@ -39,3 +44,18 @@ def test_a_plainly_visible_hole_in_a_noisy_camera_is_aligned_and_inserted(graph,
     end = sim_truth(ros_node, truth.target_hole)
     assert end.lateral_error <= MAX_ERROR_M, end.verdict
     assert end.inserted and not end.collided, end.verdict
+
+
+def assert_textured(ros_node):
+    """The realistic preset's frame is not the plain scene: the table is drawn (no white
+    background) and textured."""
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+
+    from puma_sim import names as sim_names
+
+    frames = []
+    ros_node.create_subscription(Image, sim_names.IMAGE_TOPIC, frames.append, qos_profile_sensor_data)
+    assert spin_until(ros_node, lambda: len(frames) >= 2, 20)
+    image = np.frombuffer(bytes(frames[-1].data), np.uint8).reshape(frames[-1].height, frames[-1].width)
+    assert np.percentile(image, 95) < 200 and image.std() > 10
