@@ -17,9 +17,10 @@ be related to causes.
 Each scene runs under three loops, with the product's launcher (simulator, tracker, fitter,
 align server as processes over DDS) and `align_client --sim-target --sim-truth`:
 
-    product   the defaults: J probed once and kept up to date (issue 14; adaptive sweeps stay off)
-    envelope  the default before issue 14 (issue 9's operating envelope): J probed at every
-              position, every sweep the goal's full angle: align_server.kept_jacobian=false,
+    product   the defaults: J probed once and kept up to date (docs/design.md section 6.8;
+              adaptive sweeps stay off)
+    envelope  the operating envelope (docs/design.md section 6.5) without the kept J: J probed at
+              every position, every sweep the goal's full angle: align_server.kept_jacobian=false,
               align_server.adaptive_sweeps=false
     paper     the paper's loop: `--stop-rule paper`, and align_server.projective_centre=false,
               align_server.max_step_corrections=0, align_server.planned_sweeps=false
@@ -27,9 +28,9 @@ align server as processes over DDS) and `align_client --sim-target --sim-truth`:
 Per loop: success, final error, positions, probe moves, joint-6 turn swept and the goal's
 duration on the robot's clock (Align.Result.swept_angle and duration).
 
-Targets (issue 9), product loop over 50 trials: success (aligned and inserted) >= 98%, final
+Targets (the envelope), product loop over 50 trials: success (aligned and inserted) >= 98%, final
 lateral error median <= 0.05 mm and max <= 0.2 mm, every failure listed with its cause.
-Targets (issue 14), product loop, the same 50 scenes: median probe moves <= 2, median swept
+Targets (the kept J), product loop, the same 50 scenes: median probe moves <= 2, median swept
 angle <= pi rad, median duration <= 12 s simulated, with success and accuracy as above.
 
     python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops product,envelope,paper]
@@ -79,8 +80,9 @@ ROOT = Path(__file__).resolve().parents[1]
 CLICK_MARGIN_PX = 10.0  # the operator's click: the target at least this far inside the image
 PEG_CLEAR_PX = 3.0      # ... and its centre this far outside the peg's silhouette (the whole 2 mm disc shows)
 NEAR_PX = 8.0           # "close to" the border or the peg: within about a tracker window's half-width
-# Today's first sweep (what a user meets with the product as it was when issue 9 was filed):
-# +theta6 from the start's theta6 = 0, a quarter turn, probes of 5 mm along +X and +Y.
+# The first sweep a scene's hazards are judged on ("today's first sweep" in the report): the
+# default one before any planning cuts or turns it, +theta6 from the start's theta6 = 0, a quarter
+# turn, with probes of 5 mm along +X and +Y.
 DEFAULT_SWEEP_RAD = math.pi / 2
 DEFAULT_DIRECTION = +1
 PROBE_STEP_M = 0.005
@@ -148,7 +150,7 @@ class UserView:
 
     start_border_px: float   # target hole inside the image's border at the start
     start_peg_px: float      # ... and outside the peg's silhouette
-    sweep_border_px: float   # least of those over today's first sweep (default direction)
+    sweep_border_px: float   # least of those over the first sweep (default direction)
     sweep_peg_px: float
     other_border_px: float   # the same over the first sweep turned the other way
     other_peg_px: float

@@ -2,8 +2,8 @@
 
 Two benchmarks on one domain see each other's graphs: two simulators publish on /clock and the
 camera topic, two align servers answer /align, and the tracker of one follows frames of the
-other scene. A fixed default per benchmark (bench_align 126, bench_versus 127, as before) made
-two runs of the same benchmark, say one per preset side by side, share it. The lease is the
+other scene. A fixed default per benchmark would have two runs of the same benchmark, say one
+per preset side by side, share it. The lease is the
 system tests' (tests/harness.py: a file lock per domain id), so a benchmark and a test run at the
 same time never share one either. It is held until the process exits; the graph's processes
 inherit the environment.

@@ -8,7 +8,7 @@ there (bench_align.examine: >= 10 px inside the first frame, clear of the peg's 
 the workspace); every other draw is counted and drawn again. Each node's resident memory
 (VmRSS) is read before the first goal, after goal 5 and after the last.
 
-Targets (issue 13): every goal from a clickable start aligns and inserts; memory growth under 5%
+Targets: every goal from a clickable start aligns and inserts; memory growth under 5%
 per node from goal 5 to the last.
 
     python benchmarks/bench_soak.py [--goals 30] [--seed 7] [--rtf 2] [--out out/soak]

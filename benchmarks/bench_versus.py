@@ -550,7 +550,8 @@ def _median_error(rows, preset, method, deg, mm) -> float:
 
 
 def targets(rows: list[dict]) -> list[str]:
-    """Issue 12's targets, measured (not tuned to)."""
+    """The comparison's targets, measured (not tuned to): at 2 deg + 1 mm, each baseline's median
+    error at least 10 times the product's; unbumped, the product at least as accurate as A."""
     lines = []
 
     def success(preset, method, deg, mm):

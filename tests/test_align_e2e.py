@@ -74,8 +74,9 @@ def test_aligns_and_inserts(graph, ros_node, seed, target_hole, encoding):
     assert result.outcome == Align.Result.OUTCOME_ALIGNED and result.success, result.message
     assert 1 <= len(result.positions) <= 6
     assert result.positions[0].size_px2 > 1e4 and result.final_size_px2 <= 1.0
-    # Motion economy (issue 14): J probed once and kept (before it, two probes at every
-    # position and more for the step corrections: 6 or more), each sweep as long as it needs.
+    # Motion economy (docs/design.md section 6.8): J probed once and kept (probed at every
+    # position, with more for the step corrections, it takes 6 or more), each sweep as long as
+    # it needs.
     assert result.probe_moves <= 4, result.probe_moves  # a re-probe at most
     swept = [p.swept_angle for p in result.positions]
     assert result.swept_angle == pytest.approx(sum(swept)) and all(0 < a <= math.pi / 2 + 1e-6 for a in swept)

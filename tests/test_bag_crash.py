@@ -21,7 +21,7 @@ from peg_align_bag_tools import bag_io, bag_recovery
 TOPIC = '/joint_states'
 RATE_HZ = 100.0
 RECORD_S = 3.0
-LOSS_BOUND_S = 1.0  # the contract: at most the last second is lost
+LOSS_BOUND_S = 1.0  # bag_record's promise (a checkpoint every 0.5 s): at most the last second is lost
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])

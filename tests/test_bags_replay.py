@@ -25,7 +25,7 @@ interval boundaries then equal the original ones exactly.
 Tolerance. With the same frames, selection and boundaries the computation is the same floating
 point sequence, so the ellipses agree to ~1e-12. The one thing DDS can change is a camera frame
 lost on the best-effort topic (replay on a loaded machine): the sweep then has fewer samples
-(at most MAX_LOST_FRACTION of them; an overloaded CI machine once dropped 35 of 125). The
+(at most MAX_LOST_FRACTION of them; an overloaded CI machine can drop 35 of 125). The
 tracker's position on a frame does not depend on which frames came before (checked: bit-equal
 to 3e-14 px with 30% of the frames skipped), so every live sample must be one of the recorded ones (same
 theta; u, v to 1e-9 px), and the live ellipse must be the fit of exactly those recorded samples, to
@@ -35,9 +35,9 @@ Offline. The tracked positions must equal the recorded ones bit for bit, and fit
 the fitter's own theta (sample_theta) must give the recorded coefficients to 1e-6 px (theta
 interpolated in float seconds differs by ~1e-10 rad between paths: 4e-9 px observed). The join
 with the bag's joint states is held to the live tolerance instead: DDS may deliver the recorder
-and the fitter different joint states at the edges (in the committed run the join is exact;
-in two earlier recordings one sample of the last sweep was one simulator step, 0.004 rad, off:
-2e-5 px on the coefficients).
+and the fitter different joint states at the edges (in the committed recording the join is
+exact; in another, one sample of the last sweep can be one simulator step, 0.004 rad, off: 2e-5 px
+on the coefficients).
 
 The bag also holds the alignment's result (/align/result): its positions' sizes must be the
 recorded final ellipses' sizes.

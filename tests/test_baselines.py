@@ -1,4 +1,4 @@
-"""The baselines of benchmarks/bench_versus.py (issue 12), without ROS: the simulator's camera
+"""The baselines of benchmarks/bench_versus.py, without ROS: the simulator's camera
 bump and chessboard, the calibrated pipeline (A) and the taught Broyden servo (B).
 
 The calibration runs on frames rendered by SimWorld from the poses bench_versus.py sends the

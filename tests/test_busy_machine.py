@@ -24,7 +24,7 @@ from cpu_load import CpuLoad  # noqa: E402
 BUSY_PROCS = 2
 LOAD_LIMIT_S = 900  # cpu_load's own bound, should this process die without stopping it
 MAX_ERROR_M = 0.2e-3
-BUSY_OUTCOMES = ('STALE_INPUT', 'TIMEOUT', 'FEATURE_LOST')  # what a busy computer used to end goals with
+BUSY_OUTCOMES = ('STALE_INPUT', 'TIMEOUT', 'FEATURE_LOST')  # what a busy computer can end goals with
 
 
 @pytest.fixture

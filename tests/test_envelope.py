@@ -1,4 +1,5 @@
-"""The operator's envelope (issue 9): starts a user would choose, which today's loop did not survive.
+"""The operator's envelope (docs/design.md section 6.5): starts a user would choose, each with a
+hazard the paper does not foresee.
 
 The whole graph runs as real processes over DDS (the `graph` fixture in conftest.py). Each
 scene is a concrete simulator parameter set, found with the simulator's ground truth
@@ -19,10 +20,12 @@ frame and clear of the peg's image, the start is in the workspace):
                     first sweep turned the default way
 
 The first four must align and insert; the last must end after one sweep with its own outcome.
-Before issue 9's loop, the baseline ended FEATURE_LOST (behind-peg, over-border, axis-outside)
-and ROBOT_REFUSED (workspace-edge); beside-peg ended FEATURE_LOST before a base hidden after
-the probes kept its earlier measurement and a hole no sweep could turn from was stepped clear
-of the peg's image.
+Each scene needs a departure from the paper (docs/design.md section 6), without which the goal
+ends FEATURE_LOST (ROBOT_REFUSED at the workspace edge): behind-peg and over-border sweeps
+planned to stay in view, workspace-edge a probe made the other way (section 6.10), axis-outside
+the axis image judged after the first sweep, and beside-peg a base hidden after the probes that
+keeps its earlier measurement and a hole no sweep can turn from stepped clear of the peg's
+image.
 """
 
 import math
@@ -36,7 +39,7 @@ SCENES = {
     'behind-peg': dict(seed=8540, camera_fov_rad=1.333, start_offset_xy=[0.028, -0.045], target_hole=4),
     'over-border': dict(seed=9533, camera_fov_rad=1.332, start_offset_xy=[-0.071, -0.062], target_hole=0),
     'workspace-edge': dict(seed=82, camera_fov_rad=1.535, start_offset_xy=[0.108, 0.0], target_hole=3),
-    # bench_align's realistic draw 49: mount 4582, 82 deg, 52 mm start, hole 0
+    # one of bench_align's realistic draws: mount 4582, 82 deg, 52 mm start, hole 0
     'beside-peg': dict(presets=('realistic',), seed=4582, camera_fov_rad=1.4353455389372443,
                        start_offset_xy=[0.04121619617567047, -0.03250263861240715], target_hole=0,
                        noise_sigma=3.441859992395309, blur_sigma_px=0.5),
@@ -90,8 +93,8 @@ def test_the_tracker_follows_the_hole_behind_the_peg_and_picks_it_up_again(launc
     from peg_align_interfaces.srv import SelectFeature
 
     params = SCENES['behind-peg']
-    # Real time, not the suite's 2x: once, in a fresh-clone CI run at 2x, the track was not picked
-    # up again (cause not found; 5 of 5 runs here passed, one under load).
+    # Real time, not the suite's 2x: at 2x, in a fresh-clone CI run, the track is not always
+    # picked up again (cause not found).
     overrides = [f'puma_sim_node.{k}={v}' for k, v in {'real_time_factor': 1.0, **params}.items()]
     start_graph_nodes(launch, overrides, camera_side_only=True)
     features = []

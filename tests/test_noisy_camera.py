@@ -5,10 +5,11 @@ target hole where it plainly shows; the tracker must list it (the server checks 
 against the tracker's candidates), must not take the noise of a still scene for motion (its
 self-mask, learned from motion, would then cover the still scene and hide the hole), and must
 track it through the sweeps, probes and steps. Real node processes over DDS, the product's
-own configuration; the scenes are one of bench_align's draws (a goal the noise once refused)
-and the realistic preset's default mount (`launcher --preset realistic`: a textured block and
-table under a fixed light, a lens with barrel distortion and vignetting, motion blur over a
-10 ms exposure, shot noise on top of the read noise).
+own configuration; the scenes are one of bench_align's draws (one where noise can keep the
+clicked hole off the tracker's candidates) and the realistic preset's default mount (`launcher
+--preset realistic`: a textured block and table under a fixed light, a lens with barrel
+distortion and vignetting, motion blur over a 10 ms exposure, shot noise on top of the read
+noise).
 """
 
 import numpy as np

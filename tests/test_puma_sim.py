@@ -272,7 +272,7 @@ def _pose_matrix(pose):
 
 
 def test_camera_bump_knocks_the_mount_from_the_next_frame(sim, ros_node):
-    """camera_bump_rpy_rad / camera_bump_xyz_m (issue 12): set live with the parameter service,
+    """camera_bump_rpy_rad / camera_bump_xyz_m: set live with the parameter service,
     the mount in the truth is the knocked one, the next frames show it, and bad knocks are
     refused with a reason."""
     from rclpy.qos import qos_profile_sensor_data

@@ -1,4 +1,4 @@
-"""The robot contract (issue 11): the method and the vision nodes know a robot only through
+"""The robot contract (docs/design.md section 5): the method and the vision nodes know a robot only through
 peg_align_common.contract, never the simulator; the simulator serves that contract, and so does
 a driver that is not the simulator (helpers/fake_driver.py): the whole graph aligns against it."""
 

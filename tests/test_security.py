@@ -1,4 +1,4 @@
-"""Who may move the robot (issue 13): the graph's SROS2 policy and the nodes' enclaves.
+"""Who may move the robot: the graph's SROS2 policy and the nodes' enclaves.
 
 The policy file (`launcher --write-policy`) must be one sros2 reads (policy.xsd 0.2.0, checked
 here element by element: no schema is downloaded), name every topic, service and action of the

@@ -5,7 +5,7 @@ sequence number. On a MultiThreadedExecutor another thread can take the response
 it logs "Ignoring unexpected goal response. There may be more than one action server" and the
 request's future never completes (ros2/rclpy#1123, fixed upstream by ros2/rclpy#1519, not in
 these wheels). The align server sends dozens of moves per goal from its execute thread, so
-it met this under load as a move_to that "did not answer". One lock around sending-and-recording
+under load this shows as a move_to that "did not answer". One lock around sending-and-recording
 and around taking responses closes the gap; on an rclpy with the fix it costs nothing. Only
 public rclpy API: a goal's cancel and result requests go through `cancel` and `result` here,
 which take the lock around the goal handle's own calls.

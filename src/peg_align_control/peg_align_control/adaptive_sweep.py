@@ -21,7 +21,7 @@ down. So the step's target is also judged by its own convergence: the estimates 
 
 No sweep ends before `min_arc_rad`, which the loop sets to the arc that locates the axis image
 (alignment.LOCATING_ARC_SHARE of the goal's sweep angle), so the mount is judged on the same
-evidence as before. No ROS here.
+evidence as with full sweeps. No ROS here.
 """
 
 from __future__ import annotations

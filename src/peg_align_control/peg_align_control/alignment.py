@@ -1,4 +1,4 @@
-"""The alignment loop of Yoshimi and Allen 1995 (DESIGN section 1), as a plain procedure.
+"""The alignment loop of Yoshimi and Allen 1995 (docs/design.md section 1), as a plain procedure.
 
 Per position, at the base point (X, Y) and fixed Z, the paper's loop (`planned_sweeps` off):
 
@@ -81,7 +81,7 @@ from peg_align_control.protocols import (
 )
 from peg_align_control.sweep_plan import Look, SweepLimits, in_view, next_chunk
 
-THETA6_LIMIT_RAD = math.radians(266.0)  # Puma 560 joint 6 (DESIGN section 4)
+THETA6_LIMIT_RAD = math.radians(266.0)  # Puma 560 joint 6 (docs/design.md section 4)
 BACK_OFF_FRACTIONS = (0.1, 0.2, 0.35, 0.5)  # of a step that ended with the hole hidden
 # A sweep shorter than this share of the goal's sweep angle does not locate the axis image (a
 # fit over a few degrees of a large ellipse can put its centre anywhere): no verdict on the
@@ -138,7 +138,7 @@ class AlignmentSettings:
     planned_sweeps: bool = True
     # With planned sweeps: J probed once and kept up to date, and sweeps that end when their
     # step has what it needs (module docstring); False = probes at every position / the full
-    # sweep angle, as before issue 14.
+    # sweep angle.
     kept_jacobian: bool = True
     adaptive_sweeps: bool = False  # off by default: see the README of peg_align_control
     view_margin_px: float = 10.0  # the hole stays this far inside the image during planned sweeps

@@ -1,4 +1,4 @@
-"""The image Jacobian of the uncalibrated method (Yoshimi and Allen 1995; DESIGN section 1).
+"""The image Jacobian of the uncalibrated method (Yoshimi and Allen 1995; docs/design.md section 1).
 
 At fixed Z and a frozen joint-6 angle the robot makes two probe moves, +dX then +dY (back to
 the base point after each), and the tracked feature moves by dU1 and dU2 pixels:
@@ -92,7 +92,7 @@ class ImageJacobian:
         return np.linalg.solve(self.matrix, axis - np.asarray(feature_px, dtype=float).reshape(2))
 
 
-# --- one J for the whole goal (issue 14) ------------------------------------------------------------
+# --- one J for the whole goal (docs/design.md section 6.8) -------------------------------------------
 #
 # With the tool pointing down, joint 6 turns the camera's view of the table about the rotation
 # axis: if the image of the table is p = c + M R(s theta6) r (r: the hole from the axis, in the

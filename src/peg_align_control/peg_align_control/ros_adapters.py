@@ -54,8 +54,8 @@ from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
 
 JOINTS_STREAM, TOOL_STREAM, FEATURES_STREAM = 'joints', 'tool', 'features'
 # The tracker's features, reliable but shallow: a server that falls behind (a busy computer)
-# takes the newest frames, not a second and a half of old ones queued behind them (50 deep, as
-# before, at 30 frames a second). Every wait wants frames from after it began; the fitter, which
+# takes the newest frames, not a second and a half of old ones queued behind them (as a queue
+# 50 deep holds at 30 frames a second). Every wait wants frames from after it began; the fitter, which
 # needs every sample, keeps its own deep queue.
 FEATURES_DEPTH = 10
 

@@ -41,7 +41,7 @@ def test_degenerate_probes_raise_a_clear_error(du1, du2, words):
     assert raised.value.outcome == Outcome.JACOBIAN_SINGULAR
 
 
-# --- the kept J (issue 14) ---------------------------------------------------------------------------
+# --- the kept J (docs/design.md section 6.8) ---------------------------------------------------------
 
 from peg_align_control.image_jacobian import KeptJacobian, rotation, turn_sense  # noqa: E402
 

@@ -40,7 +40,7 @@ def test_a_stream_that_stopped_is_stale_and_the_message_says_what_was_measured()
 
 
 def test_a_late_stream_that_still_advances_is_not_stale():
-    # The CI failure: every feature 2.1 s behind the robot's clock (a busy pipeline), but coming.
+    # A busy pipeline (a loaded CI machine): every feature 2.1 s behind the robot's clock, but coming.
     watch, wall = watch_with(max_age_s=2.0)
     watch.arm('features', 100.0)
     for k in range(1, 200):

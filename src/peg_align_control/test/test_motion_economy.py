@@ -1,5 +1,6 @@
-"""Fewer moves for the same accuracy (issue 14), on the synthetic pinhole cell: the kept J and
-the adaptive sweeps against the paper's loop and against the loop before them, on 40 mounts."""
+"""Fewer moves for the same accuracy (docs/design.md section 6.8), on the synthetic pinhole cell:
+the kept J and the adaptive sweeps against the paper's loop and against the loop without them
+(BEFORE), on 40 mounts."""
 
 import math
 from dataclasses import replace
@@ -15,7 +16,7 @@ from peg_align_control.image_jacobian import KeptJacobian
 from peg_align_control.protocols import Outcome, Phase
 
 PRODUCT = AlignmentSettings(insert=False)
-BEFORE = replace(PRODUCT, kept_jacobian=False, adaptive_sweeps=False)  # the default until issue 14
+BEFORE = replace(PRODUCT, kept_jacobian=False, adaptive_sweeps=False)  # J probed at every position
 PAPER = replace(PRODUCT, stop_rule=StopRule.PAPER, projective_centre=False, max_step_corrections=0,
                 planned_sweeps=False)
 MOUNTS = 40
@@ -125,7 +126,7 @@ def test_a_noise_sized_first_ellipse_teaches_no_turn_sense(monkeypatch):
 @pytest.mark.parametrize('seed', [0, 2, 3])  # mounts whose last step needs corrections
 def test_a_last_step_correction_that_takes_the_feature_away_is_undone(monkeypatch, seed):
     # The kept J carried to the last step's angle the wrong way (a turn sense learned from a bad
-    # probe, as after a stalled simulator in CI): each correction would take the feature further
+    # probe, as a stalled simulator can give): each correction would take the feature further
     # from the axis image, and the peg would go down beside the hole. The correction that made it
     # worse is undone, and the last step stands where the feature came nearest.
     cell, notes, wrong = random_cell(seed, noise_px=0.05), [], []

@@ -1,4 +1,5 @@
-"""The operating envelope (issue 9) on the synthetic cell: starts the paper's loop cannot take.
+"""The operating envelope (docs/design.md section 6.5) on the synthetic cell: starts the paper's
+loop cannot take.
 
 Each start is one an operator could pick (the hole clickable, at least 12 px inside the image),
 and each test also runs the paper's loop there to show what the envelope adds.
@@ -248,8 +249,8 @@ def test_axis_image_outside_the_image_ends_after_the_first_sweep():
 
 
 @pytest.mark.parametrize('seed, direction, theta0_deg, distance_m, first_sweep', [
-    (39, 0.785, 30.0, 0.15, 'fitted'),  # old: AXIS_NOT_VISIBLE from a fit over 10 deg
-    (4, 3.142, -15.0, 0.12, 'refused'),  # old: FIT_FAILED, 4 deg of theta
+    (39, 0.785, 30.0, 0.15, 'fitted'),  # judged from the corner: AXIS_NOT_VISIBLE from a fit over 10 deg
+    (4, 3.142, -15.0, 0.12, 'refused'),  # judged from the corner: FIT_FAILED, 4 deg of theta
 ])
 def test_a_hole_in_a_corner_is_stepped_inside_before_the_mount_is_judged(seed, direction, theta0_deg,
                                                                          distance_m, first_sweep):

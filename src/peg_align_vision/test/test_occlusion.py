@@ -39,7 +39,8 @@ def test_a_hole_next_to_a_step_edge_is_measured_without_bias(surface, other):
 
 def test_a_hole_near_a_dark_corner_is_still_measured():
     # A dark quadrant 3 px beyond the hole in u and v: one window-border median is the quadrant's
-    # level for a third of the border, and the old measurement lost the hole here.
+    # level for a third of the border, and a single background level (the border's median) would
+    # lose the hole here.
     rng = np.random.default_rng(6)
     for _ in range(30):
         u, v = 100 + rng.uniform(), 100 + rng.uniform()

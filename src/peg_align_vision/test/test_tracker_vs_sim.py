@@ -4,7 +4,7 @@ puma_sim is used here as a test bed only (vision never imports it at run time). 
 and camera; the start pose of the alignment (about 100 mm from the target hole), joint 6 turned
 over a quarter turn at the simulator's default rate and frame rate (0.5 rad/s, 30 Hz: 94
 frames), every hole in view tracked by its own window tracker.
-Requirement (issue 4): median error under 0.1 px.
+Requirement: median error under 0.1 px (docs/design.md section 6.1).
 """
 
 import math

@@ -26,7 +26,8 @@ import numpy as np
 
 from puma_sim import lens, sensor
 
-# Randomised mount ranges (issue 3): offset from the joint-6 axis, tilt, roll.
+# Randomised mount ranges (a `seed` draws the mount, docs/design.md section 4): offset from the
+# joint-6 axis, tilt, roll.
 OFFSET_RANGE_M = (0.030, 0.080)
 TILT_RANGE_RAD = (0.0, math.radians(25.0))
 ROLL_RANGE_RAD = (-math.pi, math.pi)
@@ -313,7 +314,7 @@ def render_frame(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics, sett
 
     def render(window, ss):
         """(pixels, their ss x ss samples or None) of one pinhole window."""
-        if warp is None and not motions:  # the pinhole frame exactly as before lenses existed
+        if warp is None and not motions:  # no lens, no blur: the pinhole frame, not resampled
             return render_grey(pb, client, T_base_cam, intr, window, ss, look=look), None
         samples = _render_samples(pb, client, T_base_cam, intr, window, ss, motion, motions, look)
         return _pixels(samples, ss), samples

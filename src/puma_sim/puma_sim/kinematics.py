@@ -24,7 +24,7 @@ class DHLink:
     alpha: float  # rad
 
 
-# Standard DH table, DESIGN section 4 (d1 includes the pedestal).
+# Standard DH table, docs/design.md section 4 (d1 includes the pedestal).
 DH = (
     DHLink(d=0.67183, a=0.0, alpha=math.pi / 2),
     DHLink(d=0.0, a=0.4318, alpha=0.0),
@@ -34,7 +34,7 @@ DH = (
     DHLink(d=0.0, a=0.0, alpha=0.0),
 )
 
-# Joint limits (rad), DESIGN section 4.
+# Joint limits (rad), docs/design.md section 4.
 JOINT_LIMITS = tuple((math.radians(lo), math.radians(hi)) for lo, hi in (
     (-160.0, 160.0), (-45.0, 225.0), (-225.0, 45.0), (-110.0, 170.0), (-100.0, 100.0), (-266.0, 266.0)))
 

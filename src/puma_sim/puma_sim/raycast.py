@@ -1,9 +1,9 @@
 """The textured styles' block and table, drawn by casting each sample's ray in numpy.
 
 No ROS here. Why not let TinyRenderer draw them: its cost is per pixel it fills (about 0.5 us a
-fragment here), so a table filling most of the frame cost 20-25 ms a frame on top of today's
-15 (measured), and it samples textures at one texel per sample, unfiltered, so fine grain
-aliases into flicker as the camera moves. The block and the table are axis-aligned planes, so
+fragment here), so a table filling most of the frame costs 20-25 ms a frame on top of the 15
+of a plain one (measured), and it samples textures at one texel per sample, unfiltered, so fine
+grain aliases into flicker as the camera moves. The block and the table are axis-aligned planes, so
 here each sample's ray is intersected with them (the block as a box, slab test; the table as a
 plane), and the albedo is read from a mip-mapped texture at the level whose texel matches the
 sample's footprint on the surface (texture.Pyramid, bilinear): the frame integrates the grain

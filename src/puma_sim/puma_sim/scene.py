@@ -47,9 +47,10 @@ CAMERA_CASTER = (0.014, 0.0, 0.035)
 FOREARM_RADIUS_M = 0.045
 # TinyRenderer (pybullet 3.2.7) draws a GEOM_CYLINDER this much wider in radius than asked
 # (measured for radii 0.5-10 mm, seen from above: 0.5 -> 1.47, 1 -> 1.94, 4 -> 4.90 mm; a
-# GEOM_MESH disc or a GEOM_SPHERE comes out at its size). So each hole's dark disc, as today, is
-# about 3.9 mm across for a 2 mm hole, and the probe is drawn fatter than it is: the textures'
-# chamfer rings and the shadows follow what is drawn.
+# GEOM_MESH disc or a GEOM_SPHERE comes out at its size). So each hole's dark disc, left as
+# drawn (the plain frames are pinned: test_scene_style.PLAIN_SHA256), is about 3.9 mm across for
+# a 2 mm hole, and the probe is drawn fatter than it is: the textures' chamfer rings and the
+# shadows follow what is drawn.
 RENDERED_CYLINDER_GROWTH_M = 0.00095
 
 

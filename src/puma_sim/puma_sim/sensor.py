@@ -106,7 +106,7 @@ def motion_blur(image: np.ndarray, still: np.ndarray, K: np.ndarray, motions: li
 
 def add_noise(image: np.ndarray, read_sigma: float, shot_gain: float, rng: np.random.Generator) -> np.ndarray:
     """image + Gaussian noise of variance read_sigma^2 + shot_gain * image (grey levels)."""
-    if shot_gain == 0.0:  # read noise only: the same random stream as before shot noise existed
+    if shot_gain == 0.0:  # read noise only: rng.normal, the stream test_lens_sensor's pinhole reference draws
         return image + rng.normal(0.0, read_sigma, image.shape).astype(np.float32)
     sigma = np.sqrt(np.float32(read_sigma) ** 2 + np.float32(shot_gain) * np.maximum(image, 0.0))
     return image + rng.standard_normal(image.shape, dtype=np.float32) * sigma

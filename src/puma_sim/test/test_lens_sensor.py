@@ -84,10 +84,10 @@ def test_bad_lens_and_sensor_values_are_explained():
     assert any('frame period' in p for p in SimParams(exposure_s=0.04).problems())
 
 
-# --- every effect off: today's frames, bit for bit ----------------------------------------
+# --- every effect off: the pinhole frames, bit for bit ------------------------------------
 
 def pinhole_reference(world, rng=None, noise_sigma=0.0):
-    """The frame as rendered before lenses existed: full frame, hole windows, noise."""
+    """The pinhole frame, rendered directly (no lens, no blur): full frame, hole windows, noise."""
     s, intr, T, look = world.render_settings, world.intrinsics, world.camera_pose(), world.bodies.look
     full = (0, 0, intr.width, intr.height)
     image = camera.render_grey(world._pb, world.client, T, intr, full, s.full_ss, look=look)
@@ -104,7 +104,7 @@ def test_with_every_effect_off_the_frame_is_the_pinhole_rendering(plain):
     x, y, z, theta = plain.start_tip()
     plain.set_joints(plain.tool_down_joints(x, y, z, theta + 0.4))
     assert np.array_equal(plain.render(), pinhole_reference(plain))
-    # Read noise alone draws the same random numbers as before shot noise existed.
+    # Read noise alone draws the same random numbers as the pinhole reference (rng.normal).
     saved, saved_rng = plain.render_settings, plain._rng
     try:
         plain.render_settings = replace(saved, noise_sigma=2.0)

@@ -14,8 +14,9 @@ from puma_sim.world import SimWorld
 
 TEXTURED = [s for s in scene.SCENE_STYLES if s != 'plain']
 
-# sha256 of plain frames rendered by the code before scene_style existed (the CI replays a bag
-# recorded from them). pybullet 3.2.7 (the wheel of requirements.txt): another build may differ.
+# sha256 of plain frames, pinned bit for bit: the CI replays a bag recorded from them, and the
+# textured styles leave them unchanged. pybullet 3.2.7 (the wheel of requirements.txt): another
+# build may differ.
 PLAIN_SHA256 = {
     (-1, 0): 'c201f288672554471567daf8c22e71a023ae9a68f73fcd5063574999a4f12f76',
     (-1, 1): '93bb7b4259865e12716203d8d2efaada167754370f6d89d8b92e3814e861f656',
