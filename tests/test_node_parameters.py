@@ -1,4 +1,5 @@
-"""A bad start-up parameter is refused: one line saying which and why, exit code 2, no traceback.
+"""A bad start-up parameter is refused: one line saying which and why, exit code 2, no traceback;
+a node's declared defaults are its configuration dataclasses' own.
 
 The simulator has its own test (test_puma_sim.py); these are the vision and control nodes,
 started as their installed executables with a parameters file, as `ros2 run` would. A file rcl
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from harness import get_parameters
 from peg_align_common.node_support import BAD_PARAMETERS_EXIT
 
 CASES = [
@@ -50,3 +52,20 @@ def test_a_parameters_file_rcl_cannot_read_is_refused_with_a_reason(launch, tmp_
     assert 'Traceback' not in output and 'ERROR: bad ROS arguments' in output, output
     if executable == 'bag_record':
         assert not bag.exists()  # nothing half-made left behind
+
+
+def test_the_tracker_declares_the_defaults_of_its_configuration_dataclasses(launch, ros_node):
+    from dataclasses import fields
+
+    from peg_align_common import vision_names
+    from peg_align_vision.self_mask import SelfMaskConfig
+    from peg_align_vision.tracker import TrackerConfig
+    from peg_align_vision.tracker_node import MASK_PREFIX
+
+    expected = {f.name: f.default for f in fields(TrackerConfig)}
+    expected.update({MASK_PREFIX + f.name: f.default for f in fields(SelfMaskConfig)})
+    expected['select_radius_px'] = vision_names.SELECT_RADIUS_PX
+    node = launch('peg_align_vision', 'tracker_node')
+    node.wait_for_output(vision_names.TRACKER_READY)
+    declared = dict(zip(expected, get_parameters(ros_node, '/tracker', expected)))
+    assert declared == expected

@@ -54,8 +54,9 @@ PARAMS = (
     Spec('enable_motion', False, 'true: a click on the page may start an alignment (false: view only)',
          read_only=True),
     Spec('max_fps', 15.0, 'camera frames a second sent to each page, at most', 1.0, 60.0, read_only=True),
-    Spec('select_radius_px', names.SELECT_RADIUS_PX, "px, a click takes the nearest candidate this close "
-         "(align_server's own select_radius_px decides the goal)", 0.5, 100.0, read_only=True),
+    Spec('select_radius_px', vision_names.SELECT_RADIUS_PX,
+         "px, a click takes the nearest candidate this close (align_server's own select_radius_px decides "
+         "the goal)", 0.5, 100.0, read_only=True),
     Spec('candidates_period_s', 1.0, 's (wall) between /tracker/detect calls while no alignment runs',
          0.1, 60.0, read_only=True),
 )

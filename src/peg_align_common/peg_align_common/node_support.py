@@ -6,8 +6,8 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import MISSING, dataclass, fields
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -33,6 +33,35 @@ class Spec:
     high: float | None = None
     step: int = 0  # integer parameters only: 2 with an odd low keeps values odd
     read_only: bool = False
+
+
+@dataclass(frozen=True)
+class Described:
+    """A parameter taken from a field of a config dataclass: all but its default, which is the field's."""
+    description: str
+    low: float | None = None
+    high: float | None = None
+    step: int = 0
+    read_only: bool = False
+
+
+def config_specs(config_cls: type, described: Mapping[str, Described], prefix: str = '') -> tuple[Spec, ...]:
+    """One parameter per field of `config_cls`, named prefix + field name, its default the field's.
+
+    The dataclass is the one source of the defaults; `described` must describe every field and
+    nothing else (ValueError naming the difference otherwise)."""
+    names = [f.name for f in fields(config_cls)]
+    missing, extra = sorted(set(names) - set(described)), sorted(set(described) - set(names))
+    if missing or extra:
+        raise ValueError(f'{config_cls.__name__}: parameters not described: {missing}, '
+                         f'described but not fields: {extra}')
+    specs = []
+    for f in fields(config_cls):
+        if f.default is MISSING:
+            raise ValueError(f'{config_cls.__name__}.{f.name} has no plain default to declare')
+        d = described[f.name]
+        specs.append(Spec(prefix + f.name, f.default, d.description, d.low, d.high, d.step, d.read_only))
+    return tuple(specs)
 
 
 def declare(node, specs) -> dict:

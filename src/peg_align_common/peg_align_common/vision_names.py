@@ -12,6 +12,8 @@ SWEEP_SERVICE = '/ellipse_fitter/sweep'
 # Inputs (camera image, joint states, the joint's name) are the robot and camera contract's:
 # peg_align_common.contract.
 
+SELECT_RADIUS_PX = 10.0  # px, default: a selected pixel must be this close to a detected hole
+
 TRACKER_READY = 'tracker ready'
 ELLIPSE_FITTER_READY = 'ellipse_fitter ready'
 NO_IMAGE_YET = 'no camera image received yet'  # the tracker's detect answer before its first frame

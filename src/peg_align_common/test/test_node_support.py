@@ -1,13 +1,15 @@
-"""Unit tests of call_with_resend: a fake service client whose responses are lost or late at will
-(no ROS graph)."""
+"""Unit tests of call_with_resend (a fake service client whose responses are lost or late at will)
+and of config_specs (no ROS graph)."""
 
+import re
 import threading
 import time
+from dataclasses import dataclass
 
 import pytest
 from rclpy.task import Future
 
-from peg_align_common.node_support import call_with_resend
+from peg_align_common.node_support import Described, call_with_resend, config_specs
 
 
 class FakeClient:
@@ -96,3 +98,28 @@ def test_no_resend_when_asked_for_none():
     with pytest.raises(TimeoutError, match=r'\(1 request sent\)'):
         call_with_resend(client, 'start', 0.1, client.wait, resend_s=None)
     assert len(client.sent) == 1
+
+
+@dataclass(frozen=True)
+class _Config:
+    size_px: int = 15
+    gain: float = 0.5
+    on: bool = True
+
+
+def test_config_specs_take_names_and_defaults_from_the_dataclass():
+    specs = config_specs(_Config, {'size_px': Described('side, px', 7, 101, step=2),
+                                   'gain': Described('gain', 0.0, 1.0, read_only=True),
+                                   'on': Described('switch')}, prefix='x_')
+    assert [(s.name, s.default) for s in specs] == [('x_size_px', 15), ('x_gain', 0.5), ('x_on', True)]
+    assert (specs[0].low, specs[0].high, specs[0].step) == (7, 101, 2) and specs[1].read_only
+
+
+@pytest.mark.parametrize('described, words', [
+    ({'size_px': Described('side'), 'gain': Described('gain')}, "not described: ['on']"),
+    ({'size_px': Described('s'), 'gain': Described('g'), 'on': Described('o'), 'old': Described('x')},
+     "described but not fields: ['old']"),
+])
+def test_config_specs_refuse_a_field_left_out_or_one_that_is_not_there(described, words):
+    with pytest.raises(ValueError, match=re.escape(words)):
+        config_specs(_Config, described)

@@ -25,7 +25,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from peg_align_common import contract
+from peg_align_common import contract, vision_names
 from peg_align_common.node_support import LATCHED, Spec, declare, relative, run_node
 from peg_align_control import names
 from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feedback, run_alignment
@@ -42,7 +42,8 @@ DEMO_HOLE_TOP_Z_M = 0.12
 DEMO_WORKSPACE_MIN_M = (0.40, -0.15, 0.09)
 DEMO_WORKSPACE_MAX_M = (0.70, 0.15, 0.22)
 
-PARAMS = (
+# Read once, at start-up: every one read-only, so that a `ros2 param set` is refused, not ignored.
+PARAMS = tuple(replace(spec, read_only=True) for spec in (
     Spec('joint_name', contract.THETA_JOINT, 'the final-axis joint the tool turns about (its angle is '
          'move_to\'s theta6)', read_only=True),
     Spec('hole_top_z_m', DEMO_HOLE_TOP_Z_M,
@@ -52,7 +53,7 @@ PARAMS = (
     Spec('turn_rate_rad_s', 0.5, 'rad/s, joint-6 rate of the sweeps', 0.005, 3.0),
     Spec('probe_frames', 5, 'tracked frames averaged at each probe stop', 1, 100),
     Spec('settle_frames', 1, 'tracked frames skipped after each stop before averaging', 0, 30),
-    Spec('select_radius_px', names.SELECT_RADIUS_PX,
+    Spec('select_radius_px', vision_names.SELECT_RADIUS_PX,
          'px, a goal pixel must be this close to a detected feature', 0.5, 100.0),
     Spec('projective_centre', AlignmentSettings.projective_centre,
          'step towards the projective axis image for large ellipses (false = the paper\'s (C, F))'),
@@ -84,7 +85,7 @@ PARAMS = (
     Spec('max_input_age_s', 2.0, 's, on the robot\'s clock and on the wall clock both: while a goal runs, '
          'joint states, tool pose or tracked features that bring nothing new for this long (a stream '
          'that stopped; one that is only late still advances) end it STALE_INPUT', 0.1, 60.0),
-)
+))
 
 
 CLOCK_SAMPLE_S = 0.1  # wall s between looks at the robot's clock (ClockWatch)
@@ -148,8 +149,7 @@ def published_result(result: Align.Result) -> AlignResult:
 class AlignServer(Node):
     def __init__(self):
         super().__init__('align_server')
-        # Read once, at start-up: read-only, so that a `ros2 param set` is refused, not ignored.
-        self.p = declare(self, [replace(spec, read_only=True) for spec in PARAMS])
+        self.p = declare(self, PARAMS)
         self._workspace = workspace_box(self.p['workspace_min_m'], self.p['workspace_max_m'])
         group = ReentrantCallbackGroup()
         self.watch = InputWatch(self.p['max_input_age_s'], stream_descriptions(self.p['joint_name']))

@@ -9,5 +9,3 @@ RESULT_TOPIC = '/align/result'
 ALIGN_SERVER_READY = 'align_server ready'
 GOAL_REJECTED_LOG = 'goal rejected'  # followed by ': <reasons>' on /rosout
 ALIGN_SERVER_NODE = 'align_server'
-
-SELECT_RADIUS_PX = 10.0  # px, default: a goal's pixel must be this close to a detected hole

@@ -33,9 +33,11 @@ from peg_align_common import vision_names as names
 from peg_align_common.grey_image import BadImage
 from peg_align_common.node_support import (
     LATCHED,
+    Described,
     Spec,
     ThrottledWarnings,
     TimeBaseCheck,
+    config_specs,
     declare,
     private,
     relative,
@@ -52,45 +54,47 @@ TOOL_POSE_DEPTH = 50
 
 THROTTLE_S = 5.0
 MASK_PERIOD_S = 0.5  # s of image time between self-mask messages while the mask is learned
+MASK_PREFIX = 'mask_'  # the self-mask's parameters: SelfMaskConfig's fields with this prefix
 
-TRACKER_PARAMS = (
-    Spec('window_px', 15, 'side of the square tracking window (odd), px', 7, 101, step=2),
-    Spec('max_jump_px', 5.0, 'LOST when the feature lands further than this from the prediction, px',
-         0.1, 50.0),
-    Spec('min_quality', 0.3, 'LOST below this quality; detection drops weaker candidates', 0.0, 1.0),
-    Spec('min_contrast', 12.0, 'a feature is at least this much darker than its surround, grey levels',
-         1.0, 255.0),
-    Spec('reference_contrast', 40.0, 'contrast at which the contrast score reaches 1, grey levels',
-         1.0, 255.0),
-    Spec('max_radius_px', 6.0, 'larger dark regions are not point features, px', 0.5, 50.0),
-    Spec('rim_px', 1, 'pixels added around the half-contrast region for the centroid', 0, 3),
-    Spec('predict_motion', True, 'centre the next window at last position + last motion'),
-    Spec('max_occluded_s', 4.0, 'OCCLUDED for longer than this (stamp time) is LOST, s', 0.0, 600.0),
-    Spec('min_darkness_ratio', tracker.TrackerConfig.min_darkness_ratio,
-         'a hole showing less of its total darkness than this share is partly hidden (OCCLUDED)',
-         0.0, 0.99),
-)
-MASK_PARAMS = (
-    Spec('mask_stable_grey', 12.0, "self-mask: a peg pixel's smoothed grey level varies by at most this",
-         0.5, 255.0, read_only=True),
-    Spec('mask_edge_grey', 20.0, "self-mask: the peg's silhouette keeps at least this 3x3 gradient, "
-         'grey levels', 1.0, 255.0, read_only=True),
-    Spec('mask_motion_grey', 8.0, 'self-mask: a pixel changed by more than this counts as scene motion',
-         0.5, 255.0, read_only=True),
-    Spec('mask_motion_fraction', 0.002, 'self-mask: share of moved pixels that makes a motion frame',
-         1e-5, 0.5, read_only=True),
-    Spec('mask_min_motion_frames', 10, 'self-mask: used only after this many frames with scene motion',
-         1, 10000, read_only=True),
-    Spec('mask_min_edge_px', 12, 'self-mask: smaller stable-edge pieces are ignored, px', 1, 100000,
-         read_only=True),
-    Spec('mask_margin_px', 1, 'self-mask: grown by this beyond the silhouette, px', 0, 10, read_only=True),
-    Spec('mask_cross_motion_px', self_mask.SelfMaskConfig.cross_motion_px,
-         'self-mask: a stable edge counts once the scene has moved across it this far in all, px',
-         0.0, 100.0, read_only=True),
-)
+# Named as TrackerConfig's and SelfMaskConfig's fields (the self-mask's with a mask_ prefix), with
+# their defaults: the dataclasses are the one source of both.
+TRACKER_PARAMS = config_specs(tracker.TrackerConfig, {
+    'window_px': Described('side of the square tracking window (odd), px', 7, 101, step=2),
+    'max_jump_px': Described('LOST when the feature lands further than this from the prediction, px',
+                             0.1, 50.0),
+    'min_quality': Described('LOST below this quality; detection drops weaker candidates', 0.0, 1.0),
+    'min_contrast': Described('a feature is at least this much darker than its surround, grey levels',
+                              1.0, 255.0),
+    'reference_contrast': Described('contrast at which the contrast score reaches 1, grey levels',
+                                    1.0, 255.0),
+    'max_radius_px': Described('larger dark regions are not point features, px', 0.5, 50.0),
+    'rim_px': Described('pixels added around the half-contrast region for the centroid', 0, 3),
+    'predict_motion': Described('centre the next window at last position + last motion'),
+    'max_occluded_s': Described('OCCLUDED for longer than this (stamp time) is LOST, s', 0.0, 600.0),
+    'min_darkness_ratio': Described(
+        'a hole showing less of its total darkness than this share is partly hidden (OCCLUDED)', 0.0, 0.99),
+})
+MASK_PARAMS = config_specs(self_mask.SelfMaskConfig, {
+    'stable_grey': Described("self-mask: a peg pixel's smoothed grey level varies by at most this",
+                             0.5, 255.0, read_only=True),
+    'edge_grey': Described("self-mask: the peg's silhouette keeps at least this 3x3 gradient, grey levels",
+                           1.0, 255.0, read_only=True),
+    'motion_grey': Described('self-mask: a pixel changed by more than this counts as scene motion',
+                             0.5, 255.0, read_only=True),
+    'motion_fraction': Described('self-mask: share of moved pixels that makes a motion frame',
+                                 1e-5, 0.5, read_only=True),
+    'min_motion_frames': Described('self-mask: used only after this many frames with scene motion',
+                                   1, 10000, read_only=True),
+    'min_edge_px': Described('self-mask: smaller stable-edge pieces are ignored, px', 1, 100000,
+                             read_only=True),
+    'margin_px': Described('self-mask: grown by this beyond the silhouette, px', 0, 10, read_only=True),
+    'cross_motion_px': Described(
+        'self-mask: a stable edge counts once the scene has moved across it this far in all, px',
+        0.0, 100.0, read_only=True),
+}, prefix=MASK_PREFIX)
 NODE_PARAMS = (
-    Spec('select_radius_px', 10.0, 'select: default max distance to the nearest candidate, px',
-         0.5, 1000.0),
+    Spec('select_radius_px', names.SELECT_RADIUS_PX,
+         'select: default max distance to the nearest candidate, px', 0.5, 1000.0),
     Spec('joint_name', contract.THETA_JOINT,
          "the final-axis joint whose angle predicts an occluded hole's path",
          read_only=True),
@@ -108,7 +112,7 @@ class TrackerNode(Node):
         values = declare(self, TRACKER_PARAMS + MASK_PARAMS + NODE_PARAMS)
         self._tracker = tracker.WindowTracker(self._config(values))
         self._mask = self_mask.SelfMask(self_mask.SelfMaskConfig(
-            **{f.name: values['mask_' + f.name] for f in fields(self_mask.SelfMaskConfig)}))
+            **{f.name: values[MASK_PREFIX + f.name] for f in fields(self_mask.SelfMaskConfig)}))
         self._select_radius_px = values['select_radius_px']
         self._joint = values['joint_name']
         self._joints = JointAngleBuffer()
