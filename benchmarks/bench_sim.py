@@ -101,7 +101,7 @@ def bench_node(rtf: float, seconds: float, domain: Domain) -> None:
     executor.add_node(node)
     node.executor_for_test = executor
     try:
-        sim.wait_for_output('puma_sim ready', timeout=30)
+        sim.wait_for_output(names.SIM_READY, timeout=30)
         samples = []
         def on_clock(msg):
             samples.append((time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9))

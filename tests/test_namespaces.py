@@ -9,6 +9,7 @@ the root names, except /clock, which is global by ROS convention.
 from rclpy.node import NodeNameNonExistentError
 
 from harness import spin_until
+from puma_sim import names as sim_names
 
 NS = '/cell1'
 ARGS = ['--ros-args', '-r', f'__ns:={NS}']
@@ -18,7 +19,7 @@ NODES = [('puma_sim', 'puma_sim_node'), ('peg_align_vision', 'tracker_node'),
 
 def test_a_namespace_applies_to_every_name(launch, ros_node):
     nodes = [launch(package, executable, args=ARGS) for package, executable in NODES]
-    nodes[0].wait_for_output('puma_sim ready', timeout=60)
+    nodes[0].wait_for_output(sim_names.SIM_READY, timeout=60)
     for node in nodes[1:]:
         node.wait_for_output('ready', timeout=30)
     want_topics = {f'{NS}/joint_states', f'{NS}/puma/tool_pose', f'{NS}/wrist_camera/image_raw',

@@ -17,7 +17,7 @@ SIM_NODE = '/puma_sim_node'
 @pytest.fixture
 def sim(launch):
     node = launch('puma_sim', 'puma_sim_node', {'real_time_factor': RTF})
-    node.wait_for_output('puma_sim ready', timeout=30)
+    node.wait_for_output(names.SIM_READY, timeout=30)
     return node
 
 
@@ -358,7 +358,7 @@ def test_integer_values_in_a_parameters_file_are_taken_as_doubles(launch, ros_no
     # starts with them, as `ros2 param set` already takes them live.
     node = launch('puma_sim', 'puma_sim_node', {'real_time_factor': 4, 'camera_bump_rpy_rad': [0, 0, 0],
                                                  'camera_bump_xyz_m': [0, 0, 0]})
-    node.wait_for_output('puma_sim ready', timeout=30)
+    node.wait_for_output(names.SIM_READY, timeout=30)
     assert _truth(ros_node).holes  # it answers
     assert 'Traceback' not in node.output()
 

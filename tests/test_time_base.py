@@ -8,6 +8,7 @@ sweeps collect nothing and goals time out. Each of them names the mismatch once,
 import pytest
 
 from harness import wait_for_camera
+from puma_sim import names as sim_names
 
 MISMATCH = 'use_sim_time is false'
 FIX = '-p use_sim_time:=true'
@@ -16,7 +17,7 @@ FIX = '-p use_sim_time:=true'
 @pytest.fixture
 def sim(launch):
     node = launch('puma_sim', 'puma_sim_node')
-    node.wait_for_output('puma_sim ready', timeout=60)
+    node.wait_for_output(sim_names.SIM_READY, timeout=60)
     return node
 
 

@@ -57,7 +57,7 @@ class NodeSpec:
 
 GRAPH = (
     # puma_sim's names module has no constant for its ready line (yet): its log text is used.
-    NodeSpec('puma_sim_node', 'puma_sim', 'puma_sim_node', getattr(sim_names, 'SIM_READY', 'puma_sim ready')),
+    NodeSpec('puma_sim_node', 'puma_sim', 'puma_sim_node', sim_names.SIM_READY),
     NodeSpec('tracker', 'peg_align_vision', 'tracker_node', vision_names.TRACKER_READY),
     NodeSpec('ellipse_fitter', 'peg_align_vision', 'ellipse_fitter_node', vision_names.ELLIPSE_FITTER_READY),
     NodeSpec(control_names.ALIGN_SERVER_NODE, 'peg_align_control', 'align_server',

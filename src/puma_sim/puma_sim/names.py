@@ -23,3 +23,5 @@ TOOL_FRAME = 'peg_tip'  # the peg's tip on the joint-6 axis: the tool pose's fra
 ROBOT_DESCRIPTION_TOPIC = '/robot_description'  # std_msgs/String, latched: the URDF
 TF_TOPIC, TF_STATIC_TOPIC = '/tf', '/tf_static'  # global, as tf2 listens
 CAMERA_OPTICAL_FRAME = 'wrist_camera_optical_frame'
+
+SIM_READY = 'puma_sim ready'  # the start of the simulator's ready log line

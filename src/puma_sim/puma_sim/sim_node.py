@@ -146,7 +146,7 @@ class PumaSimNode(Node):
         tip = self.world.start_tip()
         m = self.world.mount
         self.get_logger().info(
-            f'puma_sim ready: {len(p.holes())} holes, target {p.target_hole}, start tip '
+            f'{names.SIM_READY}: {len(p.holes())} holes, target {p.target_hole}, start tip '
             f'({tip[0]:.3f}, {tip[1]:.3f}, {tip[2]:.3f}) m, camera {p.image_width}x{p.image_height} '
             f'at {p.camera_rate_hz:g} Hz, mount {"seed " + str(p.seed) if p.seed >= 0 else "default"} '
             f'(offset {m.offset_m * 1e3:.0f} mm, tilt {math.degrees(m.tilt_rad):.1f} deg), '
