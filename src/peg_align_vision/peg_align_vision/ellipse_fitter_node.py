@@ -12,7 +12,6 @@ import sys
 import threading
 import time
 
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -94,7 +93,7 @@ class EllipseFitterNode(Node):
         self._stop_wait_s = p['stop_wait_s']
         self._joints = JointAngleBuffer(p['joint_buffer_s'], p['max_joint_gap_s'])
         self._collector = SweepCollector(self._joints)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._lock = threading.Lock()
         self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
         self._time_base = TimeBaseCheck(self)
@@ -116,13 +115,13 @@ class EllipseFitterNode(Node):
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'{names.ELLIPSE_FITTER_READY} (joint {self._joint})')
 
-    def _on_set_parameters(self, parameters) -> SetParametersResult:
+    def _apply_parameters(self, parameters) -> None:
+        """A set the descriptors' ranges accepted: nothing else to check, so applied after it."""
         for param in parameters:
             if param.name == 'max_joint_gap_s':
                 self._joints.max_gap_s = param.value
             elif param.name == 'stop_wait_s':
                 self._stop_wait_s = param.value
-        return SetParametersResult(successful=True)
 
     def _on_joints(self, msg: JointState) -> None:
         self._time_base.check(msg.header.stamp, contract.JOINT_STATES_TOPIC)

@@ -118,7 +118,8 @@ class TrackerNode(Node):
         self._joints = JointAngleBuffer()
         self._tool = translation.ToolPoseBuffer()
         self._frozen = FrozenCameraCheck()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._frame: np.ndarray | None = None
         self._header = None
         # The whole-frame detection, if any: its answer, frame shape and header, and its thread.
@@ -151,19 +152,24 @@ class TrackerNode(Node):
     def _config(values) -> tracker.TrackerConfig:
         return tracker.TrackerConfig(**{f.name: values[f.name] for f in fields(tracker.TrackerConfig)})
 
-    def _on_set_parameters(self, parameters) -> SetParametersResult:
+    def _updated(self, parameters) -> tracker.TrackerConfig:
         values = {f.name: getattr(self._tracker.config, f.name) for f in fields(tracker.TrackerConfig)}
         values.update({p.name: p.value for p in parameters if p.name in values})
+        return self._config(values)
+
+    def _check_parameters(self, parameters) -> SetParametersResult:
+        """Refuse a set the tracker's configuration does not take, saying why; nothing is applied here."""
         try:
-            config = self._config(values)
-            config.validate()
+            self._updated(parameters).validate()
         except (TypeError, ValueError) as err:
             return SetParametersResult(successful=False, reason=str(err))
-        self._tracker.reconfigure(config)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters) -> None:
+        self._tracker.reconfigure(self._updated(parameters))
         for p in parameters:
             if p.name == 'select_radius_px':
                 self._select_radius_px = p.value
-        return SetParametersResult(successful=True)
 
     def _on_joints(self, msg: JointState) -> None:
         try:

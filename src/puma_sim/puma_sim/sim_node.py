@@ -140,7 +140,8 @@ class PumaSimNode(Node):
         self._pending: SimParams | None = None  # a parameter set the simulation thread is to apply
         self._applied = threading.Event()
         self.add_pre_set_parameters_callback(self._coerce_numbers)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._thread = threading.Thread(target=self._run, name='puma_sim_step', daemon=True)
         self._thread.start()
         tip = self.world.start_tip()
@@ -184,29 +185,37 @@ class PumaSimNode(Node):
             raise ValueError('bad puma_sim parameters: ' + '; '.join(problems))
         return params
 
-    def _on_set_parameters(self, changes) -> SetParametersResult:
-        known = {f.name: f for f in fields(SimParams)}
+    def _updated(self, changes) -> SimParams:
+        """The parameter set with these changes (KeyError for a name that is not a parameter)."""
+        known = {f.name for f in fields(SimParams)}
         updates = {}
         for change in changes:
             if change.name not in known:
-                return SetParametersResult(successful=False, reason=f'unknown parameter {change.name}')
-            value = change.value
+                raise KeyError(change.name)
             default = getattr(self.params, change.name)
-            updates[change.name] = list(value) if isinstance(default, list) else value
-        candidate = self.params.with_updates(**updates)
-        problems = candidate.problems()
-        if problems:
-            return SetParametersResult(successful=False, reason='; '.join(problems))
+            updates[change.name] = list(change.value) if isinstance(default, list) else change.value
+        return self.params.with_updates(**updates)
+
+    def _check_parameters(self, changes) -> SetParametersResult:
+        """Refuse a set whose result is inconsistent, saying why; nothing is applied here."""
+        try:
+            problems = self._updated(changes).problems()
+        except KeyError as err:
+            return SetParametersResult(successful=False, reason=f'unknown parameter {err.args[0]}')
+        return SetParametersResult(successful=not problems, reason='; '.join(problems))
+
+    def _apply_parameters(self, changes) -> None:
+        """Apply a set that was accepted: the simulation thread takes it at its next step."""
+        candidate = self._updated(changes)
         with self._lock:
             self.params = candidate
             # Only the simulation thread touches the world (it renders outside the lock): it takes
             # the new set at its next step, so a frame never shows half a change.
             self._pending = candidate
             applied = self._applied = threading.Event()
-            if 'real_time_factor' in updates:
+            if any(change.name == 'real_time_factor' for change in changes):
                 self.pacer.set_rate(candidate.real_time_factor, self._step * self._dt)
         applied.wait(APPLY_WAIT_S)  # then the truth and the next frame show it (unless the sim is stalled)
-        return SetParametersResult(successful=True)
 
     def _as_declared(self, param: Parameter) -> Parameter:
         """Integers for a double (array) parameter, as `ros2 param set ... "[0, 0, 0]"` or a YAML
@@ -385,3 +394,8 @@ class PumaSimNode(Node):
         if self._thread.is_alive():
             self._thread.join(timeout=1.0)
         self.world.close()
+
+    def destroy_node(self) -> None:
+        """The simulation thread and the physics end first: they publish through this node."""
+        self.shutdown()
+        super().destroy_node()
