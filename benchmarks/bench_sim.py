@@ -6,24 +6,23 @@
 1. Renders the default scene in-process (SimWorld) over a quarter-turn sweep: ms per frame.
 2. Starts puma_sim_node (camera on, default settings) at each requested real_time_factor
    while joint 6 turns, and measures simulated seconds per wall second from /clock.
-Prints the machine's conditions with the figures. Uses a ROS_DOMAIN_ID in 101..110.
+Prints the machine's conditions with the figures. Uses a free ROS_DOMAIN_ID of its own (the system
+tests' lease, tests/harness.py).
 """
 
 from __future__ import annotations
 
 import argparse
-import fcntl
 import math
 import os
 import platform
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests'))
 
-from harness import NodeProcess, call_service, spin_until, wait_future  # noqa: E402
+from harness import DomainLease, NodeProcess, call_service, spin_until, wait_future  # noqa: E402
 from puma_sim import names  # noqa: E402
 from puma_sim.params import SimParams  # noqa: E402
 from puma_sim.world import SimWorld  # noqa: E402
@@ -64,23 +63,7 @@ def bench_render(frames: int = 60) -> None:
           f'{costs[len(costs) // 2] * params.camera_rate_hz / 10:.0f}% of one core')
 
 
-class Domain:
-    def __init__(self):
-        lock_dir = Path(tempfile.gettempdir()) / 'peg_align_domains'
-        lock_dir.mkdir(exist_ok=True)
-        for domain_id in range(101, 111):
-            handle = open(lock_dir / f'{domain_id}.lock', 'w')
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                handle.close()
-                continue
-            self.id, self._handle = domain_id, handle
-            return
-        raise RuntimeError('no free ROS_DOMAIN_ID in 101..110')
-
-
-def bench_node(rtf: float, seconds: float, domain: Domain) -> None:
+def bench_node(rtf: float, seconds: float, domain: DomainLease) -> None:
     import rclpy
     from rclpy.action import ActionClient
     from rosgraph_msgs.msg import Clock
@@ -88,12 +71,10 @@ def bench_node(rtf: float, seconds: float, domain: Domain) -> None:
     from peg_align_interfaces.action import MoveTo
     from peg_align_interfaces.srv import GetSimTruth
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain.id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               PYTHONUNBUFFERED='1')
-    env.pop('ROS_LOCALHOST_ONLY', None)
+    env = domain.env()
     sim = NodeProcess('puma_sim', 'puma_sim_node', env, {'real_time_factor': float(rtf)})
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain.id)
+    rclpy.init(context=context, domain_id=domain.domain_id)
     node = rclpy.create_node('bench_sim', context=context)
     from rclpy.executors import SingleThreadedExecutor
 
@@ -140,7 +121,7 @@ def main() -> None:
     args = parser.parse_args()
     print(machine())
     bench_render()
-    domain = Domain()
+    domain = DomainLease()
     for rtf in args.rtf:
         bench_node(rtf, args.seconds, domain)
     print(machine())

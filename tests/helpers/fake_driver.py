@@ -17,17 +17,16 @@ import threading
 import time
 
 import numpy as np
-import rclpy
 from driver_msgs import image_msg, joint_state_msg
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
 
 from peg_align_common import contract
+from peg_align_common.node_support import run_node
 from peg_align_interfaces.action import MoveTo
 from peg_align_vision import synthetic
 
@@ -134,18 +133,10 @@ def main():
     ap.add_argument('--workspace', type=float, nargs=6, required=True, help='m, low X Y Z, high X Y Z')
     ap.add_argument('--seed', type=int, default=0)
     args, ros_args = ap.parse_known_args()
-    rclpy.init(args=[sys.argv[0], *ros_args])
-    node = FakeDriver(args.start, list(zip(args.holes[0::2], args.holes[1::2])),
-                      (args.workspace[:3], args.workspace[3:]), args.seed)
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    holes = list(zip(args.holes[0::2], args.holes[1::2]))
+    workspace = (args.workspace[:3], args.workspace[3:])
+    sys.exit(run_node(lambda: FakeDriver(args.start, holes, workspace, args.seed), [sys.argv[0], *ros_args],
+                      threads=4))
 
 
 if __name__ == '__main__':

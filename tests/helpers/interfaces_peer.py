@@ -1,11 +1,12 @@
 """A second process for the DDS test: answers an Align goal by publishing an ImageEllipse built
 from the goal and returning a result that echoes it. Not a product node."""
 
-import rclpy
+import sys
+
 from rclpy.action import ActionServer
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from peg_align_common.node_support import run_node
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import ImageEllipse, PositionRecord
 
@@ -32,15 +33,7 @@ class Peer(Node):
 
 
 def main():
-    rclpy.init()
-    node = Peer()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    sys.exit(run_node(Peer))
 
 
 if __name__ == '__main__':
