@@ -28,9 +28,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from peg_align_control.alignment_condition import AlignmentCondition
 from peg_align_control.axis_image import AxisImage, axis_image
+
+if TYPE_CHECKING:
+    from peg_align_control.protocols import Sweep
 
 REACH_SHARE = 0.5  # of the tolerance's radius (0.56 px for 1 px^2): where a step should land
 CONVERGENCE_ARC_RAD = math.radians(20.0)
@@ -59,7 +63,7 @@ class SweepJudge:
     def reach_px(self) -> float:
         return REACH_SHARE * radius_px(self.condition.size_tolerance_px2)
 
-    def enough(self, sweep, arc_rad: float) -> str:
+    def enough(self, sweep: Sweep, arc_rad: float) -> str:
         """Why the sweep so far (`protocols.Sweep`, its running fit) suffices; '' while not."""
         fit = sweep.fit
         size, sigma_size, sigma_centre = fit.size_px2, fit.size_sigma_px2, fit.center_sigma_px

@@ -245,7 +245,8 @@ def first_sweep_direction(theta6: float, sweep: float, limits: tuple[float, floa
 
 class _Procedure:
     def __init__(self, robot: Robot, vision: Vision, settings: AlignmentSettings,
-                 on_feedback: Callable[[Feedback], None] | None, should_cancel: Callable[[], bool] | None):
+                 on_feedback: Callable[[Feedback], None] | None,
+                 should_cancel: Callable[[], bool] | None) -> None:
         self.robot, self.vision, self.settings = robot, vision, settings
         self._on_feedback = on_feedback or (lambda _fb: None)
         self._should_cancel = should_cancel or (lambda: False)

@@ -22,8 +22,14 @@ the paper's estimator. No ROS here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from peg_align_control.protocols import Sweep
 
 PROJECTIVE_MIN_SIZE_PX2 = 100.0  # radius ~5.6 px
 
@@ -36,7 +42,7 @@ class AxisImage:
     model: str
 
 
-def projective_centre(theta, u, v) -> tuple[float, float]:
+def projective_centre(theta: ArrayLike, u: ArrayLike, v: ArrayLike) -> tuple[float, float]:
     """(h13, h23) of the homography fit; raises ValueError when the data do not determine it."""
     theta, u, v = (np.asarray(x, dtype=float).ravel() for x in (theta, u, v))
     u0, v0 = u.mean(), v.mean()
@@ -52,7 +58,7 @@ def projective_centre(theta, u, v) -> tuple[float, float]:
     return float(h[2] * scale + u0), float(h[5] * scale + v0)
 
 
-def axis_image(sweep) -> AxisImage:
+def axis_image(sweep: Sweep) -> AxisImage:
     """The step's target for one sweep (`protocols.Sweep`)."""
     fit = sweep.fit
     affine = AxisImage(float(fit.c), float(fit.f), 'affine')

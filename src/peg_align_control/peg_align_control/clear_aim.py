@@ -28,8 +28,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -45,7 +49,7 @@ class ClearAim:
 class PegImage:
     """The peg's self-mask as the tracker learned it: where the peg hides the table."""
 
-    def __init__(self, mask: np.ndarray):
+    def __init__(self, mask: np.ndarray) -> None:
         mask = np.asarray(mask) > 0
         self.height, self.width = mask.shape
         self._mask = mask
@@ -76,7 +80,7 @@ class PegImage:
         out[self._mask[rows, cols]] = 0.0
         return out
 
-    def nearest_clear(self, target, need_px: float, border_px: float,
+    def nearest_clear(self, target: ArrayLike, need_px: float, border_px: float,
                       max_shift_px: float) -> np.ndarray | None:
         """The point nearest `target` at least `need_px` clear of the peg's image and `border_px`
         inside the image (the target itself when it is), or None within `max_shift_px`."""
@@ -99,7 +103,7 @@ class PegImage:
         return ok
 
 
-def reachable_target(peg: PegImage | None, target, rule: ClearAim) -> np.ndarray:
+def reachable_target(peg: PegImage | None, target: ArrayLike, rule: ClearAim) -> np.ndarray:
     """Where the moves before the last should bring the hole: the target, or, when it lies within
     `min_clearance_px` of the peg's image, the nearest point that clear of it."""
     target = np.asarray(target, dtype=float)
@@ -109,7 +113,7 @@ def reachable_target(peg: PegImage | None, target, rule: ClearAim) -> np.ndarray
     return target if clear is None else clear
 
 
-def aim(peg: PegImage | None, target, start, rule: ClearAim) -> np.ndarray:
+def aim(peg: PegImage | None, target: ArrayLike, start: ArrayLike, rule: ClearAim) -> np.ndarray:
     """Where to aim a move of the hole from `start` to `target` so that it lands clear of the
     peg's image (module docstring); the target itself without a mask, or when none is found."""
     target = np.asarray(target, dtype=float)

@@ -37,7 +37,7 @@ class WaitStart:
 
 class ClockWatch:
     def __init__(self, robot: Callable[[], float], still_s: float = CLOCK_STILL_S,
-                 wall: Callable[[], float] = time.monotonic):
+                 wall: Callable[[], float] = time.monotonic) -> None:
         """`robot`: the robot's clock, s; `still_s`: wall s without a tick that make a stall."""
         self._robot, self._wall, self.still_s = robot, wall, still_s
         self._lock = threading.Lock()

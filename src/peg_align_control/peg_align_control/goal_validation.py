@@ -6,15 +6,19 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Any
 
 from peg_align_control.alignment import AlignmentSettings
 from peg_align_control.alignment_condition import StopRule
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 FLOAT_FIELDS = ('feature_u', 'feature_v', 'sweep_angle', 'probe_step', 'size_tolerance_px2',
                 'insertion_depth')
 
 
-def settings_from_goal(goal, insertion_drop_m: float = math.nan) -> AlignmentSettings:
+def settings_from_goal(goal: Any, insertion_drop_m: float = math.nan) -> AlignmentSettings:
     """The loop's settings for a goal; `insertion_drop_m` is how far down the insertion moves."""
     return AlignmentSettings(
         sweep_angle_rad=goal.sweep_angle, probe_step_m=goal.probe_step,
@@ -23,7 +27,7 @@ def settings_from_goal(goal, insertion_drop_m: float = math.nan) -> AlignmentSet
         insert=goal.insert, insertion_drop_m=insertion_drop_m)
 
 
-def goal_problems(goal) -> list[str]:
+def goal_problems(goal: Any) -> list[str]:
     """What is wrong with the goal's numbers (empty when nothing is)."""
     out = [f'{name} is not a number ({getattr(goal, name)})' for name in FLOAT_FIELDS
            if not math.isfinite(getattr(goal, name))]
@@ -38,7 +42,8 @@ def goal_problems(goal) -> list[str]:
     return out + settings.problems()
 
 
-def pixel_problems(u: float, v: float, width: int, height: int, candidates, radius_px: float) -> list[str]:
+def pixel_problems(u: float, v: float, width: int, height: int, candidates: Sequence[tuple[float, float]],
+                   radius_px: float) -> list[str]:
     """Is (u, v) inside the image and within radius_px of a candidate (u, v) feature?"""
     if not (-0.5 <= u <= width - 0.5 and -0.5 <= v <= height - 0.5):
         return [f'pixel ({u:g}, {v:g}) is outside the {width}x{height} image']

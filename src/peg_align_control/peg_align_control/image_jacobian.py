@@ -19,10 +19,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from peg_align_control.protocols import AlignmentFailure, Outcome
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from numpy.typing import ArrayLike
 
 # A probe move that shifts the feature by less than this along its weakest image direction
 # cannot tell the two robot axes apart against tracking noise of a few tenths of a pixel.
@@ -46,7 +52,7 @@ class ImageJacobian:
     matrix: np.ndarray
 
     @classmethod
-    def from_probes(cls, du1_px, du2_px, dx_m: float, dy_m: float, *,
+    def from_probes(cls, du1_px: ArrayLike, du2_px: ArrayLike, dx_m: float, dy_m: float, *,
                     min_motion_px: float = MIN_PROBE_MOTION_PX,
                     max_condition: float = MAX_CONDITION) -> ImageJacobian:
         """J from the feature's image displacements dU1 (after dX) and dU2 (after dY), signed steps.
@@ -86,7 +92,7 @@ class ImageJacobian:
         """(du/dX, du/dY, dv/dX, dv/dY) in px/m, as PositionRecord.jacobian."""
         return tuple(float(x) for x in self.matrix.reshape(4))
 
-    def step_to(self, axis_image_px, feature_px) -> np.ndarray:
+    def step_to(self, axis_image_px: ArrayLike, feature_px: ArrayLike) -> np.ndarray:
         """[dX, dY] (m) = J^-1 ((C, F) - p): the translation bringing the feature under the axis."""
         axis = np.asarray(axis_image_px, dtype=float).reshape(2)
         return np.linalg.solve(self.matrix, axis - np.asarray(feature_px, dtype=float).reshape(2))
@@ -120,7 +126,7 @@ def rotation(angle: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def turn_sense(ellipse_abde, jacobian: ImageJacobian) -> int:
+def turn_sense(ellipse_abde: Iterable[float], jacobian: ImageJacobian) -> int:
     """+1 or -1: which way theta6 turns the camera's view (s above), from a sweep's image-ellipse
     coefficients (A, B, D, E) and J probed at the sweep's start; 0 when the ellipse is too thin
     to tell (the caller judges whether it is large enough against the tracking noise)."""
@@ -150,8 +156,8 @@ class KeptJacobian:
             return None
         return ImageJacobian(self.jacobian.matrix @ rotation(self.sense * turn))
 
-    def learn(self, theta6: float, step_m, moved_px, min_motion_px: float = MIN_LEARNING_MOTION_PX
-              ) -> float | None:
+    def learn(self, theta6: float, step_m: ArrayLike, moved_px: ArrayLike,
+              min_motion_px: float = MIN_LEARNING_MOTION_PX) -> float | None:
         """Correct J by a translation `step_m` (m, base frame) at `theta6` that moved the feature
         by `moved_px`. Returns how far (px) the feature landed from where J predicted, or None
         when nothing was learned (J not known at this angle, or a predicted motion under

@@ -30,8 +30,12 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from peg_align_control.protocols import StaleInput
+
+if TYPE_CHECKING:
+    from collections.abc import Collection
 
 
 @dataclass
@@ -44,7 +48,7 @@ class _Stream:
 
 class InputWatch:
     def __init__(self, max_age_s: float, describe: dict[str, str],
-                 wall: Callable[[], float] = time.monotonic):
+                 wall: Callable[[], float] = time.monotonic) -> None:
         """`describe`: stream -> what its silence means to the user (its topic, who sends it).
         `wall`: the wall clock, s (monotonic; a test's fake)."""
         self.max_age_s = max_age_s
@@ -102,7 +106,7 @@ class InputWatch:
             return ', '.join(f'{name} {watched.worst_lag_s:.2f} s' for name, watched in self._streams.items()
                              if not math.isnan(watched.stamp_s))
 
-    def check(self, now_s: float, streams=None) -> None:
+    def check(self, now_s: float, streams: Collection[str] | None = None) -> None:
         """StaleInput for the first armed stream (of `streams`, default all) with a fault, or
         silent for more than max_age_s on the robot's clock and on the wall clock both."""
         with self._lock:

@@ -13,7 +13,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 class Outcome(IntEnum):
@@ -165,7 +168,7 @@ class Vision(Protocol):
     def image_size(self) -> tuple[int, int]:
         """(width, height) of the camera image, px."""
 
-    def self_mask(self):
+    def self_mask(self) -> np.ndarray | None:
         """The peg's self-mask as the tracker learned it in this goal (a 2-D array, non-zero on
         the peg's image), or None while it has not learned one. Does not wait."""
 

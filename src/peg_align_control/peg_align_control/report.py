@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -18,8 +19,13 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Sequence
 
-def positions_table(rows) -> str:
+    from matplotlib.figure import Figure
+
+
+def positions_table(rows: Iterable[Any]) -> str:
     """rows: anything with position, x, y (m), size_px2, area_px2, swept_angle (rad), step_x,
     step_y (m): PositionRecord messages."""
     lines = [' position    X (mm)    Y (mm)   size (px^2)   area (px^2)   swept (deg)   step (mm)',
@@ -36,7 +42,8 @@ def _ellipse_curve(e, n=200):
     return e.a * np.cos(t) + e.b * np.sin(t) + e.c, e.d * np.cos(t) + e.e * np.sin(t) + e.f
 
 
-def plot_image_ellipses(ellipses, path, image_size=None) -> Path:
+def plot_image_ellipses(ellipses: Sequence[Any], path: str | Path,
+                        image_size: Sequence[int] | None = None) -> Path:
     """ellipses: ImageEllipse messages (or objects with a..f, sample_u, sample_v, sweep_id, size_px2)."""
     fig, (ax, zoom) = plt.subplots(1, 2, figsize=(11, 5))
     colours = plt.cm.viridis(np.linspace(0, 0.9, max(len(ellipses), 1)))
@@ -67,7 +74,7 @@ def plot_image_ellipses(ellipses, path, image_size=None) -> Path:
     return save_figure(fig, path)
 
 
-def plot_positions(rows, path, hole_xy=None) -> Path:
+def plot_positions(rows: Sequence[Any], path: str | Path, hole_xy: Sequence[float] | None = None) -> Path:
     """The robot's XY positions (mm), joined in order; hole_xy (m) if known for evaluation."""
     fig, ax = plt.subplots(figsize=(6, 6))
     x = np.array([r.x for r in rows]) * 1e3
@@ -92,7 +99,9 @@ def plot_positions(rows, path, hole_xy=None) -> Path:
     return save_figure(fig, path)
 
 
-def plot_first_frame(image, candidates_uv, path_uv, path, selected=None) -> Path:
+def plot_first_frame(image: np.ndarray, candidates_uv: Iterable[tuple[float, float]],
+                     path_uv: Sequence[tuple[float, float]], path: str | Path,
+                     selected: Sequence[float] | None = None) -> Path:
     """image: 2-D uint8 array; candidates_uv: [(u, v)]; path_uv: the tracked positions [(u, v)]."""
     fig, ax = plt.subplots(figsize=(7, 6.6))
     ax.imshow(image, cmap='gray', vmin=0, vmax=255, interpolation='nearest')
@@ -112,7 +121,7 @@ def plot_first_frame(image, candidates_uv, path_uv, path, selected=None) -> Path
     return save_figure(fig, path)
 
 
-def save_figure(fig, path) -> Path:
+def save_figure(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()

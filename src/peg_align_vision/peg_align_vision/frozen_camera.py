@@ -21,13 +21,14 @@ FROZEN_REPEATS = 3  # a driver may hand out one buffer twice; three times while 
 
 
 class FrozenCameraCheck:
-    def __init__(self):
+    def __init__(self) -> None:
         self._reference: np.ndarray | None = None  # the first frame of the run of identical ones
         self._theta: float | None = None  # the robot's pose at that frame
         self._xyz: tuple[float, ...] | None = None
         self._repeats = 0
 
-    def update(self, frame: np.ndarray, theta: float | None, tool_xyz=None) -> str | None:
+    def update(self, frame: np.ndarray, theta: float | None,
+               tool_xyz: tuple[float, ...] | None = None) -> str | None:
         """Why this frame is frozen, or None. `theta`: joint 6 (rad), `tool_xyz`: the tool's
         position (m), at the frame's stamp, None when unknown."""
         if self._reference is None or not np.array_equal(frame, self._reference):

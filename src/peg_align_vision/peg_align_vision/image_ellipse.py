@@ -20,8 +20,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 MIN_SAMPLES = 5
 MIN_SPAN_RAD = math.radians(10.0)
@@ -57,19 +61,19 @@ class ImageEllipseFit:
     def center(self) -> tuple[float, float]:
         return (self.c, self.f)
 
-    def predict(self, theta) -> tuple[np.ndarray, np.ndarray]:
+    def predict(self, theta: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Image position (u, v) on the fitted ellipse at joint angle(s) theta (rad)."""
         t = np.asarray(theta, dtype=float)
         cos, sin = np.cos(t), np.sin(t)
         return self.a * cos + self.b * sin + self.c, self.d * cos + self.e * sin + self.f
 
 
-def unwrap(theta) -> np.ndarray:
+def unwrap(theta: ArrayLike) -> np.ndarray:
     """Joint angles in sample order, made continuous across +-pi (steps > pi taken as wraps)."""
     return np.unwrap(np.asarray(theta, dtype=float))
 
 
-def fit(theta, u, v) -> ImageEllipseFit:
+def fit(theta: ArrayLike, u: ArrayLike, v: ArrayLike) -> ImageEllipseFit:
     """Fit the image-ellipse to samples in time order: theta (rad), u, v (px), equal lengths.
 
     Raises FitRefused (a ValueError) with the reason for: unequal lengths, non-finite values,

@@ -103,7 +103,7 @@ def _centred_grid(shape) -> tuple[np.ndarray, np.ndarray]:
 class SelfMask:
     """Learns the peg's mask from every frame since the last reset(); see the module docstring."""
 
-    def __init__(self, config: SelfMaskConfig | None = None):
+    def __init__(self, config: SelfMaskConfig | None = None) -> None:
         self.config = config or SelfMaskConfig()
         self.config.validate()
         self.reset()

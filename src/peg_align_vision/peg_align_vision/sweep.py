@@ -40,7 +40,7 @@ class JointAngleBuffer:
     """Time-ordered joint angles over a bounded horizon, linearly interpolated (the shorter way
     round; with wrap=False, any scalar: a tool coordinate in metres)."""
 
-    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.5, wrap: bool = True):
+    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.5, wrap: bool = True) -> None:
         self.horizon_s = horizon_s
         self.max_gap_s = max_gap_s
         self.wrap = wrap
@@ -115,7 +115,7 @@ class Sweep:
     def n_dropped(self) -> int:
         return sum(self.dropped.values())
 
-    def arrays(self):
+    def arrays(self) -> tuple[np.ndarray, ...]:
         """Samples in time order: theta, u, v (numpy arrays)."""
         order = np.argsort(self.stamps, kind='stable')
         return tuple(np.asarray(x, dtype=float)[order] for x in (self.theta, self.u, self.v))
@@ -132,7 +132,7 @@ class SweepError(ValueError):
 class SweepCollector:
     """One open sweep at a time: START / PAUSE / RESUME / STOP and the feature stream."""
 
-    def __init__(self, joints: JointAngleBuffer):
+    def __init__(self, joints: JointAngleBuffer) -> None:
         self.joints = joints
         self.sweep: Sweep | None = None
         self._next_id = 1

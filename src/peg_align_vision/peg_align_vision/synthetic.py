@@ -9,14 +9,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from numpy.typing import ArrayLike
 
 IMAGE_WIDTH = 256
 IMAGE_HEIGHT = 242
 
 
-def render_holes(holes, width: int = IMAGE_WIDTH, height: int = IMAGE_HEIGHT, background: float = 150.0,
+def render_holes(holes: Iterable[tuple[float, float, float]], width: int = IMAGE_WIDTH,
+                 height: int = IMAGE_HEIGHT, background: float = 150.0,
                  hole_level: float = 20.0, supersample: int = 16, noise_sigma: float = 0.0,
                  rng: np.random.Generator | None = None) -> np.ndarray:
     """A grey image with dark discs, each (u, v, radius_px), area-sampled (supersample^2 per px)."""
@@ -70,7 +77,7 @@ class PinholeSweep:
         centre = r_flange @ np.array([*self.mount_offset_m, 0.0])
         return r_flange @ r_mount, centre
 
-    def project(self, theta, point_m) -> tuple[np.ndarray, np.ndarray]:
+    def project(self, theta: ArrayLike, point_m: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Image (u, v) of a world point at each joint angle theta (rad)."""
         thetas = np.atleast_1d(np.asarray(theta, dtype=float))
         u, v = np.empty(len(thetas)), np.empty(len(thetas))
@@ -81,7 +88,7 @@ class PinholeSweep:
             v[i] = self.cy + self.focal_px * p[1] / p[2]
         return u, v
 
-    def feature(self, theta) -> tuple[np.ndarray, np.ndarray]:
+    def feature(self, theta: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         return self.project(theta, [*self.feature_xy_m, self.depth_m])
 
     def axis_image(self, theta: float = 0.0) -> tuple[float, float]:
@@ -96,7 +103,7 @@ class PinholeSweep:
         return math.hypot(*self.feature_xy_m) * abs(math.sin(self.tilt_rad)) / z_axis
 
     def arc(self, start_rad: float = 0.0, span_rad: float = math.pi / 2, n: int = 100, noise_px: float = 0.0,
-            rng: np.random.Generator | None = None):
+            rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Samples (theta, u, v) over an arc, uniform in theta, with Gaussian pixel noise."""
         theta = start_rad + np.linspace(0.0, span_rad, n)
         u, v = self.feature(theta)
@@ -129,7 +136,7 @@ class CameraMount:
                    tilt_rad=math.radians(rng.uniform(0, 25)), roll_rad=rng.uniform(-math.pi, math.pi),
                    focal_px=121 / math.tan(math.radians(rng.uniform(22, 28))))
 
-    def project(self, x: float, y: float, z: float, theta6: float, point) -> np.ndarray | None:
+    def project(self, x: float, y: float, z: float, theta6: float, point: ArrayLike) -> np.ndarray | None:
         """Image (u, v) of a world point with the peg tip at (x, y, z) and joint 6 at theta6, in a
         IMAGE_WIDTH x IMAGE_HEIGHT image; None when it is behind the camera."""
         r_flange = _rot('z', theta6) @ TOOL_DOWN

@@ -38,12 +38,16 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from peg_align_vision import image_ellipse, scene_motion, translation
 from peg_align_vision.sweep import wrap_angle
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 
 class TrackState(enum.Enum):
@@ -263,7 +267,7 @@ IN_MOVE_PX = 0.15  # px per frame interval: a tracked feature this fast is in a 
 class WindowTracker:
     """Follows one feature with a moving window; see the module docstring."""
 
-    def __init__(self, config: TrackerConfig | None = None):
+    def __init__(self, config: TrackerConfig | None = None) -> None:
         self.config = config or TrackerConfig()
         self.config.validate()
         self.state = TrackState.IDLE
@@ -295,7 +299,8 @@ class WindowTracker:
         return self._last
 
     def start(self, image: np.ndarray, u: float, v: float, t: float | None = None,
-              theta: float | None = None, mask: np.ndarray | None = None, tool=None) -> TrackResult:
+              theta: float | None = None, mask: np.ndarray | None = None,
+              tool: Sequence[float] | None = None) -> TrackResult:
         """Start tracking the feature nearest (u, v); TRACKING, or LOST with the reason.
 
         `t` (s), here and in `update`, is the frame's time, optional: with times, a gap of
@@ -325,7 +330,8 @@ class WindowTracker:
         return self._track(m, theta, tool)
 
     def update(self, image: np.ndarray, t: float | None = None, theta: float | None = None,
-               mask: np.ndarray | None = None, moving: bool | None = None, tool=None) -> TrackResult:
+               mask: np.ndarray | None = None, moving: bool | None = None,
+               tool: Sequence[float] | None = None) -> TrackResult:
         """Process one frame: TRACKING (measured), OCCLUDED (predicted) or LOST, with the reason.
 
         `moving` (optional): whether the scene is still moving in the images (the arm is

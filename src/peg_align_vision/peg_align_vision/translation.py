@@ -21,10 +21,16 @@ No ROS here: numpy only; q in metres, image positions in pixels.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from peg_align_vision.sweep import JointAngleBuffer, OutsideSpan
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 MIN_EXCITATION_M2 = 2e-6  # weighted sum of squared displacements along a direction before J is known there
 MAX_UNSEEN_SHARE = 0.1  # a displacement with more than this share outside the seen directions: unknown
@@ -37,7 +43,7 @@ class TranslationJacobian:
     """Least-squares J near a place from (place, tool displacement, image displacement) samples;
     see the module docstring."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.reset()
 
     def reset(self) -> None:
@@ -47,7 +53,7 @@ class TranslationJacobian:
     def samples(self) -> int:
         return len(self._samples)
 
-    def add(self, at, q, d) -> None:
+    def add(self, at: ArrayLike, q: ArrayLike, d: ArrayLike) -> None:
         """One pair: with the point at `at` (u, v px), the tool moved by q (m, along its own x and
         y) and the point by d (px)."""
         row = np.concatenate([np.asarray(at, float), np.asarray(q, float), np.asarray(d, float)])
@@ -56,7 +62,7 @@ class TranslationJacobian:
         self._samples.append(tuple(float(x) for x in row))
         del self._samples[:-MAX_SAMPLES]
 
-    def predict(self, at, q) -> np.ndarray | None:
+    def predict(self, at: ArrayLike, q: ArrayLike) -> np.ndarray | None:
         """The image displacement (px) of the point at `at` for a tool displacement q (m), or
         None where J is not known there along q."""
         q = np.asarray(q, float)
@@ -83,7 +89,7 @@ class TranslationJacobian:
         return dq @ inverse @ q
 
 
-def displacement(pose0, pose1) -> np.ndarray:
+def displacement(pose0: Sequence[float], pose1: Sequence[float]) -> np.ndarray:
     """The tool's translation from pose0 to pose1 along pose0's own x and y axes (m): R0^T (p1 - p0).
     A pose is (x, y, z, qx, qy, qz, qw): position (m) and unit quaternion. Taken in the frame of
     one pose: the tool also yaws as the arm moves (the Puma's base joint turns with a sideways
@@ -103,11 +109,11 @@ class ToolPoseBuffer:
     """Tool poses over time, linearly interpolated at a stamp (position and quaternion; the
     quaternion's sign kept continuous so that q and -q, one rotation, do not average to zero)."""
 
-    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.5):
+    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.5) -> None:
         self._channels = [JointAngleBuffer(horizon_s, max_gap_s, wrap=False) for _ in range(7)]
         self._last_q: np.ndarray | None = None
 
-    def add(self, t: float, position, quaternion_xyzw) -> None:
+    def add(self, t: float, position: ArrayLike, quaternion_xyzw: ArrayLike) -> None:
         """One pose at time t (s). ValueError when not finite or a zero quaternion."""
         p, q = np.asarray(position, float), np.asarray(quaternion_xyzw, float)
         norm = float(np.linalg.norm(q))

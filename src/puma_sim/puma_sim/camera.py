@@ -21,10 +21,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from puma_sim import lens, sensor
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from types import ModuleType
+
+    from numpy.typing import ArrayLike
+
+    from puma_sim.params import SimParams
+    from puma_sim.scene import SceneLook
 
 # Randomised mount ranges (a `seed` draws the mount, docs/design.md section 4): offset from the
 # joint-6 axis, tilt, roll.
@@ -66,7 +76,7 @@ MAX_BUMP_RAD = 0.5   # the largest knock camera_bump_* take: beyond it the camer
 MAX_BUMP_M = 0.05
 
 
-def rpy_matrix(rpy) -> np.ndarray:
+def rpy_matrix(rpy: ArrayLike) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll): roll, pitch, yaw about fixed axes (URDF's and tf2's rpy)."""
     (cr, cp, cy), (sr, sp, sy) = np.cos(rpy), np.sin(rpy)
     return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
@@ -74,7 +84,7 @@ def rpy_matrix(rpy) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
-def pose_matrix(rpy_rad, xyz_m) -> np.ndarray:
+def pose_matrix(rpy_rad: ArrayLike, xyz_m: ArrayLike) -> np.ndarray:
     """4x4 [R(rpy) | xyz]: a frame given as URDF gives one (rotation, then the origin)."""
     T = np.eye(4)
     T[:3, :3] = rpy_matrix(np.asarray(rpy_rad, dtype=float))
@@ -82,13 +92,13 @@ def pose_matrix(rpy_rad, xyz_m) -> np.ndarray:
     return T
 
 
-def bump_transform(rpy_rad, xyz_m) -> np.ndarray:
+def bump_transform(rpy_rad: ArrayLike, xyz_m: ArrayLike) -> np.ndarray:
     """4x4 optical frame before a knock -> after it: a rotation (rpy about the optical frame's
     axes) and a shift (in that frame), as camera_bump_rpy_rad and camera_bump_xyz_m give them."""
     return pose_matrix(rpy_rad, xyz_m)
 
 
-def bump_problems(rpy_rad, xyz_m) -> list[str]:
+def bump_problems(rpy_rad: Sequence[float], xyz_m: Sequence[float]) -> list[str]:
     """Why a camera bump cannot be applied (empty when it can)."""
     out = []
     for name, value, limit, unit in (('camera_bump_rpy_rad', rpy_rad, MAX_BUMP_RAD, 'rad'),
@@ -143,7 +153,8 @@ class Intrinsics:
         return (self.width - 1) / 2.0, (self.height - 1) / 2.0
 
 
-def project(T_base_cam: np.ndarray, intr: Intrinsics, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def project(T_base_cam: np.ndarray, intr: Intrinsics,
+            points: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pixel coordinates (u, v) of base_link points (N x 3) and whether each is in front (z > 0)."""
     pts = np.atleast_2d(np.asarray(points, dtype=float))
     R, t = T_base_cam[:3, :3], T_base_cam[:3, 3]
@@ -155,7 +166,7 @@ def project(T_base_cam: np.ndarray, intr: Intrinsics, points) -> tuple[np.ndarra
     return intr.focal_px * cam[:, 0] / safe + cu, intr.focal_px * cam[:, 1] / safe + cv, in_front
 
 
-def in_image(u, v, intr: Intrinsics, margin_px: float = 0.0) -> np.ndarray:
+def in_image(u: ArrayLike, v: ArrayLike, intr: Intrinsics, margin_px: float = 0.0) -> np.ndarray:
     u, v = np.asarray(u), np.asarray(v)
     with np.errstate(invalid='ignore'):
         return ((u >= -0.5 + margin_px) & (u <= intr.width - 0.5 - margin_px)
@@ -203,7 +214,7 @@ class RenderSettings:
     shot_noise_gain: float = 0.0  # grey levels^2 of noise variance per grey level of signal
 
     @classmethod
-    def from_params(cls, p) -> RenderSettings:
+    def from_params(cls, p: SimParams) -> RenderSettings:
         """The settings a SimParams (params.py) asks for: the one place that maps them."""
         return cls(full_ss=p.full_supersampling, window_ss=p.window_supersampling, window_px=p.window_px,
                    blur_sigma_px=p.blur_sigma_px, noise_sigma=p.noise_sigma,
@@ -218,9 +229,9 @@ LIGHT = dict(lightDirection=[0.3, -0.2, 1.0], lightColor=[1.0, 1.0, 1.0], lightD
 LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)  # Rec. 601: a mono sensor's grey from RGB
 
 
-def render_grey(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics,
+def render_grey(pb: ModuleType, client: int, T_base_cam: np.ndarray, intr: Intrinsics,
                 window: tuple[int, int, int, int], ss: int, coverage_of: int | None = None,
-                look=None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+                look: SceneLook | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Float grey image (h x w, 0..255) of one window, rendered at ss and averaged down.
 
     With `coverage_of` (a pybullet body id) the result is (grey, coverage): coverage is the
@@ -258,7 +269,8 @@ def _pixels(samples: np.ndarray, ss: int) -> np.ndarray:
     return samples.reshape(h, ss, w, ss).mean(axis=(1, 3))
 
 
-def hole_windows(u, v, bounds: tuple[int, int, int, int], size: int) -> list[tuple[int, int, int, int]]:
+def hole_windows(u: ArrayLike, v: ArrayLike, bounds: tuple[int, int, int, int],
+                 size: int) -> list[tuple[int, int, int, int]]:
     """Windows of `size` px centred on each (u, v), clipped to `bounds` (col0, row0, width, height:
     the rendered canvas); overlaps merged."""
     b0, b1 = bounds[0], bounds[1]
@@ -296,9 +308,10 @@ def camera_matrix(intr: Intrinsics, window: tuple[int, int, int, int]) -> np.nda
     return np.array([[f, 0.0, cu - window[0]], [0.0, f, cv - window[1]], [0.0, 0.0, 1.0]])
 
 
-def render_frame(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics, settings: RenderSettings,
-                 feature_uv=((), ()), rng: np.random.Generator | None = None,
-                 motion: sensor.CameraMotion | None = None, look=None) -> np.ndarray:
+def render_frame(pb: ModuleType, client: int, T_base_cam: np.ndarray, intr: Intrinsics,
+                 settings: RenderSettings, feature_uv: tuple[ArrayLike, ArrayLike] = ((), ()),
+                 rng: np.random.Generator | None = None, motion: sensor.CameraMotion | None = None,
+                 look: SceneLook | None = None) -> np.ndarray:
     """The mono8 frame (`look`: a textured scene's, see render_grey), in the order light meets
     them: the pinhole scene (the canvas at full_ss, windows around feature_uv, pinhole positions,
     at window_ss), motion blur over the exposure (when `motion` says how the camera moved), the
@@ -312,7 +325,7 @@ def render_frame(pb, client: int, T_base_cam: np.ndarray, intr: Intrinsics, sett
         corners = np.array([[0, 0], [W, 0], [0, H], [W, H], [W / 2, H / 2]], dtype=float) - canvas[:2]
         motions = sensor.blur_motions(camera_matrix(intr, canvas), T_base_cam, motion, corners)
 
-    def render(window, ss):
+    def render(window: tuple[int, int, int, int], ss: int) -> tuple[np.ndarray, np.ndarray | None]:
         """(pixels, their ss x ss samples or None) of one pinhole window."""
         if warp is None and not motions:  # no lens, no blur: the pinhole frame, not resampled
             return render_grey(pb, client, T_base_cam, intr, window, ss, look=look), None

@@ -11,10 +11,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from puma_sim.kinematics import JointLimitError, KinematicsError, UnreachableError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ['InvalidMoveError', 'JointLimitError', 'LinearMove', 'MotionState', 'OutsideWorkspaceError',
            'UnreachableError', 'plan_move']
@@ -104,7 +108,7 @@ def plan_move(start: TipPose, target: TipPose, linear_speed: float, turn_rate: f
 class MotionState:
     """The arm's state in simulated time: the joints now, and the move in progress (if any)."""
 
-    def __init__(self, q, tip_of: Callable):
+    def __init__(self, q: ArrayLike, tip_of: Callable) -> None:
         self.q = np.array(q, dtype=float)
         self._tip_of = tip_of       # q -> TipPose
         self.move: LinearMove | None = None

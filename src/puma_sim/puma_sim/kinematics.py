@@ -13,8 +13,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,7 @@ def dh_transform(theta: float, link: DHLink) -> np.ndarray:
                      [0.0, 0.0, 0.0, 1.0]])
 
 
-def forward(q) -> np.ndarray:
+def forward(q: ArrayLike) -> np.ndarray:
     """base_link -> flange 4x4 transform for six joint angles (rad)."""
     q = np.asarray(q, dtype=float).reshape(6)
     T = np.eye(4)
@@ -72,7 +78,7 @@ def forward(q) -> np.ndarray:
     return T
 
 
-def check_limits(q, tol: float = 1e-9) -> None:
+def check_limits(q: Iterable[float], tol: float = 1e-9) -> None:
     """Raise JointLimitError naming the first joint outside its limits."""
     for i, (value, (lo, hi)) in enumerate(zip(q, JOINT_LIMITS)):
         if not lo - tol <= value <= hi + tol:
@@ -95,7 +101,7 @@ def _nearest_in_limits(angle: float, reference: float, limits: tuple[float, floa
     return min(pool, key=lambda c: abs(c - reference))
 
 
-def inverse(T, q6_near: float = 0.0) -> np.ndarray:
+def inverse(T: ArrayLike, q6_near: float = 0.0) -> np.ndarray:
     """Closed-form joint angles (rad) for a base_link -> flange pose, in CONFIGURATION.
 
     q6 is the 2*pi-equivalent nearest `q6_near` that is within its limit. Raises
@@ -186,14 +192,14 @@ def tool_down_joints(x: float, y: float, z: float, theta6: float, probe_length: 
     return q
 
 
-def tip_pose(q, probe_length: float) -> np.ndarray:
+def tip_pose(q: ArrayLike, probe_length: float) -> np.ndarray:
     """base_link -> peg-tip 4x4 transform (the tip lies on the flange z axis)."""
     T = forward(q)
     T[:3, 3] = T[:3, 3] + probe_length * T[:3, 2]
     return T
 
 
-def quaternion_xyzw(R) -> list[float]:
+def quaternion_xyzw(R: np.ndarray) -> list[float]:
     """(x, y, z, w) of a rotation matrix (Shepperd's method: from its largest component, so a
     half turn, w = 0, as of the tool pointing down, is as exact as any other rotation; taking
     each component's sign from R's antisymmetric part alone flips them at random there)."""

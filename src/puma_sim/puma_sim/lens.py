@@ -40,6 +40,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
     from puma_sim.camera import Intrinsics
 
 CANVAS_MARGIN_PX = 2        # pinhole pixels around the farthest sample (bilinear support + rounding)
@@ -61,7 +63,7 @@ class Distortion:
     def is_zero(self) -> bool:
         return self.k1 == 0.0 and self.k2 == 0.0 and self.p1 == 0.0 and self.p2 == 0.0
 
-    def apply(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+    def apply(self, x: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Normalised pinhole (x, y) -> normalised distorted (x_d, y_d)."""
         x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         r2 = x * x + y * y
@@ -85,7 +87,7 @@ class Distortion:
         positive = [s for s in roots if s > 0.0]
         return math.sqrt(min(positive)) if positive else math.inf
 
-    def invert(self, x_d, y_d) -> tuple[np.ndarray, np.ndarray]:
+    def invert(self, x_d: ArrayLike, y_d: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Normalised distorted -> pinhole (x, y) on the lens's inner branch; NaN where there is none.
 
         Newton's method on the 2 x 2 system from (x_d, y_d) itself; each step is kept inside the
@@ -122,7 +124,8 @@ class Distortion:
         return np.where(bad, np.nan, x), np.where(bad, np.nan, y)
 
 
-def distort_pixels(intr: Intrinsics, distortion: Distortion, u, v) -> tuple[np.ndarray, np.ndarray]:
+def distort_pixels(intr: Intrinsics, distortion: Distortion, u: ArrayLike,
+                   v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Pinhole pixel positions -> where the lens images them (NaN past the lens's fold radius)."""
     u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
     if distortion.is_zero:
@@ -134,7 +137,8 @@ def distort_pixels(intr: Intrinsics, distortion: Distortion, u, v) -> tuple[np.n
     return np.where(outside, np.nan, f * xd + cu), np.where(outside, np.nan, f * yd + cv)
 
 
-def undistort_pixels(intr: Intrinsics, distortion: Distortion, u, v) -> tuple[np.ndarray, np.ndarray]:
+def undistort_pixels(intr: Intrinsics, distortion: Distortion, u: ArrayLike,
+                     v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Distorted pixel positions -> the pinhole positions the lens images there."""
     u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
     if distortion.is_zero:
@@ -191,7 +195,7 @@ def imaging_problem(intr: Intrinsics, distortion: Distortion) -> str | None:
 
 def _least_k2(intr: Intrinsics, d: Distortion) -> float | None:
     """The smallest k2 (rounded up to 0.001, at most 1) with which this lens is usable."""
-    def ok(k2):
+    def ok(k2: float) -> bool:
         return _affordable(intr, _pinhole_extent(intr, Distortion(d.k1, k2, d.p1, d.p2), 16))
     lo, hi = d.k2, 1.0
     if not ok(hi):

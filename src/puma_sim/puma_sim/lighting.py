@@ -33,8 +33,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
 
 BOX_SLICES = 8          # horizontal slices a box's shadow is computed from
 CREASE_DARKENING = 0.3  # share of the ambient light lost right at the foot of a box on the table
@@ -62,7 +68,7 @@ class Light:
                     shadow=0, lightAmbientCoeff=self.ambient, lightDiffuseCoeff=self.diffuse,
                     lightSpecularCoeff=0.0)
 
-    def lambert(self, normals) -> np.ndarray:
+    def lambert(self, normals: ArrayLike) -> np.ndarray:
         """The renderer's light factor for unit normals (... x 3): ambient + diffuse * max(0, n.l)."""
         return self.ambient + self.diffuse * np.maximum(np.asarray(normals) @ self.unit, 0.0)
 
@@ -106,7 +112,7 @@ class Box:
     hi: tuple[float, float, float]
 
 
-def disc_share_below(x) -> np.ndarray:
+def disc_share_below(x: ArrayLike) -> np.ndarray:
     """Share of a unit disc's area on the side x' < x of a chord at x (clipped to [-1, 1])."""
     x = np.clip(x, -1.0, 1.0)
     return (np.arccos(-x) + x * np.sqrt(1.0 - x * x)) / math.pi
@@ -132,7 +138,7 @@ class Lighting:
         """The renderer's own light factor on this face (no shadow, no gloss)."""
         return float(self.light.lambert(face.normal))
 
-    def factor(self, P, face: Face, eye: np.ndarray) -> np.ndarray:
+    def factor(self, P: Sequence[np.ndarray], face: Face, eye: np.ndarray) -> np.ndarray:
         """The light factor (module docstring) at points P = (x, y, z) of `face` seen from `eye`."""
         n_dot_l = float(face.normal @ self.light.unit)
         ambient = np.float32(self.light.ambient) * self._open_sky(P, face)

@@ -8,10 +8,15 @@ instead of bursting to catch up.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 
 class Pacer:
-    def __init__(self, real_time_factor: float, max_lag_s: float = 0.1, clock=time.monotonic):
+    def __init__(self, real_time_factor: float, max_lag_s: float = 0.1,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self._clock = clock
         self._max_lag_s = max_lag_s
         self.set_rate(real_time_factor, 0.0)
@@ -35,7 +40,7 @@ class Pacer:
 class RateMeter:
     """Achieved real-time factor over a sliding window of steps."""
 
-    def __init__(self, window_s: float = 2.0, clock=time.monotonic):
+    def __init__(self, window_s: float = 2.0, clock: Callable[[], float] = time.monotonic) -> None:
         self._clock, self._window = clock, window_s
         self._samples: list[tuple[float, float]] = []
 

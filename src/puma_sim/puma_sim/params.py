@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 from puma_sim import camera, lens
 from puma_sim.scene import SCENE_STYLES
@@ -183,7 +184,7 @@ class SimParams:
                 out.append(problem)
         return out
 
-    def with_updates(self, **changes) -> SimParams:
+    def with_updates(self, **changes: Any) -> SimParams:
         return replace(self, **changes)
 
 

@@ -18,12 +18,16 @@ the renderer drew on them too (the hole discs), so shadows and gloss cross them 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from puma_sim.camera import FAR_M, NEAR_M
 from puma_sim.lighting import Face, Lighting
 from puma_sim.texture import Pyramid
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 ON_FACE_M = 3e-4  # a drawn sample this close to a face's plane lies on it (the hole discs)
 
@@ -41,7 +45,7 @@ class TexturedFace:
     v_axis: int
     v_origin: float
 
-    def albedo_at(self, P, footprint_m: np.ndarray) -> np.ndarray:
+    def albedo_at(self, P: Sequence[np.ndarray], footprint_m: np.ndarray) -> np.ndarray:
         u = np.float32(self.u_offset) + np.float32(self.u_sign) * P[self.u_axis]
         return self.albedo.sample(u, P[self.v_axis] - np.float32(self.v_origin), footprint_m)
 

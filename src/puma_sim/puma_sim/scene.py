@@ -10,11 +10,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from puma_sim import kinematics, lighting, raycast, texture
 from puma_sim.kinematics import quaternion_xyzw
+
+if TYPE_CHECKING:
+    from types import ModuleType
+
+    from numpy.typing import ArrayLike
+
+    from puma_sim.camera import Intrinsics
 
 RING_SEGMENTS = 16       # boxes around each hole; their inner faces are tangent to the hole
 CELL_HALF_M = 0.003      # half side of the square cell each hole ring fills
@@ -104,7 +112,7 @@ class ProbeGeometry:
     taper_length_m: float = 0.020
     shank_diameter_m: float = 0.006
 
-    def radius_at(self, height_m) -> np.ndarray:
+    def radius_at(self, height_m: ArrayLike) -> np.ndarray:
         """Probe radius at a height above the tip (m)."""
         h = np.asarray(height_m, dtype=float)
         r0, r1 = self.tip_diameter_m / 2, self.shank_diameter_m / 2
@@ -188,7 +196,7 @@ class SceneBodies:
     look: SceneLook | None = None  # what a textured style adds to each rendering (None: plain)
 
 
-def build_scene(pb, render_client: int, collision_client: int, g: SceneGeometry,
+def build_scene(pb: ModuleType, render_client: int, collision_client: int, g: SceneGeometry,
                 probe: ProbeGeometry, probe_top_m: float, style: str = 'plain',
                 T_flange_cam: np.ndarray | None = None) -> SceneBodies:
     """Create the bodies; the probe (up to `probe_top_m` above its tip) is placed later with
@@ -275,7 +283,7 @@ def _make_probe(pb, render_client: int, collision_client: int, sections) -> tupl
     return visual, collision
 
 
-def rebuild_probe(pb, bodies: SceneBodies, probe: ProbeGeometry, probe_top_m: float) -> None:
+def rebuild_probe(pb: ModuleType, bodies: SceneBodies, probe: ProbeGeometry, probe_top_m: float) -> None:
     """The probe's bodies again, up to a new top (a knocked camera's plane cuts it elsewhere)."""
     pb.removeBody(bodies.probe_visual, physicsClientId=bodies.render_client)
     pb.removeBody(bodies.probe_collision, physicsClientId=bodies.collision_client)
@@ -284,7 +292,7 @@ def rebuild_probe(pb, bodies: SceneBodies, probe: ProbeGeometry, probe_top_m: fl
                                                               bodies.collision_client, sections)
 
 
-def place_probe(pb, bodies: SceneBodies, T_base_tip: np.ndarray) -> None:
+def place_probe(pb: ModuleType, bodies: SceneBodies, T_base_tip: np.ndarray) -> None:
     """Pose the probe bodies: their frame is the tip, z up along the probe (towards the flange)."""
     R = T_base_tip[:3, :3] @ np.diag([1.0, -1.0, -1.0])  # tip frame z points away from the flange
     quat = quaternion_xyzw(R)
@@ -296,7 +304,7 @@ def place_probe(pb, bodies: SceneBodies, T_base_tip: np.ndarray) -> None:
         bodies.look.place_arm(T_base_tip)
 
 
-def probe_touches_block(pb, bodies: SceneBodies, margin_m: float = 0.0) -> bool:
+def probe_touches_block(pb: ModuleType, bodies: SceneBodies, margin_m: float = 0.0) -> bool:
     """pybullet contact query between the probe and the table or block (its 16-gon cavities)."""
     return any(pb.getClosestPoints(bodies.probe_collision, other, margin_m,
                                    physicsClientId=bodies.collision_client)
@@ -320,7 +328,8 @@ class SceneLook:
     def renderer_light(self) -> dict:
         return self.flat.lighting.light.renderer_kwargs()
 
-    def shade(self, grey, depth, T_base_cam, intr, window, ss):
+    def shade(self, grey: np.ndarray, depth: np.ndarray, T_base_cam: np.ndarray, intr: Intrinsics,
+              window: tuple[int, int, int, int], ss: int) -> np.ndarray:
         return self.flat.shade(grey, depth, T_base_cam, intr.focal_px, intr.center, window, ss)
 
     def marks_xy(self) -> list[texture.Mark]:
@@ -383,7 +392,8 @@ def _textured_scene(g: SceneGeometry, style: str, probe: ProbeGeometry, T_flange
         g.hole_diameter_m / 2 + RENDERED_CYLINDER_GROWTH_M)
     gloss = GLOSS[style]
 
-    def face(axis, level, outward, kind, grain_axis, albedo, *mapping):
+    def face(axis: int, level: float, outward: float, kind: str, grain_axis: int, albedo: texture.Pyramid,
+             *mapping: float) -> raycast.TexturedFace:
         peak, along, across = gloss[kind]
         return raycast.TexturedFace(lighting.Face(axis, level, outward, peak, (along, across), grain_axis),
                                     albedo, *mapping)
@@ -452,7 +462,7 @@ class CalibrationTarget:
     a board drawn as one plate loses to the block's top face beneath it in places.
     """
 
-    def __init__(self, pb, client: int, board: Chessboard = CHESSBOARD):
+    def __init__(self, pb: ModuleType, client: int, board: Chessboard = CHESSBOARD) -> None:
         self._pb, self._client, self.board = pb, client, board
         half = [board.square_m / 2, board.square_m / 2, board.thickness_m / 2]
         shapes = {black: pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=client,
@@ -483,7 +493,7 @@ class Insertion:
     penetrating: bool     # probe inside solid material (block or table) right now
 
 
-def judge_insertion(tip_xyz, axis_down: bool, g: SceneGeometry, probe: ProbeGeometry,
+def judge_insertion(tip_xyz: ArrayLike, axis_down: bool, g: SceneGeometry, probe: ProbeGeometry,
                     hole: int) -> Insertion:
     """Where the tip is relative to hole `hole` (tool vertical assumed when axis_down)."""
     tip = np.asarray(tip_xyz, dtype=float)

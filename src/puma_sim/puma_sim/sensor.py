@@ -89,7 +89,8 @@ def motion_blur(image: np.ndarray, still: np.ndarray, K: np.ndarray, motions: li
 
     warps = [K @ M @ K_inv for M in motions]
 
-    def mean_seen(layer):  # dst(x) = layer(H x): the scene at each instant, from the end's rendering
+    # dst(x) = layer(H x): the scene at each instant, from the end's rendering
+    def mean_seen(layer: np.ndarray) -> np.ndarray:
         total = np.zeros_like(layer)
         for H in warps:
             total += cv2.warpPerspective(layer, H, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,

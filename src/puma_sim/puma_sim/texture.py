@@ -25,12 +25,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from puma_sim.camera import LUMA
 from puma_sim.lighting import Light
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Sequence
 
 STYLES = ('machined', 'wood')
 MARK_CLEARANCE_M = 0.004   # no dark mark closer than this to a hole's rim
@@ -131,7 +135,8 @@ class Pyramid:
 
 # --- building blocks ---------------------------------------------------------------------------
 
-def smooth_noise(shape, rng: np.random.Generator, sigma_rc: tuple[float, float]) -> np.ndarray:
+def smooth_noise(shape: tuple[int, int], rng: np.random.Generator,
+                 sigma_rc: tuple[float, float]) -> np.ndarray:
     """Unit-variance Gaussian noise low-passed with sigma (rows, cols) texels; periodic (it tiles)."""
     white = rng.standard_normal(shape)
     kr = np.fft.fftfreq(shape[0])[:, None]
@@ -146,7 +151,7 @@ def _shifts(shape, periodic: bool):
     return [(dx, dy) for dx in (-w, 0, w) for dy in (-h, 0, h)] if periodic else [(0, 0)]
 
 
-def draw_scratches(shape, rng: np.random.Generator, count: int, texel_m: float,
+def draw_scratches(shape: tuple[int, int], rng: np.random.Generator, count: int, texel_m: float,
                    length_m: tuple[float, float], width_px: int = 1, periodic: bool = False,
                    through: list[tuple[float, float]] | None = None) -> np.ndarray:
     """Coverage (0..1) of `count` thin, slightly curved scratches with uneven depth along them.
@@ -179,7 +184,7 @@ def draw_scratches(shape, rng: np.random.Generator, count: int, texel_m: float,
     return layer.astype(np.float32) / 255.0
 
 
-def draw_marks(shape, marks: list[Mark], texel_m: float, rng: np.random.Generator,
+def draw_marks(shape: tuple[int, int], marks: list[Mark], texel_m: float, rng: np.random.Generator,
                periodic: bool = False) -> np.ndarray:
     """Darkness (0..1, a share of the surface level) of soft, slightly irregular dark marks."""
     h, w = shape
@@ -207,8 +212,10 @@ def draw_marks(shape, marks: list[Mark], texel_m: float, rng: np.random.Generato
     return dark
 
 
-def place_marks(rng: np.random.Generator, size_m, keep_clear, kinds, periodic: bool = False,
-                edge_m: float = 0.0015) -> list[Mark]:
+def place_marks(rng: np.random.Generator, size_m: tuple[float, float],
+                keep_clear: Sequence[tuple[tuple[float, float], float]],
+                kinds: Iterable[tuple[int, tuple[float, float], tuple[float, float], tuple[float, float]]],
+                periodic: bool = False, edge_m: float = 0.0015) -> list[Mark]:
     """Marks of each kind (count, (min, max) length_m, (min, max) aspect, (min, max) darkness),
     placed uniformly (`edge_m` inside the surface unless it is `periodic`) and at least
     MARK_CLEARANCE_M from the rim of every hole in `keep_clear` ((x, y), radius). The first mark of
@@ -247,8 +254,8 @@ def chamfer_shading(light: Light, phi: np.ndarray, slope_rad: float = math.radia
     return light.lambert(normals) / light.lambert(np.array([0.0, 0.0, 1.0]))
 
 
-def draw_chamfers(img: np.ndarray, holes_px, radius_px: float, width_px: float, light: Light,
-                  albedo_gain: float, bore: float) -> None:
+def draw_chamfers(img: np.ndarray, holes_px: Iterable[tuple[float, float]], radius_px: float,
+                  width_px: float, light: Light, albedo_gain: float, bore: float) -> None:
     """Chamfer rings (width_px wide outside radius_px) and the dark bore inside, in place."""
     reach = int(radius_px + width_px + 3)
     for hx, hy in holes_px:
@@ -268,7 +275,8 @@ def draw_chamfers(img: np.ndarray, holes_px, radius_px: float, width_px: float, 
         patch *= (1.0 - in_ring - in_bore + in_ring * ring + in_bore * bore)[:, :, None]
 
 
-def wood_rings(shape, rng: np.random.Generator, texel_m: float, spacing_m: tuple[float, float]) -> np.ndarray:
+def wood_rings(shape: tuple[int, int], rng: np.random.Generator, texel_m: float,
+               spacing_m: tuple[float, float]) -> np.ndarray:
     """Growth rings of flat-sawn wood (0 = earlywood, 1 = the dark latewood line), the grain
     running along columns (x); wavy, with uneven ring widths; periodic along the grain."""
     h, w = shape
@@ -293,8 +301,8 @@ def _rgb(base, shade: np.ndarray) -> np.ndarray:
 
 # --- the surfaces ------------------------------------------------------------------------------
 
-def block_top(style: str, size_m: tuple[float, float], holes_m, hole_radius_m: float,
-              light: Light) -> Texture:
+def block_top(style: str, size_m: tuple[float, float], holes_m: Sequence[tuple[float, float]],
+              hole_radius_m: float, light: Light) -> Texture:
     """The block's top face (frame: origin at its corner (min x, min y), m): grain, scratches
     (some near holes), dark marks kept MARK_CLEARANCE_M from every hole's rim, chamfer rings.
     `hole_radius_m` is the radius of the holes' dark discs as drawn (where the chamfer starts)."""

@@ -9,9 +9,14 @@ method does not need to know.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from puma_sim import kinematics, names
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 def _fixed_part(link: kinematics.DHLink) -> np.ndarray:
@@ -22,7 +27,7 @@ def _turn(q: float) -> np.ndarray:
     return kinematics.dh_transform(q, kinematics.DHLink(0.0, 0.0, 0.0))
 
 
-def joint_transforms(q) -> list[tuple[str, str, np.ndarray]]:
+def joint_transforms(q: ArrayLike) -> list[tuple[str, str, np.ndarray]]:
     """(parent, child, 4x4 parent->child) for the six revolute joints at angles q (rad)."""
     q = np.asarray(q, dtype=float).reshape(6)
     out = []

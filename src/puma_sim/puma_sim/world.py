@@ -18,11 +18,15 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from puma_sim import camera, kinematics, lens, scene, sensor
 from puma_sim.params import SimParams
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 @dataclass(frozen=True)
@@ -50,7 +54,7 @@ PROBE_CLEARANCE_M = 2 * camera.NEAR_M
 
 
 class SimWorld:
-    def __init__(self, params: SimParams | None = None):
+    def __init__(self, params: SimParams | None = None) -> None:
         import pybullet as pb
 
         self.params = params or SimParams()
@@ -132,10 +136,10 @@ class SimWorld:
     def start_joints(self) -> np.ndarray:
         return self.tool_down_joints(*self.start_tip())
 
-    def tool_down_joints(self, x, y, z, theta6) -> np.ndarray:
+    def tool_down_joints(self, x: float, y: float, z: float, theta6: float) -> np.ndarray:
         return kinematics.tool_down_joints(x, y, z, theta6, self.params.probe_length_m)
 
-    def set_joints(self, q, t_s: float | None = None) -> None:
+    def set_joints(self, q: ArrayLike, t_s: float | None = None) -> None:
         """Move the arm to q; t_s (simulated s) records the motion for the exposure's blur."""
         self.q = np.array(q, dtype=float).reshape(6)
         self._record_motion(t_s)
@@ -153,12 +157,13 @@ class SimWorld:
     def tip_pose(self) -> np.ndarray:
         return kinematics.tip_pose(self.q, self.params.probe_length_m)
 
-    def camera_pose(self, q=None) -> np.ndarray:
+    def camera_pose(self, q: ArrayLike | None = None) -> np.ndarray:
         """4x4 base_link -> camera optical frame (at joints q, default the current ones)."""
         return kinematics.forward(self.q if q is None else q) @ self.T_flange_cam
 
     # --- camera ---
-    def project(self, points, q=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def project(self, points: ArrayLike,
+                q: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Where base_link points (N x 3) appear in the frame: (u, v, in_front), through the lens,
         at joints q (default the current ones).
 
