@@ -629,9 +629,24 @@ class _Procedure:
         view = self.vision.peek()
         if view.state == 'tracking':
             return
-        self._note(Phase.SWEEPING, f'the hole is reported {view.state} back where the sweep last saw it '
-                                   f'clear: selected again at ({look.u:.1f}, {look.v:.1f}) px')
-        self.vision.select(look.u, look.v)
+        where = f'the hole is reported {view.state} back where the sweep last saw it clear'
+        try:
+            self.vision.select(look.u, look.v)
+        except FeatureLost as failed:
+            # Detection lists no hole that touches the peg's self-mask, where a hole beside the
+            # peg's image can be. The tracker still holds the track: at rest, it may find the
+            # hole again itself; if not, the goal goes on with the hole hidden there.
+            if self.vision.peek().state != 'occluded':
+                raise
+            try:
+                self._feature()
+                found = 'the tracker found it again at rest'
+            except FeatureOccluded:
+                found = 'the tracker still holds it hidden'
+            self._note(Phase.SWEEPING, f'{where}, and it could not be selected again there ({failed}): '
+                                       f'{found}')
+            return
+        self._note(Phase.SWEEPING, f'{where}: selected again at ({look.u:.1f}, {look.v:.1f}) px')
 
     def _look(self) -> Look:
         view = self.vision.peek()

@@ -86,14 +86,21 @@ class SyntheticCell(SweepSamples):
         # them: the hole is occluded behind it, as the tracker would report; None = out of view.
         self.peg_image: tuple | None = None
         self.mask_learned = True  # the tracker has learned the peg's image as its self-mask
+        self.mask_short_px = 0.0  # the learned mask misses this wide a rim of the peg's image
         # A tracker whose prediction goes on behind the peg: once the hole is hidden it is held
         # hidden (not found again where it reappears) until it is selected again.
         self.sticky_occlusion = False
+        # ... unless it measures the hole at rest clear of the peg: it finds a still hole again
+        self.release_hidden_at_rest = False
         self._held_hidden = False
         # A hole this close to the peg's image (px) flickers: every look (peek) and every sweep
         # sample reports it occluded, as the tracker's partly-hidden rule does beside the self-mask
         # in noise, while a measurement at rest (several frames) still finds it.
         self.flicker_within_px = 0.0
+        # A hole this close to the peg's image (px) cannot be selected once the arm has moved: the
+        # tracker's detection then lists no candidate there (it learns the self-mask from motion and
+        # drops a candidate that touches it).
+        self.unselectable_within_px = 0.0
         self.moves: list[Pose] = []
         super().__init__()
 
@@ -130,6 +137,8 @@ class SyntheticCell(SweepSamples):
         if self.peg_clearance_px(uv) < 0:
             self._held_hidden = self.sticky_occlusion
             raise FeatureOccluded('feature occluded: behind the peg')
+        if self._held_hidden and at_rest and self.release_hidden_at_rest:
+            self._held_hidden = False
         if self._held_hidden:
             raise FeatureOccluded('feature occluded: not found where the tracker predicts it')
         return uv + self.rng.normal(0.0, self.noise_px, 2)
@@ -170,6 +179,9 @@ class SyntheticCell(SweepSamples):
         uv = self.project(self.state)
         if uv is None or math.hypot(uv[0] - u, uv[1] - v) > 10.0:
             raise FeatureLost(f'no feature within 10 px of ({u:.1f}, {v:.1f})')
+        if self.moves and self.peg_clearance_px(uv) < self.unselectable_within_px:
+            raise FeatureLost(f'feature not selected: no feature within 10 px of ({u:.1f}, {v:.1f}): the '
+                              f'hole beside the peg\'s self-mask is no candidate')
         self._held_hidden = False
         return float(uv[0]), float(uv[1])
 
@@ -183,7 +195,7 @@ class SyntheticCell(SweepSamples):
             return FeatureView('lost', math.nan, math.nan, math.inf, 'the hole left the image')
         clearance = self.peg_clearance_px(uv)
         hidden = clearance < self.flicker_within_px or clearance < 0 or self._held_hidden
-        told = clearance if self.mask_learned else math.inf  # the tracker's word: from its mask
+        told = clearance + self.mask_short_px if self.mask_learned else math.inf  # (the tracker's: its mask)
         return FeatureView('occluded' if hidden else 'tracking', float(uv[0]), float(uv[1]), told)
 
     def image_size(self) -> tuple[int, int]:
@@ -201,7 +213,7 @@ class SyntheticCell(SweepSamples):
         for start, end, half in parts:
             a, b = np.array(start, float), np.array(end, float)
             k = np.clip((pixels - a) @ (b - a) / float((b - a) @ (b - a)), 0.0, 1.0)
-            hidden |= np.hypot(*(pixels - a - k[:, None] * (b - a)).T) < half
+            hidden |= np.hypot(*(pixels - a - k[:, None] * (b - a)).T) < half - self.mask_short_px
         return hidden.reshape(IMAGE_H, IMAGE_W).astype(np.uint8)
 
     def start_sweep(self) -> int:

@@ -7,9 +7,9 @@ import pytest
 from synthetic_cell import default_cell
 from test_alignment import align
 
-from peg_align_control.alignment import AlignmentSettings
+from peg_align_control.alignment import AlignmentSettings, first_sweep_direction
 from peg_align_control.clear_aim import ClearAim, PegImage, aim, reachable_target
-from peg_align_control.protocols import Outcome
+from peg_align_control.protocols import Outcome, Pose
 
 RULE = ClearAim()
 
@@ -99,3 +99,25 @@ def test_a_hole_that_starts_beside_the_pegs_image_is_stepped_clear_before_it_is_
     assert result.outcome == Outcome.ALIGNED, result.message
     assert cell.lateral_error_m() < 0.2e-3
     assert any("clear of the peg's image" in fb.message for fb in seen), [fb.message for fb in seen]
+
+
+def test_a_hole_hidden_back_where_the_sweep_saw_it_clear_and_not_selectable_there_is_followed_on():
+    """The tracker's self-mask misses a rim of the peg's image: the first sweep carries the hole
+    behind it, and back at the start angle the tracker still holds the hole hidden. Detection
+    lists no hole that close to the peg, so selecting it there again fails: the goal goes on
+    with the track (found again at rest), and aligns."""
+    cell = default_cell(0.05, 0)
+    s = cell.state
+    u, v = cell.project(s)
+    first = first_sweep_direction(s.theta6, math.pi / 2, (-cell.theta6_limit, cell.theta6_limit))
+    towards_top = cell.project(Pose(s.x, s.y, s.z, s.theta6 + first * math.radians(5)))[1] < v
+    edge = v - 6.0 - 10.0 if towards_top else v + 6.0 + 10.0  # the shaft's axis, its edge 6 px away
+    cell.peg_image = ((u - 60.0, edge), (u + 60.0, edge), 10.0)
+    cell.mask_short_px = 8.0
+    cell.sticky_occlusion = cell.release_hidden_at_rest = True
+    cell.unselectable_within_px = 10.0
+    seen = []
+    result = align(cell, AlignmentSettings(insert=False), on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    assert any('could not be selected again there' in fb.message for fb in seen), [fb.message for fb in seen]
