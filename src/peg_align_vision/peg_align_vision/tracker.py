@@ -243,6 +243,10 @@ def measure(image: np.ndarray, u: float, v: float, config: TrackerConfig,
 
 MAX_EXTRAPOLATION_INTERVALS = 4
 THETA_STILL_RAD = 1e-4  # joint 6 counts as not turning below this change
+# The image motion per radian is measured over at least this much turn: over the sliver of a
+# turn a frame can catch as joint 6 starts, the measurement's own noise divided by it would
+# carry a hidden hole's prediction tens of pixels off, onto a neighbouring hole.
+RATE_BASELINE_RAD = 0.03
 TRANSLATION_PX = 1.0  # the feature moved this far at constant theta: the arm translated
 HISTORY_SAMPLES = 400  # tracked (theta, u, v) kept for the image-ellipse prediction
 NOMINAL_FRAME_S = 1.0 / 30.0  # occlusion time per frame when frames carry no times
@@ -277,6 +281,7 @@ class WindowTracker:
         self._period: float | None = None  # shortest interval seen between frames (s): the frame period
         self._anchor: tuple | None = None  # (u, v, theta) of the last measurement
         self._rate: np.ndarray | None = None  # px per rad of joint 6 at the last measurement
+        self._rate_base: tuple | None = None  # (u, v, theta) that image motion per radian is measured from
         self._history: list[tuple[float, float, float]] = []  # (theta, u, v) at this arm position
         self._ellipse = None  # image-ellipse fitted to the history when the occlusion began
         self._occluded_s = 0.0  # frame time spent OCCLUDED so far
@@ -310,7 +315,7 @@ class WindowTracker:
         unit quaternion: with it a hole hidden in a translation moves as the tool does.
         """
         self._velocity, self._t, self._period = np.zeros(2), t, None
-        self._anchor, self._rate, self._history = None, None, []
+        self._anchor, self._rate, self._rate_base, self._history = None, None, None, []
         self._darkness.clear()
         self._jacobian.reset()
         self._measured, self._closing_radius = None, None
@@ -583,14 +588,21 @@ class WindowTracker:
         """The motion model's evidence: image motion per radian and this position's ellipse samples."""
         if theta is None or self._anchor is None or self._anchor[2] is None:
             self._history, self._rate = ([] if theta is None else [(theta, m.u, m.v)]), None
+            self._rate_base = None
         else:
             u0, v0, theta0 = self._anchor
             turned = wrap_angle(theta - theta0)
             if abs(turned) > THETA_STILL_RAD:
-                self._rate = np.array([m.u - u0, m.v - v0]) / turned
                 self._history = (self._history + [(theta, m.u, m.v)])[-HISTORY_SAMPLES:]
+                bu, bv, btheta = self._rate_base or self._anchor
+                span = wrap_angle(theta - btheta)
+                if abs(span) >= RATE_BASELINE_RAD:
+                    self._rate, self._rate_base = np.array([m.u - bu, m.v - bv]) / span, (m.u, m.v, theta)
+                elif self._rate_base is None:
+                    self._rate_base = self._anchor
             elif math.hypot(m.u - u0, m.v - v0) > TRANSLATION_PX:
                 self._history, self._rate = [(theta, m.u, m.v)], None  # the arm translated: a new ellipse
+                self._rate_base = None
             else:
                 return  # same angle, same place: keep the anchor so that a slow translation adds up
         self._anchor = (m.u, m.v, theta)

@@ -314,3 +314,29 @@ def test_a_detection_asked_to_stop_ends_before_its_next_seed(monkeypatch):
     with pytest.raises(tracker.DetectionStopped, match='stopped after 3 of'):
         tracker.detect(image, stop=lambda: len(measured) >= 3)
     assert len(measured) == 3
+
+
+def test_a_hole_hidden_as_the_turn_starts_is_not_carried_onto_its_neighbour():
+    """Joint 6 starts turning: the first frame of the turn catches only a sliver of it (0.0003
+    rad), and the hole's measurement there is 0.3 px off, as it can be beside the peg. The hole
+    is then hidden for five frames while its neighbour, 17 px further out on the same ray, turns
+    with it. The image motion per radian measured over that sliver would carry the prediction
+    onto the neighbour; the track must wait for its own hole and take it again."""
+    centre, radius, gap = np.array([128.0, 121.0]), 40.0, 17.0
+
+    def on_ray(theta, r):
+        return centre + r * np.array([math.cos(theta), math.sin(theta)])
+
+    thetas = [0.3, 0.3003] + [0.3003 + k * 0.0167 for k in range(1, 12)]
+    track = WindowTracker()
+    assert track.start(frame(on_ray(thetas[0], radius), on_ray(thetas[0], radius + gap)),
+                       *on_ray(thetas[0], radius), t=0.0, theta=thetas[0]).state is TrackState.TRACKING
+    for k, theta in enumerate(thetas[1:], start=1):
+        hole, neighbour = on_ray(theta, radius + (0.3 if k == 1 else 0.0)), on_ray(theta, radius + gap)
+        hidden = 2 <= k <= 6
+        result = track.update(frame(*([neighbour] if hidden else [hole, neighbour])), t=k / 30.0, theta=theta)
+        truth = on_ray(theta, radius)
+        assert math.hypot(result.u - neighbour[0], result.v - neighbour[1]) > 8.0, (k, result)
+        if not hidden and k > 1:
+            assert result.state is TrackState.TRACKING, (k, result.reason)
+            assert math.hypot(result.u - truth[0], result.v - truth[1]) < 0.3, (k, result)
