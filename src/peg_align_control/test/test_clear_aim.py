@@ -94,11 +94,7 @@ def test_a_hole_that_starts_beside_the_pegs_image_is_stepped_clear_before_it_is_
     u, v = cell.project(cell.state)
     cell.peg_image = ((u - 80.0, v + 6.0), (u + 8.0, v + 6.0), 3.0)  # its edge 3 px below the hole
     cell.flicker_within_px = 6.0
-    seen = []
-    result = align(cell, AlignmentSettings(insert=False), on_feedback=seen.append)
-    assert result.outcome == Outcome.ALIGNED, result.message
-    assert cell.lateral_error_m() < 0.2e-3
-    assert any("clear of the peg's image" in fb.message for fb in seen), [fb.message for fb in seen]
+    assert_aligns_saying(cell, "clear of the peg's image")
 
 
 def test_a_hole_hidden_back_where_the_sweep_saw_it_clear_and_not_selectable_there_is_followed_on():
@@ -116,8 +112,13 @@ def test_a_hole_hidden_back_where_the_sweep_saw_it_clear_and_not_selectable_ther
     cell.mask_short_px = 8.0
     cell.sticky_occlusion = cell.release_hidden_at_rest = True
     cell.unselectable_within_px = 10.0
+    assert_aligns_saying(cell, 'could not be selected again there')
+
+
+def assert_aligns_saying(cell, words):
+    """The goal aligns within 0.2 mm, and a feedback message says `words`."""
     seen = []
     result = align(cell, AlignmentSettings(insert=False), on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED, result.message
     assert cell.lateral_error_m() < 0.2e-3
-    assert any('could not be selected again there' in fb.message for fb in seen), [fb.message for fb in seen]
+    assert any(words in fb.message for fb in seen), [fb.message for fb in seen]

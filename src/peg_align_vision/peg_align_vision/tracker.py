@@ -594,12 +594,12 @@ class WindowTracker:
             turned = wrap_angle(theta - theta0)
             if abs(turned) > THETA_STILL_RAD:
                 self._history = (self._history + [(theta, m.u, m.v)])[-HISTORY_SAMPLES:]
-                bu, bv, btheta = self._rate_base or self._anchor
+                if self._rate_base is None:
+                    self._rate_base = self._anchor
+                bu, bv, btheta = self._rate_base
                 span = wrap_angle(theta - btheta)
                 if abs(span) >= RATE_BASELINE_RAD:
                     self._rate, self._rate_base = np.array([m.u - bu, m.v - bv]) / span, (m.u, m.v, theta)
-                elif self._rate_base is None:
-                    self._rate_base = self._anchor
             elif math.hypot(m.u - u0, m.v - v0) > TRANSLATION_PX:
                 self._history, self._rate = [(theta, m.u, m.v)], None  # the arm translated: a new ellipse
                 self._rate_base = None
