@@ -14,26 +14,21 @@ point under the peg) may lie outside the image. For each scene the simulator's g
 tells which of those a user meets in it; that is printed with the scene, so that failures can
 be related to causes.
 
-Each scene runs under three loops, with the product's launcher (simulator, tracker, fitter,
+Each scene runs under two loops, with the product's launcher (simulator, tracker, fitter,
 align server as processes over DDS) and `align_client --sim-target --sim-truth`:
 
-    product   the defaults: J probed once and kept up to date (docs/design.md section 6.8;
-              adaptive sweeps stay off)
-    envelope  the operating envelope (docs/design.md section 6.5) without the kept J: J probed at
-              every position, every sweep the goal's full angle: align_server.kept_jacobian=false,
-              align_server.adaptive_sweeps=false
-    paper     the paper's loop: `--stop-rule paper`, and align_server.projective_centre=false,
-              align_server.max_step_corrections=0, align_server.planned_sweeps=false
+    product   the product's method, the default (docs/design.md section 3)
+    paper     the paper's loop and stop rule: `--method paper --stop-rule paper`
 
 Per loop: success, final error, positions, probe moves, joint-6 turn swept and the goal's
 duration on the robot's clock (Align.Result.swept_angle and duration).
 
-Targets (the envelope), product loop over 50 trials: success (aligned and inserted) >= 98%, final
+Targets, product loop over 50 trials: success (aligned and inserted) >= 98%, final
 lateral error median <= 0.05 mm and max <= 0.2 mm, every failure listed with its cause.
-Targets (the kept J), product loop, the same 50 scenes: median probe moves <= 2, median swept
+Targets (motion economy), product loop, the same 50 scenes: median probe moves <= 2, median swept
 angle <= pi rad, median duration <= 12 s simulated, with success and accuracy as above.
 
-    python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops product,envelope,paper]
+    python benchmarks/bench_align.py [--trials 50] [--seed 1] [--loops product,paper]
                                      [--rtf 2] [--only N,M] [--preset realistic] [--load N]
                                      [--rows FILE] [--resume]
 
@@ -93,10 +88,7 @@ NO_IMAGE_RETRIES = 5
 
 LOOPS = {  # name: (align_client options, parameter overrides)
     'product': ((), ()),
-    'envelope': ((), ('align_server.kept_jacobian=false', 'align_server.adaptive_sweeps=false')),
-    'paper': (('--stop-rule', 'paper'), ('align_server.projective_centre=false',
-                                         'align_server.max_step_corrections=0',
-                                         'align_server.planned_sweeps=false')),
+    'paper': (('--method', 'paper', '--stop-rule', 'paper'), ()),
 }
 
 

@@ -4,9 +4,10 @@ Each scenario starts puma_sim_node, tracker_node, ellipse_fitter_node and align_
 product's own configuration (config/align_demo.yaml through the launcher's loader), clicks the
 target hole where the simulator says it is (as an operator would), aligns and inserts, then asks
 the simulator's ground truth (evaluation only) for the lateral error and the insertion verdict.
-A second group checks the server's contract: bad goals rejected (with the reason the server
-logs), one goal at a time, cancel (answered, the arm stopped part-way through its move). The last
-runs the installed launcher and align_client, as a user does, on the paper's loop.
+A second group checks the server's contract: bad goals accepted and ended at once ABORTED with
+OUTCOME_INVALID_GOAL and the reason in the result, one goal at a time, cancel (answered, the arm
+stopped part-way through its move). The last runs the installed launcher and align_client, as a
+user does, on the paper's loop.
 """
 
 import json
@@ -105,11 +106,15 @@ class ArmRecord:
         self.tip.append((stamp_s(msg.header.stamp), np.array([p.x, p.y, p.z])))
 
 
-def rejections(server) -> list[str]:
-    """The reasons align_server gave for the goals it rejected (its WARN lines, on /rosout too,
-    where align_client prints them from), oldest first."""
-    marker = names.GOAL_REJECTED_LOG + ': '
-    return [line.split(marker, 1)[1] for line in server.output().splitlines() if marker in line]
+def assert_invalid(node, handle, reason):
+    """The goal was accepted and ended at once ABORTED, INVALID_GOAL, with `reason` in its result."""
+    assert handle.accepted
+    response = goal_result(node, handle, 30.0)
+    assert response.status == GoalStatus.STATUS_ABORTED, response
+    result = response.result
+    assert result.outcome == Align.Result.OUTCOME_INVALID_GOAL and not result.success, result.message
+    assert result.message.startswith('invalid goal: ') and reason in result.message, (reason, result.message)
+    assert not result.positions and result.probe_moves == 0
 
 
 def cancel_and_check(node, handle, samples, tol):
@@ -133,33 +138,32 @@ def cancel_and_check(node, handle, samples, tol):
     return np.asarray(after[-1])
 
 
-def test_bad_goals_are_rejected_and_one_goal_runs_at_a_time_and_cancel_stops(graph, ros_node):
-    server = graph()[names.ALIGN_SERVER_NODE]
+def test_bad_goals_end_invalid_with_a_reason_and_one_goal_runs_at_a_time_and_cancel_stops(graph, ros_node):
+    graph()
     arm = ArmRecord(ros_node)
     hole = sim_truth(ros_node, 0).holes[0]
     client = align_action(ros_node)
     good = dict(feature_u=hole.u, feature_v=hole.v)
     far_u, far_v = hole.u + 40.0, hole.v + 30.0
-    for k, (bad, reason) in enumerate([
+    for bad, reason in [
             (dict(feature_u=300.0, feature_v=50.0), 'pixel (300, 50) is outside the 256x242 image'),
             (dict(feature_u=math.nan, feature_v=hole.v), 'feature_u is not a number (nan)'),
             (dict(good, sweep_angle=0.0), 'sweep_angle must be in (0, 2 pi] rad (got 0)'),
             (dict(good, sweep_angle=7.0), 'sweep_angle must be in (0, 2 pi] rad (got 7)'),
             (dict(good, size_tolerance_px2=0.0), 'size_tolerance_px2 must be > 0 (got 0)'),
             (dict(good, probe_step=-0.005), 'probe_step is negative (-0.005)'),
-            (dict(feature_u=far_u, feature_v=far_v), f'no feature within 10 px of ({far_u:g}, {far_v:g})')]):
-        assert not send_goal(ros_node, client, **bad).accepted, bad
-        assert spin_until(ros_node, lambda k=k: len(rejections(server)) > k, 5.0), server.output()
-        assert reason in rejections(server)[k], (reason, rejections(server)[k])
+            (dict(good, method=7), 'method must be METHOD_PRODUCT (0), METHOD_PAPER (1) or '
+                                   'METHOD_SERVER_DEFAULT (255), got 7'),
+            (dict(feature_u=far_u, feature_v=far_v), f'no feature within 10 px of ({far_u:g}, {far_v:g})')]:
+        assert_invalid(ros_node, send_goal(ros_node, client, **bad), reason)
 
     phases = []
     assert spin_until(ros_node, lambda: arm.theta6 and arm.tip, 5.0)
     theta_start = arm.theta6[-1][1]
     running = send_goal(ros_node, client, lambda msg: phases.append(msg.feedback.phase), **good)
     assert running.accepted
-    assert not send_goal(ros_node, client, **good).accepted  # one goal at a time
-    assert spin_until(ros_node, lambda: len(rejections(server)) == 8, 5.0), server.output()
-    assert rejections(server)[-1] == 'another alignment is running (one goal at a time)'
+    busy = send_goal(ros_node, client, **good)  # one goal at a time; the running one goes on
+    assert_invalid(ros_node, busy, 'another alignment is running (one goal at a time)')
     assert spin_until(ros_node, lambda: Align.Feedback.PHASE_SWEEPING in phases, 60.0)
     # planned sweeps: the probes come first, at the sweep's start angle
     assert phases[:3] == [Align.Feedback.PHASE_SELECTING, Align.Feedback.PHASE_PROBING,
@@ -183,10 +187,9 @@ def test_bad_goals_are_rejected_and_one_goal_runs_at_a_time_and_cancel_stops(gra
 
 def test_launcher_and_align_client_run_the_papers_loop(launch, ros_node, tmp_path):
     """The installed `launcher` and `align_client`, started where `ros2 run` finds them, end to end
-    on the default scene, with the paper's loop: each step aims at the ellipse centre (C, F)
-    (`projective_centre` false) and is never corrected (`max_step_corrections` 0), J is probed
-    at every position and every sweep is a quarter turn (`kept_jacobian`, `adaptive_sweeps`
-    false)."""
+    on the default scene, with the paper's loop (`align_client --method paper`): each step aims at
+    the ellipse centre (C, F) and is never corrected, J is probed at every position and every sweep
+    is a quarter turn."""
     published = []  # the full result, positions and Jacobians, as bag_record would see it
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     ros_node.create_subscription(AlignResult, names.RESULT_TOPIC, published.append, latched)
@@ -195,12 +198,10 @@ def test_launcher_and_align_client_run_the_papers_loop(launch, ros_node, tmp_pat
                                  lambda m: m.final and ellipses.setdefault(m.sweep_id, m), 10)
     figures, summary = tmp_path / 'figures', tmp_path / 'result.json'
     client = [str(executable_path('peg_align_control', 'align_client')), '--sim-target', '--sim-truth',
-              '--figures', str(figures), '--json', str(summary)]
+              '--method', 'paper', '--figures', str(figures), '--json', str(summary)]
     run = launch(None, 'launcher', command=[
         str(executable_path('peg_align_bringup', 'launcher')), '--log-dir', str(tmp_path / 'logs'),
-        '-p', 'puma_sim_node.real_time_factor=2.0', '-p', 'align_server.projective_centre=false',
-        '-p', 'align_server.max_step_corrections=0', '-p', 'align_server.kept_jacobian=false',
-        '-p', 'align_server.adaptive_sweeps=false', '--', *client])
+        '-p', 'puma_sim_node.real_time_factor=2.0', '--', *client])
     assert spin_until(ros_node, lambda: run.returncode is not None, 300.0), run.output()
     assert run.returncode == 0, run.output()
     report = json.loads(summary.read_text())
@@ -239,7 +240,7 @@ def test_a_simulator_slower_than_real_time_does_not_time_out_its_moves(graph, ro
     # a move's duration on the robot's clock, so the move completes and the loop goes on to probe.
     # (timeout_s stays the product's: a short one would bound every service call too, and time
     # out on a busy machine; planned sweeps turn in chunks too short to tell the clocks apart.)
-    graph(real_time_factor=0.05, server={'planned_sweeps': False, 'adaptive_sweeps': False})
+    graph(real_time_factor=0.05, server={'method': 'paper'})  # the goal leaves the method to the server
     hole = sim_truth(ros_node, 0).holes[0]
     feedback = []
     handle = send_goal(ros_node, align_action(ros_node), lambda m: feedback.append(m.feedback),
@@ -278,7 +279,7 @@ def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays
     quick = dict(feature_u=hole.u, feature_v=hole.v, size_tolerance_px2=1e9, max_positions=1, insert=False,
                  stop_rule=Align.Goal.STOP_RULE_PAPER)
     first = send_goal(ros_node, client, **quick)
-    assert first.accepted, rejections(server)
+    assert first.accepted
     finished = goal_result(ros_node, first, 90.0)
     assert finished.status == GoalStatus.STATUS_SUCCEEDED, finished.result.message
     assert finished.result.outcome == Align.Result.OUTCOME_ALIGNED, finished.result.message
@@ -304,8 +305,8 @@ def test_cancels_of_finished_and_unknown_goals_are_answered_and_the_server_stays
     phases = []  # the sweep turned the camera: the hole is clicked where it is now
     quick.update(feature_u=now.holes[0].u, feature_v=now.holes[0].v)
     again = send_goal(ros_node, client, lambda msg: phases.append(msg.feedback.phase), **quick)
-    assert again.accepted, rejections(server)  # not left busy
-    assert spin_until(ros_node, lambda: phases and arm.tip, 30.0)  # running
+    assert again.accepted
+    assert spin_until(ros_node, lambda: phases and arm.tip, 30.0)  # running: the server was not left busy
     cancel_and_check(ros_node, again, arm.tip, 1e-5)
     # The server logs each cancel that reaches a goal: this one's line is there, and it is the
     # only one (none of the cancels above reached a goal, so none stopped the arm).

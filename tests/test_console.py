@@ -201,15 +201,15 @@ def test_the_console_page_shows_the_camera_starts_an_alignment_from_a_click_and_
         assert text_of(tab, 'outcome') == 'CANCELED'
         assert text_of(tab, 'outcome-message') == published[-1].message
 
-        # A goal from elsewhere (align_client, another console) runs: align_server's refusal
-        # reaches the page.
+        # A goal from elsewhere (align_client, another console) runs: align_server ends the page's
+        # goal at once as invalid, and its reason reaches the page.
         action = align_action(ros_node)
         click_hole = sim_truth(ros_node, target).holes[target]
         other = send_goal(ros_node, action, feature_u=click_hole.u, feature_v=click_hole.v, insert=False)
         assert other.accepted
         click_target(tab)
         tab.wait_for('document.getElementById("notice").textContent.includes('
-                     '"goal rejected: another alignment is running")', 15.0,
+                     '"invalid goal: another alignment is running")', 15.0,
                      "align_server's refusal on the page")
         wait_future(ros_node, other.cancel_goal_async(), 10.0)
         goal_result(ros_node, other, 30.0)

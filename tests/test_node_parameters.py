@@ -18,7 +18,7 @@ CASES = [
     ('peg_align_vision', 'tracker_node', {'max_jump_px': 20.0}, 'max_jump_px'),        # > window / 2
     ('peg_align_vision', 'ellipse_fitter_node', {'joint_name': 3.5}, 'joint_name'),    # wrong type
     ('peg_align_control', 'align_server', {'timeout_s': 0.0}, 'timeout_s'),            # out of range
-    ('peg_align_control', 'align_server', {'max_step_corrections': 'many'}, 'max_step_corrections'),
+    ('peg_align_control', 'align_server', {'method': 'fastest'}, 'method must be one of'),  # no such loop
 ]
 
 

@@ -22,7 +22,6 @@ from collections import deque
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from rcl_interfaces.msg import Log
 from rclpy.action import ActionClient
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -34,7 +33,6 @@ from peg_align_common import contract, grey_image, vision_names
 from peg_align_common.grey_image import BadImage
 from peg_align_common.node_support import (
     LATCHED,
-    ROSOUT_READER,
     Spec,
     ThrottledWarnings,
     declare,
@@ -60,8 +58,7 @@ PARAMS = (
     Spec('candidates_period_s', 1.0, 's (wall) between /tracker/detect calls while no alignment runs',
          0.1, 60.0, read_only=True),
 )
-GOAL_ANSWER_S = 10.0  # s (wall) for align_server to accept or reject a goal
-REJECTION_LOG_S = 2.0  # s (wall) to wait for the rejection's reason on /rosout
+GOAL_ANSWER_S = 10.0  # s (wall) for align_server to accept a goal
 CANCEL_ANSWER_S = 5.0
 DETECT_ANSWER_S = 10.0  # s (wall): a detect call unanswered this long is dropped (a tracker restarted)
 RESULT_TOPIC_GRACE_S = 5.0  # s (wall): the latched /align/result ends the goal if the action's reply is lost
@@ -82,7 +79,6 @@ class ConsoleNode(Node):
         self._goal_lock = threading.Lock()
         self._handle = None
         self._topic_result: tuple[float, object] | None = None  # (monotonic s, AlignResult) of this goal
-        self._rejections: deque[tuple[float, str]] = deque(maxlen=16)
         # rclpy's action client is not safe to call from another thread (a reply can come before
         # its future is registered): the page's requests run on the executor, queued here.
         self._calls: deque = deque()
@@ -93,7 +89,6 @@ class ConsoleNode(Node):
         self.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 50)
         self.create_subscription(ImageEllipse, relative(vision_names.ELLIPSE_TOPIC), self._on_ellipse, 10)
         self.create_subscription(AlignResult, relative(names.RESULT_TOPIC), self._on_result, LATCHED)
-        self.create_subscription(Log, '/rosout', self._on_log, ROSOUT_READER)
         self._action = ActionClient(self, Align, relative(names.ALIGN_ACTION))
         self._detect = self.create_client(DetectFeatures, relative(vision_names.DETECT_SERVICE))
         self._detecting: tuple[float, object] | None = None  # (monotonic s, future) of the open call
@@ -147,10 +142,6 @@ class ConsoleNode(Node):
             self.get_logger().warning('no action result for the goal: its /align/result is shown instead')
             self.state.finished(_summary(seen[1]))
             self._handle, self._topic_result = None, None
-
-    def _on_log(self, msg):
-        if msg.name == names.ALIGN_SERVER_NODE and msg.msg.startswith(names.GOAL_REJECTED_LOG):
-            self._rejections.append((time.monotonic(), msg.msg[len(names.GOAL_REJECTED_LOG):].lstrip(': ')))
 
     def _ask_candidates(self):
         if self._detecting is not None:
@@ -211,7 +202,6 @@ class ConsoleNode(Node):
             goal = Align.Goal(feature_u=request.u, feature_v=request.v, insert=request.insert,
                               stop_rule=(Align.Goal.STOP_RULE_PAPER if request.stop_rule == 'paper'
                                          else Align.Goal.STOP_RULE_NOISE_AWARE))
-            sent_at = time.monotonic()
             self.state.goal_sent(request)
             answer = self._on_executor(lambda: self._action.send_goal_async(
                 goal, feedback_callback=self._on_feedback))
@@ -222,17 +212,10 @@ class ConsoleNode(Node):
                 reason = f'align_server did not answer within {GOAL_ANSWER_S:g} s'
                 self.state.goal_answered(False, reason)
                 return False, reason
-            if not handle.accepted:
-                deadline = time.monotonic() + REJECTION_LOG_S
-                def answered():
-                    return any(t >= sent_at for t, _ in tuple(self._rejections))
-
-                while time.monotonic() < deadline and not answered():
-                    time.sleep(0.05)
-                reasons = [r for t, r in list(self._rejections) if t >= sent_at]
-                reason = reasons[-1] if reasons else 'align_server rejected the goal (see its log)'
+            if not handle.accepted:  # (align_server accepts every goal and aborts a bad one with its reason)
+                reason = 'align_server rejected the goal'
                 self.state.goal_answered(False, reason)
-                return False, f'goal rejected: {reason}'
+                return False, reason
             self._handle, self._topic_result = handle, None
             self.state.goal_answered(True)
             self._calls.append(lambda: handle.get_result_async().add_done_callback(

@@ -182,11 +182,14 @@ class ConsoleState:
                 self._alignment['note'] = message
 
     def finished(self, result: dict) -> None:
-        """The alignment's result (from this console's goal or the server's latched topic)."""
+        """The alignment's result (from this console's goal or the server's latched topic). An
+        invalid goal's reason is also the notice: the goal never started."""
         with self._lock:
             self._result = result
             if self._alignment is not None:
                 self._alignment.update(running=False, phase='done')
+        if result.get('outcome') == 'INVALID_GOAL':
+            self.notice(result.get('message') or 'invalid goal')
 
     def notice(self, text: str) -> None:
         with self._lock:

@@ -63,6 +63,16 @@ def test_a_rejected_goal_is_not_running_and_its_reason_reaches_every_tab():
     assert snap['notice']['text'] == 'goal rejected: another alignment is running (one goal at a time)'
 
 
+def test_a_goal_ended_as_invalid_is_over_and_its_reason_is_the_notice():
+    state = _state()
+    state.goal_sent(model.AlignRequest(100.0, 80.0))
+    state.goal_answered(True)
+    reason = 'invalid goal: another alignment is running (one goal at a time)'
+    state.finished({'outcome': 'INVALID_GOAL', 'success': False, 'message': reason})
+    snap = state.snapshot()
+    assert not state.running and snap['notice']['text'] == reason
+
+
 def test_the_state_follows_the_alignment_and_is_plain_json():
     state = _state()
     state.goal_sent(model.AlignRequest(100.0, 80.0))

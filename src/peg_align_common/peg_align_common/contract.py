@@ -9,6 +9,8 @@ MOVE_TO_ACTION = '/puma/move_to'  # peg_align_interfaces/action/MoveTo: straight
 TOOL_POSE_TOPIC = '/puma/tool_pose'  # geometry_msgs/PoseStamped: the peg tip in BASE_FRAME
 JOINT_STATES_TOPIC = '/joint_states'  # sensor_msgs/JointState: THETA_JOINT's angle, for the fit
 THETA_JOINT = 'joint_6'  # the final axis the wrist camera turns with (a node parameter)
+# std_msgs/String, latched, optional: the URDF, whose limits of THETA_JOINT bound the sweeps
+ROBOT_DESCRIPTION_TOPIC = '/robot_description'
 BASE_FRAME = 'base_link'  # the frame of the tool pose and of every goal position
 
 # Camera driver.

@@ -9,7 +9,8 @@ Ctrl-C cancels the goal (the arm stops) and waits for the server to confirm. `--
 error and the insertion verdict; the controller itself never does.
 Its clock (the goal's duration in the summary) is the robot's when one publishes /clock (a
 simulator), else the wall's; `--ros-args -p use_sim_time:=true|false` decides it instead.
-Exit codes: 0 aligned, 1 failed, 2 rejected or nothing to talk to, 130 canceled.
+Exit codes: 0 aligned, 1 failed, 2 an invalid goal (the server's reason printed) or nothing to
+talk to, 130 canceled.
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ from pathlib import Path
 
 import rclpy
 from action_msgs.msg import GoalStatus
-from rcl_interfaces.msg import Log
 from rcl_interfaces.srv import GetParameters
 from rclpy.action import ActionClient
 from rclpy.parameter import Parameter
@@ -36,7 +36,6 @@ from peg_align_common import contract, grey_image, vision_names
 from peg_align_common.grey_image import BadImage
 from peg_align_common.node_support import (
     BAD_PARAMETERS_EXIT,
-    ROSOUT_READER,
     call_with_resend,
     init_rclpy,
     relative,
@@ -53,6 +52,10 @@ FIRST_IMAGE_WAIT_S = 10.0  # s (wall), how long a just-started tracker may take 
 NO_IMAGE_YET = vision_names.NO_IMAGE_YET
 WAITING_FOR_IMAGE = "waiting for the tracker's first camera image"
 SIM_NODE = 'puma_sim_node'
+
+
+METHODS = {'default': Align.Goal.METHOD_SERVER_DEFAULT, 'product': Align.Goal.METHOD_PRODUCT,
+           'paper': Align.Goal.METHOD_PAPER}  # --method
 
 
 def parse_args(argv):
@@ -72,6 +75,9 @@ def parse_args(argv):
     ap.add_argument('--max-positions', type=int, default=GOAL.max_positions, help='position budget')
     ap.add_argument('--stop-rule', choices=('paper', 'noise-aware'), default='noise-aware',
                     help='paper: S <= tolerance; noise-aware: also within the fit noise, last step applied')
+    ap.add_argument('--method', choices=tuple(METHODS), default='default',
+                    help="product or paper (the paper's loop, for comparison); default: align_server's "
+                         '`method` parameter')
     ap.add_argument('--no-insert', action='store_true', help='align only')
     ap.add_argument('--depth-mm', type=float, default=GOAL.insertion_depth * 1e3,
                     help='insertion depth below the hole top, mm')
@@ -92,12 +98,10 @@ class AlignClient:
         self.first_image = None
         self.track: list[tuple[float, float]] = []
         self.ellipses: dict[int, ImageEllipse] = {}
-        self.rejections: list[str] = []
         node.create_subscription(Image, relative(contract.IMAGE_TOPIC),
                                  self._on_image, qos_profile_sensor_data)
         node.create_subscription(FeaturePoint, relative(vision_names.FEATURE_TOPIC), self._on_feature, 100)
         node.create_subscription(ImageEllipse, relative(vision_names.ELLIPSE_TOPIC), self._on_ellipse, 10)
-        node.create_subscription(Log, '/rosout', self._on_log, ROSOUT_READER)
         self._phase = None
 
     def _on_image(self, msg):
@@ -112,10 +116,6 @@ class AlignClient:
     def _on_ellipse(self, msg):
         if msg.final and msg.valid:
             self.ellipses[msg.sweep_id] = msg
-
-    def _on_log(self, msg):
-        if msg.name == names.ALIGN_SERVER_NODE and msg.msg.startswith(names.GOAL_REJECTED_LOG):
-            self.rejections.append(msg.msg)
 
     def spin_until(self, predicate, timeout_s):
         deadline = time.monotonic() + timeout_s
@@ -228,7 +228,8 @@ def build_goal(args, pixel) -> Align.Goal:
         probe_step=args.probe_mm * 1e-3, size_tolerance_px2=args.tolerance, max_positions=args.max_positions,
         insert=not args.no_insert, insertion_depth=args.depth_mm * 1e-3,
         stop_rule=(Align.Goal.STOP_RULE_PAPER if args.stop_rule == 'paper'
-                   else Align.Goal.STOP_RULE_NOISE_AWARE))
+                   else Align.Goal.STOP_RULE_NOISE_AWARE),
+        method=METHODS[args.method])
 
 
 def run(client: AlignClient, args) -> int:
@@ -258,10 +259,8 @@ def run(client: AlignClient, args) -> int:
     print(f'aligning with the feature at ({pixel[0]:.2f}, {pixel[1]:.2f}) px', flush=True)
     sent = client.action.send_goal_async(build_goal(args, pixel), feedback_callback=client.on_feedback)
     handle = client.wait(sent, 10.0, 'goal')
-    if not handle.accepted:
-        client.spin_until(lambda: client.rejections, 2.0)
-        reason = client.rejections[-1] if client.rejections else f'{names.GOAL_REJECTED_LOG} (see its log)'
-        print(reason, file=sys.stderr)
+    if not handle.accepted:  # (align_server accepts every goal and aborts a bad one with its reason)
+        print(f'{names.ALIGN_ACTION} rejected the goal', file=sys.stderr)
         return 2
     watch = ResultWatch(client, handle)
     try:
@@ -279,6 +278,9 @@ def run(client: AlignClient, args) -> int:
         handle.cancel_goal_async()
         return 1
     result = response.result
+    if result.outcome == Align.Result.OUTCOME_INVALID_GOAL:
+        print(result.message, file=sys.stderr)
+        return 2
     sim_s = (client.node.get_clock().now() - sim_start).nanoseconds * 1e-9
     wall_s = time.monotonic() - wall_start
     client.spin_until(lambda: len(client.ellipses) >= len(result.positions), 2.0)

@@ -1,16 +1,15 @@
 """align_server: the /align action (Yoshimi and Allen 1995), wiring only.
 
 The loop is `alignment.run_alignment`; `ros_adapters` gives it the robot (/puma/move_to,
-/joint_states) and the vision (/tracker/*, /ellipse_fitter/sweep); `goal_validation` judges
-goals. One goal at a time.
+/joint_states, /robot_description) and the vision (/tracker/*, /ellipse_fitter/sweep);
+`goal_validation` judges goals. One goal at a time.
 
-Bad goals are REJECTED in goal_callback, as ROS users expect from `ros2 action send_goal`
-and from every action client (a goal that can never run should not be accepted), with the
-reason logged at WARN, and so on /rosout, where `align_client` picks it up and prints it. A
-problem found only after acceptance (e.g. the feature gone by the time it is selected) ends the
-goal aborted with its outcome code and message. Every finished goal's result is also
-published, latched, on /align/result (as `peg_align_interfaces/msg/AlignResult`, the same
-fields), so `ros2 topic echo` and bag_record see it.
+Every goal is accepted, and a bad one (bad numbers, a pixel on no hole, a second goal while one
+runs) is ended at once ABORTED with OUTCOME_INVALID_GOAL and the reason in the result's
+message, as nav2's servers do: the reason reaches every action client through the action
+itself, and the goal callback never blocks. Every finished goal's result is also published,
+latched, on /align/result (as `peg_align_interfaces/msg/AlignResult`, the same fields), so
+`ros2 topic echo` and bag_record see it.
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ import sys
 import threading
 from dataclasses import replace
 
-from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -28,10 +27,10 @@ from rclpy.node import Node
 from peg_align_common import contract, vision_names
 from peg_align_common.node_support import LATCHED, Spec, declare, relative, run_node
 from peg_align_control import names
-from peg_align_control.alignment import AlignmentResult, AlignmentSettings, Feedback, run_alignment
+from peg_align_control.alignment import AlignmentResult, Feedback, run_alignment
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
 from peg_align_control.input_watch import InputWatch
-from peg_align_control.protocols import AlignmentFailure, Outcome
+from peg_align_control.protocols import AlignmentFailure, Method, Outcome
 from peg_align_control.ros_adapters import RosRobot, RosVision, node_clock, stream_descriptions
 from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import AlignResult, PositionRecord
@@ -42,10 +41,12 @@ DEMO_HOLE_TOP_Z_M = 0.12
 DEMO_WORKSPACE_MIN_M = (0.40, -0.15, 0.09)
 DEMO_WORKSPACE_MAX_M = (0.70, 0.15, 0.22)
 
+METHODS = {'product': Method.PRODUCT, 'paper': Method.PAPER}  # the `method` parameter's values
+
 # Read once, at start-up: every one read-only, so that a `ros2 param set` is refused, not ignored.
 PARAMS = tuple(replace(spec, read_only=True) for spec in (
     Spec('joint_name', contract.THETA_JOINT, 'the final-axis joint the tool turns about (its angle is '
-         'move_to\'s theta6)', read_only=True),
+         'move_to\'s theta6; its limits are read from the driver\'s robot_description)'),
     Spec('hole_top_z_m', DEMO_HOLE_TOP_Z_M,
          'm, base_link Z of the holes\' top openings (the work surface): where insertion depth '
          'is measured from. A fact of the cell layout, not of the camera', -1.0, 2.0),
@@ -55,33 +56,16 @@ PARAMS = tuple(replace(spec, read_only=True) for spec in (
     Spec('settle_frames', 1, 'tracked frames skipped after each stop before averaging', 0, 30),
     Spec('select_radius_px', vision_names.SELECT_RADIUS_PX,
          'px, a goal pixel must be this close to a detected feature', 0.5, 100.0),
-    Spec('projective_centre', AlignmentSettings.projective_centre,
-         'step towards the projective axis image for large ellipses (false = the paper\'s (C, F))'),
-    Spec('max_step_corrections', AlignmentSettings.max_step_corrections,
-         're-probe and step again after a step that missed the axis image (0 = the paper)', 0, 10),
-    Spec('step_tolerance_px', AlignmentSettings.step_tolerance_px,
-         'px, a step that lands further than this from the axis image is corrected', 0.1, 50.0),
-    Spec('planned_sweeps', AlignmentSettings.planned_sweeps,
-         'probe at the sweep start, plan sweeps to keep the hole in view and clear of the peg, check '
-         'that the axis image is in view (false = the paper\'s mid-sweep probes and fixed sweeps)'),
-    Spec('kept_jacobian', AlignmentSettings.kept_jacobian,
-         'with planned sweeps: probe J once and keep it up to date from every step, re-probing only '
-         'when a step lands far from where it predicted (false = probe at every position)'),
-    Spec('kept_step_tolerance_px', AlignmentSettings.kept_step_tolerance_px,
-         'px, with the kept J: a step that lands further than this from its target is corrected', 0.05, 50.0),
-    Spec('kept_max_corrections', AlignmentSettings.kept_max_corrections,
-         'with the kept J: at most this many corrections of a step (each one small move; '
-         'max_step_corrections 0 turns them off too)', 0, 20),
-    Spec('adaptive_sweeps', AlignmentSettings.adaptive_sweeps,
-         'with planned sweeps: end a sweep clearly not aligned as soon as its running fit has what '
-         'the step needs (false, the default = always the goal\'s sweep angle)'),
+    Spec('method', next(iter(METHODS)),
+         'the loop of goals that leave the choice to the server (METHOD_SERVER_DEFAULT): product '
+         '(docs/design.md section 3) or paper (the paper\'s loop, for comparison)'),
     Spec('workspace_min_m', list(DEMO_WORKSPACE_MIN_M),
          'm, peg-tip box lower corner X, Y, Z (base_link) that probes and steps stay inside: the '
          'robot\'s workspace, a fact of the cell'),
     Spec('workspace_max_m', list(DEMO_WORKSPACE_MAX_M), 'm, peg-tip box upper corner X, Y, Z'),
-    Spec('timeout_s', 10.0, 's (wall clock), bound on every service call, goal acceptance and sensor '
-         'wait; a move gets twice its commanded duration plus this on the robot\'s clock (sim time '
-         'under use_sim_time), and this much wall time while that clock stands still', 0.5, 600.0),
+    Spec('timeout_s', 10.0, 's (wall clock), bound on every service call and sensor wait; a move gets '
+         'twice its commanded duration plus this on the robot\'s clock (sim time under use_sim_time), '
+         'and this much wall time while that clock stands still', 0.5, 600.0),
     Spec('max_input_age_s', 2.0, 's, on the robot\'s clock and on the wall clock both: while a goal runs, '
          'joint states, tool pose or tracked features that bring nothing new for this long (a stream '
          'that stopped; one that is only late still advances) end it STALE_INPUT', 0.1, 60.0),
@@ -89,11 +73,6 @@ PARAMS = tuple(replace(spec, read_only=True) for spec in (
 
 
 CLOCK_SAMPLE_S = 0.1  # wall s between looks at the robot's clock (ClockWatch)
-
-LOOP_PARAMS = ('projective_centre', 'max_step_corrections', 'step_tolerance_px',
-               'planned_sweeps', 'kept_jacobian', 'kept_step_tolerance_px', 'kept_max_corrections',
-               'adaptive_sweeps')  # -> AlignmentSettings
-
 
 def workspace_box(low, high) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The workspace parameters as a box; ValueError (a bad start parameter) saying what is wrong."""
@@ -111,6 +90,9 @@ class PhaseTimes:
     """Where a goal's time went, phase by phase, on the robot's clock (for the log)."""
 
     def __init__(self, start_s: float):
+        self.restart(start_s)
+
+    def restart(self, start_s: float) -> None:
         self.start_s = start_s  # robot clock when the goal was accepted (<= 0 or nan: not heard yet)
         self._phase, self._since = 'accepting', start_s
         self._spent: dict[str, float] = {}
@@ -146,11 +128,19 @@ def published_result(result: Align.Result) -> AlignResult:
     return AlignResult(**{name: getattr(result, name) for name in AlignResult.get_fields_and_field_types()})
 
 
+def method_parameter(value: str) -> Method:
+    """The `method` parameter as a Method; ValueError (a bad start parameter) naming the choices."""
+    if value not in METHODS:
+        raise ValueError(f'method must be one of {list(METHODS)} (got {value!r})')
+    return METHODS[value]
+
+
 class AlignServer(Node):
     def __init__(self):
         super().__init__('align_server')
         self.p = declare(self, PARAMS)
         self._workspace = workspace_box(self.p['workspace_min_m'], self.p['workspace_max_m'])
+        self._method = method_parameter(self.p['method'])
         group = ReentrantCallbackGroup()
         self.watch = InputWatch(self.p['max_input_age_s'], stream_descriptions(self.p['joint_name']))
         # When the robot's clock last moved, looked at on the wall clock all the time: a wait
@@ -167,62 +157,49 @@ class AlignServer(Node):
                                 clock=self.clock)
         self._result_pub = self.create_publisher(AlignResult, relative(names.RESULT_TOPIC), LATCHED)
         self._busy_lock = threading.Lock()
-        self._busy = False
-        self._phase_times = PhaseTimes(math.nan)  # the running goal's, from its acceptance
+        self._running: bytes | None = None  # the goal id of the goal that runs
         self._server = ActionServer(self, Align, relative(names.ALIGN_ACTION), execute_callback=self._execute,
-                                    goal_callback=self._on_goal, cancel_callback=self._on_cancel,
-                                    callback_group=group)
+                                    cancel_callback=self._on_cancel, callback_group=group)
         action = self.resolve_topic_name(relative(names.ALIGN_ACTION))
-        self.get_logger().info(f'{names.ALIGN_SERVER_READY} (action {action})')
+        self.get_logger().info(f'{names.ALIGN_SERVER_READY} (action {action}, method {self.p["method"]})')
 
-    # --- goal time -----------------------------------------------------------------------------
-    def _on_goal(self, goal) -> GoalResponse:
-        problems = goal_problems(goal)
-        if not problems:
-            if not self._claim():
-                problems = ['another alignment is running (one goal at a time)']
-            else:
-                problems = self._pixel_problems(goal)
-                if problems:
-                    self._release()
-        if problems:
-            self.get_logger().warning(f'{names.GOAL_REJECTED_LOG}: ' + '; '.join(problems))
-            return GoalResponse.REJECT
-        self.get_logger().info(f'goal accepted: feature at ({goal.feature_u:.1f}, {goal.feature_v:.1f}) px')
-        self._phase_times = PhaseTimes(self.robot.now_s())  # <= 0: the clock not heard yet (set at the start)
-        return GoalResponse.ACCEPT
-
-    def _claim(self) -> bool:
+    def _claim(self, goal_id: bytes) -> bool:
         with self._busy_lock:
-            taken, self._busy = self._busy, True
-            return not taken
+            if self._running is not None:
+                return False
+            self._running = goal_id
+            return True
 
     def _release(self):
         with self._busy_lock:
-            self._busy = False
+            self._running = None
 
-    def _pixel_problems(self, goal) -> list[str]:
-        try:
-            found = self.vision.detect()
-        except AlignmentFailure as failure:
-            return [str(failure)]
-        return pixel_problems(goal.feature_u, goal.feature_v, found.image_width, found.image_height,
-                              [(c.u, c.v) for c in found.candidates], self.p['select_radius_px'])
-
-    def _on_cancel(self, _goal_handle) -> CancelResponse:
-        self.get_logger().info('cancel requested: stopping the arm')
-        self.robot.stop()
+    def _on_cancel(self, goal_handle) -> CancelResponse:
+        with self._busy_lock:
+            running = self._running == bytes(goal_handle.goal_id.uuid)
+        if running:
+            self.get_logger().info('cancel requested: stopping the arm')
+            self.robot.stop()
         return CancelResponse.ACCEPT
 
     # --- the run -------------------------------------------------------------------------------
     def _execute(self, goal_handle):
         goal = goal_handle.request
+        started_s = self.robot.now_s()
+        if not self._claim(bytes(goal_handle.goal_id.uuid)):
+            result = AlignmentResult(Outcome.INVALID_GOAL, 'invalid goal: another alignment is running (one '
+                                     'goal at a time)', None, [], 0)
+            return self._finish(goal_handle, result, PhaseTimes(started_s), lags={})
+        phase_times = PhaseTimes(started_s)  # <= 0: the clock not heard yet (set at the start)
         try:
-            result = self._align(goal_handle, goal)
+            result = self._align(goal_handle, goal, phase_times)
         finally:
             lags = self.watch.lags()
             self.watch.disarm()
             self._release()
+        return self._finish(goal_handle, result, phase_times, lags)
+
+    def _finish(self, goal_handle, result: AlignmentResult, phase_times: PhaseTimes, lags) -> Align.Result:
         for row in result.positions:
             self.get_logger().info(f'position {row.position}: ({row.x * 1e3:.2f}, {row.y * 1e3:.2f}) mm, '
                                    f'size {row.size_px2:.3f} px^2 over {math.degrees(row.swept_rad):.0f} '
@@ -232,10 +209,14 @@ class AlignServer(Node):
                                    f'({row.step_x * 1e3:.3f}, '
                                    f'{row.step_y * 1e3:.3f}) mm')
         now = self.robot.now_s()
-        message = result_message(result, now - self._phase_times.start_s)
-        self.get_logger().info(f'{result.outcome.name}: {result.message} ({result.probe_moves} probe moves, '
-                               f'{message.swept_angle:.2f} rad swept, {message.duration:.1f} s: '
-                               f'{self._phase_times.summary(now)}; inputs late by at most: {lags or "-"})')
+        message = result_message(result, now - phase_times.start_s if phase_times.start_s > 0 else 0.0)
+        logger, said = self.get_logger(), f'{result.outcome.name}: {result.message}'
+        if result.outcome == Outcome.INVALID_GOAL:
+            logger.warning(said)
+        else:
+            logger.info(f'{said} ({result.probe_moves} probe moves, {message.swept_angle:.2f} rad swept, '
+                        f'{message.duration:.1f} s: {phase_times.summary(now)}; inputs late by at most: '
+                        f'{lags or "-"})')
         # before the terminal status, which clients react to
         self._result_pub.publish(published_result(message))
         if result.outcome == Outcome.ALIGNED:
@@ -246,29 +227,44 @@ class AlignServer(Node):
             goal_handle.abort()
         return message
 
-    def _align(self, goal_handle, goal) -> AlignmentResult:
+    def _invalid(self, goal) -> list[str]:
+        """What makes the goal one that cannot run, in words (empty when nothing does)."""
+        problems = goal_problems(goal)
+        if problems:
+            return problems
+        try:
+            found = self.vision.detect()
+        except AlignmentFailure as failure:
+            return [str(failure)]
+        return pixel_problems(goal.feature_u, goal.feature_v, found.image_width, found.image_height,
+                              [(c.u, c.v) for c in found.candidates], self.p['select_radius_px'])
+
+    def _align(self, goal_handle, goal, phase_times: PhaseTimes) -> AlignmentResult:
+        problems = self._invalid(goal)
+        if problems:
+            return AlignmentResult(Outcome.INVALID_GOAL, 'invalid goal: ' + '; '.join(problems), None, [], 0)
+        self.get_logger().info(f'goal accepted: feature at ({goal.feature_u:.1f}, {goal.feature_v:.1f}) px')
         self.robot.begin()
         try:
             start = self.robot.pose()
         except AlignmentFailure as failure:
             return AlignmentResult(failure.outcome, str(failure), None, [], 0)
-        if not self._phase_times.start_s > 0:  # accepted before this node heard the robot's clock (start-up)
-            self._phase_times = PhaseTimes(self.robot.now_s())
+        if not phase_times.start_s > 0:  # accepted before this node heard the robot's clock (start-up)
+            phase_times.restart(self.robot.now_s())
         drop = start.z - (self.p['hole_top_z_m'] - goal.insertion_depth)
         if goal.insert and drop <= 0:
-            return AlignmentResult(Outcome.INVALID_GOAL, f'the peg tip (Z {start.z:.4f} m) is already '
-                                   f'below the insertion target', start, [], 0)
+            return AlignmentResult(Outcome.INVALID_GOAL, f'invalid goal: the peg tip (Z {start.z:.4f} m) is '
+                                   f'already below the insertion target', start, [], 0)
 
         def feedback(fb: Feedback):
-            self._phase_times.enter(fb.phase.name.lower(), self.robot.now_s())
+            phase_times.enter(fb.phase.name.lower(), self.robot.now_s())
             goal_handle.publish_feedback(Align.Feedback(
                 position=fb.position, phase=int(fb.phase), phase_name=fb.phase.name.lower(), x=fb.x, y=fb.y,
                 last_size_px2=fb.last_size_px2, message=fb.message))
             if fb.message:
                 self.get_logger().info(f'position {fb.position}: {fb.message}')
 
-        settings = replace(settings_from_goal(goal, drop),
-                           workspace_m=self._workspace, **{name: self.p[name] for name in LOOP_PARAMS})
+        settings = replace(settings_from_goal(goal, drop, self._method), workspace_m=self._workspace)
         return run_alignment(self.robot, self.vision, goal.feature_u, goal.feature_v,
                              settings, on_feedback=feedback,
                              should_cancel=lambda: goal_handle.is_cancel_requested)

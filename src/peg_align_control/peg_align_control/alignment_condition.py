@@ -50,6 +50,11 @@ NOISE_CAP_FACTOR = 10.0  # the noise branch never accepts S above 10 x tolerance
 MIN_NOISE_ARC_SHARE = 2.0 / 3.0  # ... nor from a sweep shorter than this share of the goal's
 
 
+def radius_px(size_px2: float) -> float:
+    """The radius of the circle whose paper size (eq. 3) this is: S = pi r^2."""
+    return math.sqrt(max(size_px2, 0.0) / math.pi)
+
+
 @dataclass(frozen=True)
 class Verdict:
     aligned: bool

@@ -5,7 +5,6 @@ ALIGN_ACTION = '/align'
 # echo or a bag recorder can see, where the action's own result is a service reply.
 RESULT_TOPIC = '/align/result'
 
-# Log lines others wait for or pick up (launcher, tests, align_client).
+# Log lines others wait for (launcher, tests).
 ALIGN_SERVER_READY = 'align_server ready'
-GOAL_REJECTED_LOG = 'goal rejected'  # followed by ': <reasons>' on /rosout
 ALIGN_SERVER_NODE = 'align_server'

@@ -5,7 +5,7 @@ ROS adapters in `align_server.py` and against the synthetic pinhole camera of th
 No ROS here. Every blocking call of an implementation must be bounded in time and raise
 `WaitTimeout` when it is not answered.
 
-The outcome, phase and stop-rule codes mirror `peg_align_interfaces/action/Align.action`
+The method, outcome and phase codes mirror `peg_align_interfaces/action/Align.action`
 (a unit test checks that they are the same numbers).
 """
 
@@ -17,6 +17,13 @@ from typing import TYPE_CHECKING, Protocol
 
 if TYPE_CHECKING:
     import numpy as np
+
+
+class Method(IntEnum):
+    """Align.Goal.METHOD_*: which loop a goal runs."""
+
+    PRODUCT = 0  # product_loop.py
+    PAPER = 1  # paper_loop.py
 
 
 class Outcome(IntEnum):
@@ -75,6 +82,10 @@ class RobotRefused(AlignmentFailure):
 
 class OutsideWorkspace(RobotRefused):
     """The robot refused a move because its target lies outside the robot's workspace."""
+
+
+class JointLimit(RobotRefused):
+    """The robot refused a move because it would pass a joint limit."""
 
 
 class WaitTimeout(AlignmentFailure):
@@ -148,8 +159,12 @@ class Robot(Protocol):
         """Move in a straight line and turn joint 6; return the pose reached.
 
         Raises RobotRefused (rejected or failed; OutsideWorkspace when the target is outside the
-        robot's workspace), WaitTimeout, Canceled.
+        robot's workspace; JointLimit when it would pass a joint limit), WaitTimeout, Canceled.
         """
+
+    def joint_limits(self) -> tuple[float, float] | None:
+        """The final joint's (lower, upper) limits in rad, as the driver publishes them, or None
+        when it publishes none (then only its refusals bound the sweeps). Does not wait."""
 
 
 class Vision(Protocol):
@@ -180,10 +195,6 @@ class Vision(Protocol):
 
     def resume_sweep(self) -> None:
         """Collect again."""
-
-    def fit_so_far(self) -> Sweep:
-        """Fit the open sweep's samples so far and keep collecting (the running fit an adaptive
-        sweep ends on). Raises FitFailed with the fitter's reason (too few samples yet)."""
 
     def stop_sweep(self) -> Sweep:
         """Close the sweep and fit it. Raises FitFailed with the fitter's reason."""

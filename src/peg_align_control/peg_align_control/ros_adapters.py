@@ -29,9 +29,11 @@ from action_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import String
 
 from peg_align_common import contract, vision_names
 from peg_align_common.node_support import LATCHED, RESEND_S, TimeBaseCheck, call_with_resend, relative
+from peg_align_common.robot_description import joint_limits
 from peg_align_control.action_client import SerializedActionClient
 from peg_align_control.clock_watch import CLOCK_STILL_S, ClockWatch
 from peg_align_control.input_watch import InputWatch
@@ -41,6 +43,7 @@ from peg_align_control.protocols import (
     FeatureOccluded,
     FeatureView,
     FitFailed,
+    JointLimit,
     OutsideWorkspace,
     Pose,
     RobotRefused,
@@ -154,7 +157,8 @@ def stamp_s(stamp) -> float:
 class RosRobot:
     """Robot protocol over the robot contract (peg_align_common.contract, docs/robot-driver.md):
     MoveTo goals for motion; the driver's tool pose (PoseStamped) and the final joint's angle
-    (JointState) for the pose. No kinematics: the driver knows its arm and its tool."""
+    (JointState) for the pose; the final joint's limits from the driver's URDF, where it publishes
+    one. No kinematics: the driver knows its arm and its tool."""
 
     def __init__(self, node, group, *, joint_name: str, linear_speed: float, turn_rate: float,
                  timeout_s: float, watch: InputWatch, clock: ClockWatch | None = None):
@@ -178,6 +182,29 @@ class RosRobot:
                                  qos_profile_sensor_data, callback_group=group)
         node.create_subscription(JointState, relative(contract.JOINT_STATES_TOPIC), self._on_joints,
                                  qos_profile_sensor_data, callback_group=group)
+        self._limits: tuple[float, float] | None = None
+        self._described = threading.Event()  # a robot description arrived (with limits or none)
+        node.create_subscription(String, relative(contract.ROBOT_DESCRIPTION_TOPIC), self._on_description,
+                                 LATCHED, callback_group=group)
+
+    def _on_description(self, msg: String):
+        topic = self._node.resolve_topic_name(relative(contract.ROBOT_DESCRIPTION_TOPIC))
+        try:
+            limits = joint_limits(msg.data, self._joint_name)
+        except ValueError as err:
+            self._node.get_logger().warning(f'{topic}: {err}; the driver\'s refusals alone bound the sweeps')
+            limits = None
+        with self._lock:
+            changed, self._limits = limits != self._limits or not self._described.is_set(), limits
+        self._described.set()
+        if changed:
+            said = (f'[{math.degrees(limits[0]):.1f}, {math.degrees(limits[1]):.1f}] deg' if limits else
+                    'none (the driver\'s refusals alone bound the sweeps)')
+            self._node.get_logger().info(f'{self._joint_name} limits from {topic}: {said}')
+
+    def joint_limits(self) -> tuple[float, float] | None:
+        with self._lock:
+            return self._limits
 
     def _on_tool(self, msg: PoseStamped):
         self._time_base.check(msg.header.stamp, contract.TOOL_POSE_TOPIC)
@@ -240,8 +267,13 @@ class RosRobot:
         return Pose(float(p.x), float(p.y), float(p.z), theta)
 
     def begin(self):
-        """A new goal: forget an earlier cancel; watch the joint states and the tool pose from now on."""
+        """A new goal: forget an earlier cancel; watch the joint states and the tool pose from now
+        on. A driver that publishes a robot description not yet heard (just after start-up) is
+        waited for, up to the timeout."""
         self._canceled = False
+        topic = relative(contract.ROBOT_DESCRIPTION_TOPIC)
+        if not self._described.is_set() and self._node.count_publishers(topic) > 0:
+            self._described.wait(self._timeout_s)
         now = clock_s(self._node)
         self._watch.arm(JOINTS_STREAM, now)
         self._watch.arm(TOOL_STREAM, now)
@@ -284,6 +316,8 @@ class RosRobot:
             raise Canceled('canceled by request: the arm stopped where it was')
         if result.error_code == MoveTo.Result.ERROR_OUTSIDE_WORKSPACE:
             raise OutsideWorkspace(f'move refused: {result.message}')
+        if result.error_code == MoveTo.Result.ERROR_JOINT_LIMIT:
+            raise JointLimit(f'move refused: {result.message}')
         if not result.success:
             raise RobotRefused(f'move refused or failed: {result.message}')
         return Pose(result.x, result.y, result.z, result.theta6)
@@ -456,9 +490,6 @@ class RosVision:
 
     def stop_sweep(self) -> Sweep:
         return self._fitted(self._command(SweepControl.Request.STOP).ellipse)
-
-    def fit_so_far(self) -> Sweep:
-        return self._fitted(self._command(SweepControl.Request.FIT).ellipse)
 
     @staticmethod
     def _fitted(ellipse) -> Sweep:

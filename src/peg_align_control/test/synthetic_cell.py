@@ -147,6 +147,9 @@ class SyntheticCell(SweepSamples):
     def pose(self) -> Pose:
         return self.state
 
+    def joint_limits(self) -> tuple[float, float] | None:
+        return (-self.theta6_limit, self.theta6_limit) if math.isfinite(self.theta6_limit) else None
+
     def move_to(self, x, y, z, theta6) -> Pose:
         (x0, x1), (y0, y1) = self.workspace
         if not (x0 <= x <= x1 and y0 <= y <= y1):

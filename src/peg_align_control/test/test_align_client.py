@@ -1,26 +1,30 @@
 """align_client's refusals, as the operator sees them: a command line argparse refuses, a hole
-number with no candidate, a goal the server rejected. A stand-in for the ROS side (no graph)."""
+number with no candidate, a goal the server ended as invalid. A stand-in for the ROS side (no graph)."""
 
 from types import SimpleNamespace
 
 import pytest
 
 pytest.importorskip('rclpy')
+from action_msgs.msg import GoalStatus  # noqa: E402
+
 from peg_align_control import align_client  # noqa: E402
+from peg_align_interfaces.action import Align  # noqa: E402
 
 CANDIDATES = [(120.5, 98.0), (60.0, 50.0)]
 
 
 class StandIn:
-    """What align_client.run uses of AlignClient: /tracker/detect's answer, the /align action
-    (its goals recorded; never accepted) and the rejection reasons heard on /rosout."""
+    """What align_client.run uses of AlignClient: /tracker/detect's answer and the /align action
+    (its goals recorded; each accepted and aborted at once as INVALID_GOAL with `reason`)."""
 
-    def __init__(self, rejections=()):
+    def __init__(self, reason=''):
         self.found = SimpleNamespace(candidates=[SimpleNamespace(u=u, v=v, quality=0.9, radius_px=1.3)
                                                  for u, v in CANDIDATES])
         self.goals = []
-        self.action = SimpleNamespace(wait_for_server=lambda timeout_sec: True, send_goal_async=self._send)
-        self.rejections = list(rejections)
+        self.action = SimpleNamespace(wait_for_server=lambda timeout_sec: True, send_goal_async=self._send,
+                                      server_is_ready=lambda: True)
+        self.reason = reason
         self.first_image = None
         self.node = SimpleNamespace(get_clock=lambda: SimpleNamespace(now=lambda: None))
 
@@ -38,7 +42,10 @@ class StandIn:
 
     def _send(self, goal, feedback_callback=None):
         self.goals.append(goal)
-        return SimpleNamespace(accepted=False)
+        result = Align.Result(outcome=Align.Result.OUTCOME_INVALID_GOAL, message=self.reason)
+        response = SimpleNamespace(status=GoalStatus.STATUS_ABORTED, result=result)
+        done = SimpleNamespace(done=lambda: True, result=lambda: response)
+        return SimpleNamespace(accepted=True, get_result_async=lambda: done)
 
 
 def test_a_hole_number_with_no_candidate_is_refused_before_any_goal(capsys):
@@ -50,16 +57,20 @@ def test_a_hole_number_with_no_candidate_is_refused_before_any_goal(capsys):
     assert client.goals == []
 
 
-@pytest.mark.parametrize('heard, shown', [
-    (['goal rejected: pixel (300, 50) is outside the 256x242 image'],
-     'goal rejected: pixel (300, 50) is outside the 256x242 image'),
-    ([], 'goal rejected (see its log)'),
-], ids=['reason heard', 'no reason heard'])
-def test_a_rejected_goal_prints_the_servers_reason_and_exits_2(capsys, heard, shown):
-    client = StandIn(rejections=heard)
+def test_an_invalid_goal_prints_the_servers_reason_from_the_result_and_exits_2(capsys):
+    shown = 'invalid goal: pixel (300, 50) is outside the 256x242 image'
+    client = StandIn(reason=shown)
     assert align_client.run(client, align_client.parse_args(['--pixel', '300', '50'])) == 2
     assert capsys.readouterr().err.strip().splitlines()[-1] == shown
     assert [(g.feature_u, g.feature_v) for g in client.goals] == [(300.0, 50.0)]
+
+
+@pytest.mark.parametrize('argv, method', [([], 255), (['--method', 'paper'], 1),
+                                          (['--method', 'product'], 0)])
+def test_the_goal_leaves_the_method_to_the_server_unless_told(argv, method):
+    client = StandIn(reason='invalid goal: stop here')
+    align_client.run(client, align_client.parse_args(['--hole', '0', *argv]))
+    assert client.goals[-1].method == method
 
 
 @pytest.mark.parametrize('argv, words', [

@@ -21,7 +21,7 @@ def own_namespace() -> list[str]:
 def must_not_start():
     node = AlignServer()
     node.destroy_node()
-    raise AssertionError('align_server started with a bad workspace box')
+    raise AssertionError('align_server started with a bad parameter')
 
 
 @pytest.mark.parametrize('low, high, words', [
@@ -34,6 +34,19 @@ def test_a_bad_workspace_box_is_refused_at_start_with_a_reason(capsys, low, high
     args = own_namespace() + ['-p', f'workspace_min_m:={low}', '-p', f'workspace_max_m:={high}']
     assert run_node(must_not_start, args) == BAD_PARAMETERS_EXIT
     assert capsys.readouterr().err.strip() == f'ERROR: bad parameter: {words}'
+
+
+def test_an_unknown_method_is_refused_at_start_with_the_choices(capsys):
+    args = own_namespace() + ['-p', 'method:=fastest']
+    assert run_node(must_not_start, args) == BAD_PARAMETERS_EXIT
+    words = "method must be one of ['product', 'paper'] (got 'fastest')"
+    assert capsys.readouterr().err.strip() == f'ERROR: bad parameter: {words}'
+
+
+def test_at_most_twelve_parameters_none_of_which_picks_an_old_loop():
+    names = [spec.name for spec in PARAMS]
+    assert len(names) <= 12, names
+    assert 'method' in names
 
 
 def test_every_parameter_set_live_is_refused_as_read_only():

@@ -8,7 +8,8 @@ from synthetic_cell import CameraMount, default_cell
 
 from peg_align_control.alignment import AlignmentSettings, first_sweep_direction, run_alignment
 from peg_align_control.alignment_condition import StopRule
-from peg_align_control.protocols import InvalidGoal, Outcome, Phase, outcome_name
+from peg_align_control.goal_validation import METHOD_SERVER_DEFAULT
+from peg_align_control.protocols import InvalidGoal, Method, Outcome, Phase, outcome_name
 
 NO_INSERT = AlignmentSettings(insert=False)
 
@@ -70,11 +71,12 @@ def test_noise_aware_rule_beats_the_paper_rule_by_applying_the_last_step():
     assert np.median(aware) < np.median(paper)
 
 
-@pytest.mark.parametrize('planned', [False, True], ids=['paper', 'planned'])
-def test_sweeps_alternate_and_joint_6_stays_in_its_range(planned):
+@pytest.mark.parametrize('method', list(Method), ids=lambda m: m.name.lower())
+def test_sweeps_alternate_and_joint_6_stays_in_its_range(method):
+    planned = method == Method.PRODUCT
     cell = random_cell(3, noise_px=0.05)
     result = align(cell, AlignmentSettings(insert=False, size_tolerance_px2=1e-6, max_positions=6,
-                                           planned_sweeps=planned))
+                                           method=method))
     assert result.outcome == Outcome.NOT_CONVERGED  # an unreachable tolerance: every position used
     thetas = sorted({round(m.theta6, 9) for m in cell.moves})
     if not planned:
@@ -144,23 +146,21 @@ def test_cancel_ends_the_goal_at_once():
     assert len(cell.moves) == moves_at_request[0]  # nothing moved after the request
 
 
-@pytest.mark.parametrize('loop', ['paper', 'planned', 'kept'])
+@pytest.mark.parametrize('loop', ['paper', 'kept'])
 def test_feedback_reports_every_phase_in_order(loop):
     cell = random_cell(6, noise_px=0.05)
     seen = []
-    settings = AlignmentSettings(insert=True, insertion_drop_m=0.02, planned_sweeps=loop != 'paper',
-                                 kept_jacobian=loop == 'kept', adaptive_sweeps=loop == 'kept')
+    settings = AlignmentSettings(insert=True, insertion_drop_m=0.02,
+                                 method=Method.PAPER if loop == 'paper' else Method.PRODUCT)
     result = align(cell, settings, on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED
     per_position = {'paper': [Phase.SWEEPING, Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING],
-                    'planned': [Phase.PROBING, Phase.SWEEPING, Phase.FITTING, Phase.STEPPING],
                     'kept': [Phase.SWEEPING, Phase.FITTING, Phase.STEPPING]}[loop]
     # A step correction is one more probe and step; with the kept J, only a step.
     correction = [Phase.STEPPING] if loop == 'kept' else [Phase.PROBING, Phase.STEPPING]
     expected = [Phase.SELECTING] + ([Phase.PROBING] if loop == 'kept' else [])
     for row in result.positions:
         expected += per_position + correction * row.corrections
-    # (the adaptive sweeps' notes, each saying why a sweep ended, come as messages)
     assert [fb.phase for fb in seen if not fb.message] == expected + [Phase.INSERTING]
     assert math.isnan(seen[0].last_size_px2) and seen[-1].last_size_px2 == result.final_size_px2
 
@@ -229,6 +229,9 @@ def test_codes_are_the_interface_codes():
         assert getattr(action.Align.Feedback, 'PHASE_' + phase.name) == phase
     for rule in StopRule:
         assert getattr(action.Align.Goal, 'STOP_RULE_' + rule.name) == rule
+    for method in Method:
+        assert getattr(action.Align.Goal, 'METHOD_' + method.name) == method
+    assert action.Align.Goal.METHOD_SERVER_DEFAULT == METHOD_SERVER_DEFAULT == action.Align.Goal().method
 
 
 def test_an_outcome_is_named_and_an_unknown_one_kept_as_its_number():

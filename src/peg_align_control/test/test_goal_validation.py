@@ -4,9 +4,11 @@ from types import SimpleNamespace
 import pytest
 
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
+from peg_align_control.protocols import Method
 
 DEFAULTS = dict(feature_u=120.0, feature_v=100.0, sweep_angle=math.pi / 2, probe_step=0.005,
-                size_tolerance_px2=1.0, max_positions=8, insert=True, insertion_depth=0.006, stop_rule=1)
+                size_tolerance_px2=1.0, max_positions=8, insert=True, insertion_depth=0.006, stop_rule=1,
+                method=255)
 
 
 def goal(**changes):
@@ -28,10 +30,18 @@ def test_the_default_goal_is_fine():
     (dict(max_positions=0), 'max_positions must be >= 1'),
     (dict(insertion_depth=0.0), 'insertion_depth must be > 0'),
     (dict(stop_rule=7), 'stop_rule must be one of'),
+    (dict(method=2), 'method must be METHOD_PRODUCT (0), METHOD_PAPER (1) or METHOD_SERVER_DEFAULT (255)'),
 ])
 def test_bad_goals_are_named(changes, words):
     problems = goal_problems(goal(**changes))
     assert any(words in p for p in problems), problems
+
+
+def test_a_goal_runs_its_own_method_or_else_the_servers():
+    assert settings_from_goal(goal(method=1)).method == Method.PAPER
+    assert settings_from_goal(goal(method=0), server_method=Method.PAPER).method == Method.PRODUCT
+    assert settings_from_goal(goal(), server_method=Method.PAPER).method == Method.PAPER
+    assert settings_from_goal(goal()).method == Method.PRODUCT
 
 
 def test_no_insertion_needs_no_depth():

@@ -1,6 +1,5 @@
 """Fewer moves for the same accuracy (docs/design.md section 6.8), on the synthetic pinhole cell:
-the kept J and the adaptive sweeps against the paper's loop and against the loop without them
-(BEFORE), on 40 mounts."""
+the product's loop, whose J is kept for the goal, against the paper's, on 40 mounts."""
 
 import math
 from dataclasses import replace
@@ -10,15 +9,14 @@ import pytest
 from synthetic_cell import CameraMount, default_cell
 from test_alignment import align, random_cell
 
-from peg_align_control.alignment import SENSE_NOISE_FACTOR, AlignmentSettings, run_alignment
+from peg_align_control.alignment import AlignmentSettings, run_alignment
 from peg_align_control.alignment_condition import StopRule
 from peg_align_control.image_jacobian import KeptJacobian
-from peg_align_control.protocols import Outcome, Phase
+from peg_align_control.product_loop import SENSE_NOISE_FACTOR
+from peg_align_control.protocols import Method, Outcome, Phase
 
 PRODUCT = AlignmentSettings(insert=False)
-BEFORE = replace(PRODUCT, kept_jacobian=False, adaptive_sweeps=False)  # J probed at every position
-PAPER = replace(PRODUCT, stop_rule=StopRule.PAPER, projective_centre=False, max_step_corrections=0,
-                planned_sweeps=False)
+PAPER = replace(PRODUCT, method=Method.PAPER, stop_rule=StopRule.PAPER)
 MOUNTS = 40
 
 
@@ -34,7 +32,7 @@ def run(settings):
 @pytest.fixture(scope='module')
 def loops():
     return {name: run(settings) for name, settings in
-            (('product', PRODUCT), ('before', BEFORE), ('paper', PAPER))}
+            (('product', PRODUCT), ('paper', PAPER))}
 
 
 def median(rows, k):
@@ -54,16 +52,14 @@ def test_the_kept_jacobian_probes_once_where_the_paper_probes_at_every_position(
 
 
 def test_the_product_loop_turns_joint_6_less(loops):
-    product, paper, before = loops['product'], loops['paper'], loops['before']
+    product, paper = loops['product'], loops['paper']
     assert median(product, 3) <= math.pi < median(paper, 3)
-    assert sum(row[3] for row in product) < 0.9 * sum(row[3] for row in before)
 
 
-def test_as_accurate_as_the_loop_before(loops):
-    product, before = loops['product'], loops['before']
+def test_more_accurate_than_the_paper(loops):
+    product, paper = loops['product'], loops['paper']
     assert max(row[1] for row in product) < 0.2e-3
-    # 0.05 px of tracking noise is ~0.06 mm of centre noise here: the same within it
-    assert median(product, 1) < median(before, 1) + 0.03e-3
+    assert median(product, 1) < median(paper, 1)
 
 
 def test_a_last_step_whose_hole_then_shows_hidden_stands_uncorrected():

@@ -20,11 +20,11 @@ from synthetic_cell import (
 from test_alignment import align
 
 from peg_align_control.alignment import AlignmentSettings, first_sweep_direction
-from peg_align_control.protocols import Outcome, Pose
+from peg_align_control.protocols import Method, Outcome, Pose
 from peg_align_control.sweep_plan import Look, SweepLimits, next_chunk
 
 PLANNED = AlignmentSettings(insert=False)
-PAPER = AlignmentSettings(insert=False, planned_sweeps=False)
+PAPER = AlignmentSettings(insert=False, method=Method.PAPER)
 
 
 def cell_at(seed, direction_rad, theta0_deg, mount=None, distance_m=0.1):
@@ -44,23 +44,13 @@ def test_sweep_turns_the_other_way_before_the_hole_reaches_the_border():
     paper = align(border_cell(), PAPER)
     assert paper.outcome == Outcome.FEATURE_LOST
     cell, seen = border_cell(), []
-    result = align(cell, replace(PLANNED, adaptive_sweeps=False), on_feedback=seen.append)
+    result = align(cell, PLANNED, on_feedback=seen.append)
     assert result.outcome == Outcome.ALIGNED, result.message
     assert cell.lateral_error_m() < 0.2e-3
     assert any('image border' in fb.message for fb in seen if fb.position == 1)
     first = result.positions[0]
     assert first.swept_rad == pytest.approx(math.pi / 2)  # the rest was made on the other side
     assert min(first.sweep.theta) < cell_at(7, 2.347, -30.0).state.theta6 < max(first.sweep.theta)
-
-
-def test_adaptive_sweeps_align_the_start_whose_sweep_reaches_the_border():
-    # (the first sweep ends at 77 deg, when its target has converged, before the hole nears the
-    # border: the sweep planner is not needed here, and not in the way)
-    cell, seen = border_cell(), []
-    result = align(cell, replace(PLANNED, adaptive_sweeps=True), on_feedback=seen.append)
-    assert result.outcome == Outcome.ALIGNED, result.message
-    assert cell.lateral_error_m() < 0.2e-3 and result.probe_moves == 2
-    assert any('sweep ended after' in fb.message for fb in seen if fb.position == 1)
 
 
 def peg_cell():

@@ -10,6 +10,7 @@ from peg_align_common.contract import (  # noqa: F401  (the driver's names are t
     IMAGE_TOPIC,
     JOINT_STATES_TOPIC,
     MOVE_TO_ACTION,
+    ROBOT_DESCRIPTION_TOPIC,
     THETA_JOINT,
     TOOL_POSE_TOPIC,
 )
@@ -20,7 +21,6 @@ JOINT_NAMES = tuple(f'joint_{i}' for i in range(1, 7))
 LINK_FRAMES = ('base_link', *(f'link_{i}' for i in range(1, 7)))  # the URDF's links, joint i moves link i
 FLANGE_FRAME = 'flange'
 TOOL_FRAME = 'peg_tip'  # the peg's tip on the joint-6 axis: the tool pose's frame
-ROBOT_DESCRIPTION_TOPIC = '/robot_description'  # std_msgs/String, latched: the URDF
 TF_TOPIC, TF_STATIC_TOPIC = '/tf', '/tf_static'  # global, as tf2 listens
 CAMERA_OPTICAL_FRAME = 'wrist_camera_optical_frame'
 
