@@ -17,7 +17,7 @@ be related to causes.
 Each scene runs under two loops, with the product's launcher (simulator, tracker, fitter,
 align server as processes over DDS) and `align_client --sim-target --sim-truth`:
 
-    product   the product's method, the default (docs/design.md section 3)
+    product   the product's method, the default (docs/design.md section 1.7)
     paper     the paper's loop and stop rule: `--method paper --stop-rule paper`
 
 Per loop: success, final error, positions, probe moves, joint-6 turn swept and the goal's

@@ -29,13 +29,7 @@ from bench_align import CLIENT_TIMEOUT_S, VERSUS_DRAWS, describe, examine, machi
 from bench_domain import use_own_domain
 from bench_versus import RETURN_SPEED, Cell
 
-from peg_align_bringup.launcher import (
-    Graph,
-    default_config,
-    executable_path,
-    interrupt_on_signals,
-    load_config,
-)
+from peg_align_bringup import launcher
 from puma_sim.params import SimParams
 from puma_sim.world import SimWorld
 
@@ -52,7 +46,7 @@ def rss_kib(pid: int) -> int:
     raise RuntimeError(f'no VmRSS for pid {pid}')
 
 
-def memory(graph: Graph) -> dict[str, int]:
+def memory(graph: launcher.Graph) -> dict[str, int]:
     return {run.spec.name: rss_kib(run.proc.pid) for run in graph.runs}
 
 
@@ -82,7 +76,7 @@ def run_goal(cell: Cell, params: SimParams, out: Path) -> dict:
     hole = cell.truth(params.target_hole).holes[params.target_hole]
     result_file = out / 'result.json'
     result_file.unlink(missing_ok=True)
-    command = [str(executable_path('peg_align_control', 'align_client')), '--pixel', f'{hole.u:.3f}',
+    command = [str(launcher.executable_path('peg_align_control', 'align_client')), '--pixel', f'{hole.u:.3f}',
                f'{hole.v:.3f}', '--figures', str(out / 'figures'), '--json', str(result_file)]
     out.mkdir(parents=True, exist_ok=True)
     try:
@@ -115,15 +109,15 @@ def main(argv=None):
     given = ' '.join(sys.argv[1:] if argv is None else argv)
     print(f'command: python benchmarks/{Path(__file__).name} {given}')
     print(f'scene: {describe(scene)} (mount and look for every goal; hole and start drawn per goal)')
-    interrupt_on_signals()
+    launcher.interrupt_on_signals()
     print(f'ROS_DOMAIN_ID {use_own_domain()}')
     args.out.mkdir(parents=True, exist_ok=True)
     sim = {**scene, 'real_time_factor': args.rtf}
     overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in sim.items()]
-    config = load_config(default_config(), overrides)
+    config = launcher.load_config(launcher.default_config(), overrides)
     rows, redrawn, mem = [], {}, {}
     began = time.monotonic()
-    with Graph(config, args.out / 'logs', quiet=True) as graph:
+    with launcher.Graph(config, args.out / 'logs', quiet=True) as graph:
         graph.start()
         cell = Cell()
         try:

@@ -52,13 +52,7 @@ import versus_plan as plan
 from bench_align import CLIENT_TIMEOUT_S, VERSUS_DRAWS, describe, machine, redrawn_summary, user_scene
 from bench_domain import use_own_domain
 
-from peg_align_bringup.launcher import (
-    Graph,
-    default_config,
-    executable_path,
-    interrupt_on_signals,
-    load_config,
-)
+from peg_align_bringup import launcher
 from puma_sim import presets
 from puma_sim.params import SimParams
 from puma_sim.world import SimWorld
@@ -370,7 +364,7 @@ def go_to_start(cell: Cell, start) -> None:
 
 
 def run_product(out: Path) -> dict:
-    client = executable_path('peg_align_control', 'align_client')
+    client = launcher.executable_path('peg_align_control', 'align_client')
     out.mkdir(parents=True, exist_ok=True)  # a client refused before it made its figures made no folder
     result_file = out / 'result.json'
     result_file.unlink(missing_ok=True)
@@ -396,7 +390,7 @@ def run_scene(index: int, scene: dict, preset: str, methods, args, rng, emit) ->
     preset_params = _preset_parameters(preset)
     sim = {**scene, 'real_time_factor': args.rtf}
     overrides = [f'puma_sim_node.{k}={json.dumps(v)}' for k, v in sim.items()]
-    config = load_config(default_config(), overrides, [preset] if preset != 'plain' else [])
+    config = launcher.load_config(launcher.default_config(), overrides, [preset] if preset != 'plain' else [])
     surface_z = float(config['align_server']['ros__parameters']['hole_top_z_m'])  # what the product knows
     out = args.out / preset / f'scene{index}'
     out.mkdir(parents=True, exist_ok=True)
@@ -412,7 +406,7 @@ def _run_scene(world, config, out, base, surface_z, methods, args, rng, emit) ->
     workspace = (world.params.workspace_min, world.params.workspace_max)  # the driver's box, a cell fact
     target = world.params.target_hole
     start = world.start_tip()
-    with Graph(config, out / 'logs', quiet=True) as graph:
+    with launcher.Graph(config, out / 'logs', quiet=True) as graph:
         graph.start()
         cell = Cell()
         try:
@@ -742,7 +736,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.remeasure and not args.resume:
         ap.error('--remeasure goes with --resume (it measures again rows the rows file has)')
-    interrupt_on_signals()
+    launcher.interrupt_on_signals()
     use_own_domain()  # (not a fixed default: two benchmarks at once must not share one)
     args.out.mkdir(parents=True, exist_ok=True)
     rows_file = args.rows or args.out / 'rows.jsonl'

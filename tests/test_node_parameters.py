@@ -1,5 +1,5 @@
 """A bad start-up parameter is refused: one line saying which and why, exit code 2, no traceback;
-a node's declared defaults are its configuration dataclasses' own.
+a node's declared defaults are its configuration dataclasses' own (the tracker's, the fitter's).
 
 The simulator has its own test (test_puma_sim.py); these are the vision and control nodes,
 started as their installed executables with a parameters file, as `ros2 run` would. A file rcl
@@ -68,4 +68,17 @@ def test_the_tracker_declares_the_defaults_of_its_configuration_dataclasses(laun
     node = launch('peg_align_vision', 'tracker_node')
     node.wait_for_output(vision_names.TRACKER_READY)
     declared = dict(zip(expected, get_parameters(ros_node, '/tracker', expected)))
+    assert declared == expected
+
+
+def test_the_fitter_declares_the_defaults_of_its_configuration_dataclass(launch, ros_node):
+    from dataclasses import fields
+
+    from peg_align_common import vision_names
+    from peg_align_vision.sweep import FitterConfig
+
+    expected = {f.name: f.default for f in fields(FitterConfig)}
+    node = launch('peg_align_vision', 'ellipse_fitter_node')
+    node.wait_for_output(vision_names.ELLIPSE_FITTER_READY)
+    declared = dict(zip(expected, get_parameters(ros_node, '/ellipse_fitter', expected)))
     assert declared == expected

@@ -10,12 +10,8 @@
 #   bash tools/demo.sh --console            the graph and the operator console (motion enabled, on the
 #                                           simulator) at http://127.0.0.1:8080/, until Ctrl-C: click a hole
 set -euo pipefail
-ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
-bash "$ROOT/tools/setup.sh"
-set +u
-# shellcheck source=/dev/null
-source "$ROOT/tools/env.sh"
-set -u
+# shellcheck source=tools/prepare.sh
+source "$(dirname "${BASH_SOURCE[0]}")/prepare.sh"  # sets ROOT, sets up, takes the environment
 # A DDS domain of its own, discovery on this machine only: no cross-talk with other ROS nodes.
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-77} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 unset ROS_LOCALHOST_ONLY

@@ -23,6 +23,7 @@ import sqlite3
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import yaml
 from rosbags.interfaces import (
@@ -40,6 +41,9 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.base import TypesysError
 from rosbags.typesys.store import Typestore
+
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
 
 INTERFACES_PACKAGE = 'peg_align_interfaces'
 STORE = Stores.ROS2_JAZZY
@@ -207,7 +211,7 @@ def _time(ns: int) -> QosTime:
     return QosTime(sec, nsec)
 
 
-def qos_from_endpoint(profile) -> Qos:
+def qos_from_endpoint(profile: QoSProfile) -> Qos:
     """A rosbags Qos from an rclpy QoSProfile (duck-typed: enums with .value, Durations).
 
     Graph discovery reports history UNKNOWN and depth 0 (DDS does not carry them); kept as is,
@@ -589,7 +593,7 @@ def _one_line(err: BaseException) -> str:
     return text or type(err).__name__
 
 
-def stamp_ns(stamp) -> int:
+def stamp_ns(stamp: Any) -> int:
     """builtin_interfaces/Time (rosbags or rclpy object) -> ns."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 

@@ -46,7 +46,7 @@ PLAYBACK_MIN_DEPTH = 200
 CLOCK_TOPIC = contract.CLOCK_TOPIC
 
 
-def parse_args(argv):
+def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='bag_play', description=__doc__.split('\n')[0])
     parser.add_argument('bag', help='rosbag2 bag folder')
     parser.add_argument('--rate', type=float, default=1.0, help='playback speed factor (> 0)')
@@ -75,7 +75,7 @@ def parse_args(argv):
 
 
 class BagPlayer(Node):
-    def __init__(self, reader: bag_io.BagReader, options):
+    def __init__(self, reader: bag_io.BagReader, options: argparse.Namespace):
         super().__init__('bag_play')
         self._reader, self._options = reader, options
         topics = options.topics or sorted(reader.topics)
@@ -213,7 +213,7 @@ def _serve(executor, stop: threading.Event) -> None:
             executor.spin_once(timeout_sec=0.1)
 
 
-def main(args=None):
+def main(args: list[str] | None = None) -> int:
     argv = user_args(sys.argv if args is None else args)
     if argv is None:
         return BAD_PARAMETERS_EXIT

@@ -27,6 +27,7 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Iterable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -50,7 +51,7 @@ SUBSCRIPTION_DEPTH = 100
 DISCOVERY_PERIOD_S = 0.2
 
 
-def message_class(msgtype: str):
+def message_class(msgtype: str) -> type:
     """The rclpy message class of 'pkg/msg/Name' (also pkg/action/Name_FeedbackMessage etc.)."""
     try:
         pkg, kind, name = msgtype.split('/')
@@ -76,7 +77,7 @@ def qos_profile(offered: bag_io.PlaybackQos, depth: int | None = None) -> QoSPro
         durability=DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local else DurabilityPolicy.VOLATILE)
 
 
-def parse_args(argv):
+def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='bag_record', description=__doc__.split('\n')[0])
     parser.add_argument('-o', '--output', required=True, help='bag folder to create (must not exist)')
     parser.add_argument('--topics', nargs='+', default=list(DEFAULT_TOPICS), metavar='TOPIC',
@@ -88,7 +89,7 @@ def parse_args(argv):
 
 
 class BagRecorder(Node):
-    def __init__(self, writer: bag_io.BagWriter, topics):
+    def __init__(self, writer: bag_io.BagWriter, topics: Iterable[str]):
         super().__init__('bag_record')
         self._writer = writer
         self._waiting = list(dict.fromkeys(topics))
@@ -135,7 +136,7 @@ class BagRecorder(Node):
         return f'bag_record closed {self._writer.path}: {counts or "no topics"}{missing}'
 
 
-def main(args=None):
+def main(args: list[str] | None = None) -> int:
     argv = user_args(sys.argv if args is None else args)
     if argv is None:
         return BAD_PARAMETERS_EXIT

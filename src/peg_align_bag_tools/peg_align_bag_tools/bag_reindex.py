@@ -15,7 +15,7 @@ import sys
 from peg_align_bag_tools import bag_io, bag_recovery
 
 
-def main(args=None) -> int:
+def main(args: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='bag_reindex', description=__doc__.split('\n')[0])
     parser.add_argument('bag', help='rosbag2 bag folder (one .mcap or .db3 file)')
     options = parser.parse_args(sys.argv[1:] if args is None else args)

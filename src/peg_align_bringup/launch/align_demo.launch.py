@@ -13,6 +13,8 @@ minute); `respawn:=false` turns it off. `console:=true` adds the operator consol
 unless the YAML's console section sets enable_motion), as `launcher --console`.
 """
 
+from __future__ import annotations
+
 import os
 
 from ament_index_python.packages import get_package_share_directory
@@ -53,7 +55,7 @@ def _nodes(context):
             for pkg, exe, name in NODES + ((CONSOLE,) if console else ())]
 
 
-def generate_launch_description():
+def generate_launch_description() -> LaunchDescription:
     default = os.path.join(get_package_share_directory('peg_align_bringup'), 'config', 'align_demo.yaml')
     return LaunchDescription([
         DeclareLaunchArgument('config', default_value=default, description='parameters YAML'),

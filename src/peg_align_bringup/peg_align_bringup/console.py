@@ -100,7 +100,7 @@ class ConsoleNode(Node):
         mode = 'motion enabled' if p['enable_motion'] else 'view only'
         self.get_logger().info(f'{model.CONSOLE_READY}: http://{p["host"]}:{self._web.port}/ ({mode})')
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         self._web.stop()
         super().destroy_node()
 
@@ -254,7 +254,7 @@ class ConsoleNode(Node):
         self._handle = None
 
 
-def main(args=None):
+def main(args: list[str] | None = None) -> None:
     sys.exit(run_node(ConsoleNode, args))
 
 

@@ -11,9 +11,14 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from peg_align_interfaces.msg import PositionRecord
 
 CONSOLE_READY = 'console ready'  # the ready line's start, followed by ': <url> (<mode>)'
 STOP_RULES = ('noise-aware', 'paper')  # the goal's stop_rule, as align_client --stop-rule names them
@@ -37,7 +42,7 @@ class AlignRequest:
     insert: bool = True
 
 
-def parse_align_request(body) -> AlignRequest:
+def parse_align_request(body: object) -> AlignRequest:
     """A click's goal from the request's JSON body, or BadRequest with the reason."""
     if not isinstance(body, dict):
         raise BadRequest('the body must be a JSON object like {"u": 120.5, "v": 88.0}')
@@ -65,7 +70,8 @@ def parse_align_request(body) -> AlignRequest:
     return AlignRequest(values['u'], values['v'], stop_rule, insert)
 
 
-def nearest_candidate(candidates, u: float, v: float, radius_px: float):
+def nearest_candidate(candidates: Sequence[Mapping[str, float]], u: float, v: float,
+                      radius_px: float) -> tuple[int | None, float]:
     """(index, distance) of the candidate nearest (u, v) within radius_px, or (None, distance or inf)."""
     if not candidates:
         return None, math.inf
@@ -74,14 +80,15 @@ def nearest_candidate(candidates, u: float, v: float, radius_px: float):
     return (best if distances[best] <= radius_px else None), distances[best]
 
 
-def ellipse_polyline(a, b, c, d, e, f, n: int = ELLIPSE_POINTS) -> list[list[float]]:
+def ellipse_polyline(a: float, b: float, c: float, d: float, e: float, f: float,
+                     n: int = ELLIPSE_POINTS) -> list[list[float]]:
     """u = a cos t + b sin t + c, v = d cos t + e sin t + f over a whole turn (the fitted model)."""
     t = np.linspace(0.0, 2.0 * math.pi, n)
     return np.round(np.stack([a * np.cos(t) + b * np.sin(t) + c, d * np.cos(t) + e * np.sin(t) + f], 1),
                     2).tolist()
 
 
-def finite(x):
+def finite(x: float | None) -> float | None:
     """JSON has no NaN or infinity: None instead."""
     return float(x) if x is not None and math.isfinite(x) else None
 
@@ -89,7 +96,8 @@ def finite(x):
 class ConsoleState:
     """Everything the page shows, updated from the ROS side, read by the web side (thread-safe)."""
 
-    def __init__(self, motion_enabled: bool, select_radius_px: float, clock=time.time):
+    def __init__(self, motion_enabled: bool, select_radius_px: float,
+                 clock: Callable[[], float] = time.time):
         self.motion_enabled = motion_enabled
         self.select_radius_px = select_radius_px
         self._clock = clock
@@ -126,8 +134,8 @@ class ConsoleState:
             self._feature = dict(u=finite(u), v=finite(v), state=FEATURE_STATES.get(state, str(state)),
                                  message=message)
 
-    def add_fit(self, sweep_id: int, final: bool, valid: bool, coefficients, size_px2: float,
-                center_sigma_px: float, samples) -> None:
+    def add_fit(self, sweep_id: int, final: bool, valid: bool, coefficients: Sequence[float],
+                size_px2: float, center_sigma_px: float, samples: Iterable[tuple[float, float]]) -> None:
         """A fit from the ellipse fitter (running or final); its samples are the sweep's so far."""
         with self._lock:
             if not final:
@@ -241,7 +249,8 @@ class ConsoleState:
                 result=self._result, notice=dict(text=self._notice, seq=self._notice_seq))
 
 
-def result_summary(outcome_name: str, success: bool, message: str, positions, probe_moves: int,
+def result_summary(outcome_name: str, success: bool, message: str, positions: Iterable[PositionRecord],
+                   probe_moves: int,
                    swept_angle: float, duration: float, final_x: float, final_y: float) -> dict:
     """The result as the page shows it: the outcome and the positions table (the paper's Table I)."""
     return dict(outcome=outcome_name, success=success, message=message, probe_moves=probe_moves,

@@ -31,6 +31,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -80,7 +81,7 @@ def _merge(config: dict, overlay: dict) -> None:
         params.update(section.get('ros__parameters', {}))
 
 
-def load_config(path: Path, overrides=(), preset_names=()) -> dict:
+def load_config(path: Path, overrides: Iterable[str] = (), preset_names: Iterable[str] = ()) -> dict:
     """The parameters file, each named preset over it, then `node.param=value` overrides (values
     parsed as YAML)."""
     config = presets.read_parameters_file(path)
@@ -189,7 +190,7 @@ class Graph:
             return subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                     start_new_session=True, env=env)
 
-    def start(self, ready_timeout_s: float = 90.0):
+    def start(self, ready_timeout_s: float = 90.0) -> None:
         self._ready_timeout_s = ready_timeout_s
         for spec in self.nodes:
             log = self.log_dir / f'{spec.name}.log'
@@ -266,11 +267,11 @@ class Graph:
         if not self._stopping.is_set():
             say(f'{run.spec.name} ready again (pid {run.proc.pid})')
 
-    def check_alive(self):
+    def check_alive(self) -> None:
         if self.failure is not None:
             raise RuntimeError(self.failure)
 
-    def stop(self):
+    def stop(self) -> None:
         """Stop every node, newest first. A second Ctrl-C or SIGTERM meanwhile does not cut this
         short: a node left running in its own session would outlive the launcher."""
         self._stopping.set()
@@ -307,11 +308,11 @@ def console_address(graph: Graph) -> str:
     return lines[-1][lines[-1].index(CONSOLE_READY):] if lines else f'{CONSOLE_READY} (see {log})'
 
 
-def say(text):
+def say(text: str) -> None:
     print(f'[launcher] {text}', flush=True)
 
 
-def parse_args(argv):
+def parse_args(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog='launcher', description=__doc__.split('\n\n')[0])
     ap.add_argument('--config', type=Path, help=f'parameters YAML (default: the installed {CONFIG_NAME})')
     ap.add_argument('-p', '--param', action='append', default=[], metavar='NODE.NAME=VALUE',
@@ -337,7 +338,7 @@ def parse_args(argv):
     return ap.parse_args(argv)
 
 
-def run_command(command, env=None) -> int:
+def run_command(command: Sequence[str], env: dict[str, str] | None = None) -> int:
     """Run a command to its end. Ctrl-C reaches it too (same terminal process group); the graph
     stays up meanwhile so that the command can finish cleanly (align_client cancels its goal)."""
     proc = subprocess.Popen(command, env=env)
@@ -372,7 +373,7 @@ def interrupt_on_signals() -> None:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> None:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     command = args.command[1:] if args.command[:1] == ['--'] else args.command
     if args.write_policy:

@@ -10,8 +10,15 @@ names them: 'yuv422' is UYVY there, 'yuv422_yuy2' (also 'yuyv') is YUYV.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:
+    import array
+
+    from sensor_msgs.msg import Image
 
 # encoding -> (channels, bytes per channel, cv2 conversion to grey or None)
 ENCODINGS = {
@@ -32,7 +39,8 @@ class BadImage(ValueError):
     """An image the tracker cannot use; str() says why."""
 
 
-def to_grey(encoding: str, height: int, width: int, step: int, data,
+def to_grey(encoding: str, height: int, width: int, step: int,
+            data: bytes | bytearray | memoryview | array.array | np.ndarray,
             is_bigendian: bool = False) -> np.ndarray:
     """The frame as a (height, width) uint8 array (a view of `data` for mono8); BadImage otherwise."""
     if encoding not in ENCODINGS:
@@ -55,6 +63,6 @@ def to_grey(encoding: str, height: int, width: int, step: int, data,
     return cv2.cvtColor(pixels, conversion)
 
 
-def from_message(msg) -> np.ndarray:
+def from_message(msg: Image) -> np.ndarray:
     """to_grey() of a sensor_msgs/Image (any object with its fields: no ROS import here)."""
     return to_grey(msg.encoding, msg.height, msg.width, msg.step, msg.data, bool(msg.is_bigendian))

@@ -6,12 +6,19 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import MISSING, dataclass, fields
+from typing import TYPE_CHECKING, Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
+
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time
+    from rclpy.client import Client
+    from rclpy.impl.rcutils_logger import RcutilsLogger
+    from rclpy.node import Node
 
 BAD_PARAMETERS_EXIT = 2
 
@@ -64,7 +71,7 @@ def config_specs(config_cls: type, described: Mapping[str, Described], prefix: s
     return tuple(specs)
 
 
-def declare(node, specs) -> dict:
+def declare(node: Node, specs: Iterable[Spec]) -> dict:
     """Declare every spec on the node; return {name: current value}."""
     values = {}
     for spec in specs:
@@ -88,7 +95,7 @@ class ThrottledWarnings:
     reason (rgb8 then 16UC1) behind the first.
     """
 
-    def __init__(self, logger, period_s: float = 5.0):
+    def __init__(self, logger: RcutilsLogger, period_s: float = 5.0):
         self._logger, self._period_s = logger, period_s
         self._last: dict[str, float] = {}
         self._suppressed: dict[str, int] = {}
@@ -127,10 +134,10 @@ class TimeBaseCheck:
     started by hand (`ros2 run`) without `use_sim_time:=true` while the simulator runs: stamps
     then never match the node's clock, and goals would time out with no other hint."""
 
-    def __init__(self, node):
+    def __init__(self, node: Node):
         self._node, self._told = node, set()
 
-    def check(self, stamp, topic: str) -> None:
+    def check(self, stamp: Time, topic: str) -> None:
         if topic in self._told:
             return
         stamped = stamp.sec + stamp.nanosec * 1e-9
@@ -154,8 +161,8 @@ class TimeBaseCheck:
 RESEND_S = 1.5
 
 
-def call_with_resend(client, request, timeout_s: float, wait: Callable[[object, float], bool],
-                     resend_s: float | None = RESEND_S):
+def call_with_resend(client: Client, request: object, timeout_s: float,
+                     wait: Callable[[object, float], bool], resend_s: float | None = RESEND_S) -> Any:
     """client.call_async(request) and wait for the answer: the response, or TimeoutError after timeout_s.
 
     `wait(future, seconds) -> bool` waits for a future: on an event set by an executor spinning
@@ -209,7 +216,7 @@ def _bad_ros_arguments(err: Exception) -> None:
         print(f'ERROR: bad ROS arguments: {text}', file=sys.stderr)
 
 
-def init_rclpy(args=None, **kwargs) -> bool:
+def init_rclpy(args: list[str] | None = None, **kwargs: Any) -> bool:
     """rclpy.init(); False (said on stderr) when rcl cannot parse the ROS arguments."""
     import rclpy
 
@@ -233,7 +240,7 @@ def user_args(argv: list[str]) -> list[str] | None:
         return None
 
 
-def run_node(make_node, args=None, threads: int = 1) -> int:
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None, threads: int = 1) -> int:
     """A node's main(): init, construct, spin until Ctrl-C or shutdown, clean up; the exit code.
 
     A parameter refused at start-up (out of range, wrong type, inconsistent) is one line on

@@ -21,10 +21,11 @@ def joint_limits(urdf: str, joint: str) -> tuple[float, float] | None:
     if element is None or element.get('type') == 'continuous':
         return None
     limit = element.find('limit')
-    if limit is None or limit.get('lower') is None or limit.get('upper') is None:
+    lower, upper = (None, None) if limit is None else (limit.get('lower'), limit.get('upper'))
+    if lower is None or upper is None:
         return None
     try:
-        low, high = float(limit.get('lower')), float(limit.get('upper'))
+        low, high = float(lower), float(upper)
     except ValueError as err:
         raise ValueError(f'joint {joint!r}: its limits are not numbers ({err})') from err
     if not (math.isfinite(low) and math.isfinite(high) and low < high):

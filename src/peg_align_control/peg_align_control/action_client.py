@@ -14,29 +14,34 @@ which take the lock around the goal handle's own calls.
 from __future__ import annotations
 
 import threading
+from typing import TYPE_CHECKING, Any
 
 from rclpy.action import ActionClient
 
+if TYPE_CHECKING:
+    from rclpy.action.client import ClientGoalHandle
+    from rclpy.task import Future
+
 
 class SerializedActionClient(ActionClient):
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args: Any, **kwargs: Any):
         self._request_lock = threading.RLock()
         super().__init__(*args, **kwargs)
 
-    def send_goal_async(self, *args, **kwargs):
+    def send_goal_async(self, *args: Any, **kwargs: Any) -> Future:
         with self._request_lock:
             return super().send_goal_async(*args, **kwargs)
 
-    def cancel(self, handle):
+    def cancel(self, handle: ClientGoalHandle) -> Future:
         """handle.cancel_goal_async(), serialised with the responses."""
         with self._request_lock:
             return handle.cancel_goal_async()
 
-    def result(self, handle):
+    def result(self, handle: ClientGoalHandle) -> Future:
         """handle.get_result_async(), serialised with the responses."""
         with self._request_lock:
             return handle.get_result_async()
 
-    def take_data(self):
+    def take_data(self) -> dict[str, Any]:
         with self._request_lock:
             return super().take_data()

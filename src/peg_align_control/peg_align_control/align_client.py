@@ -21,7 +21,9 @@ import json
 import math
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import rclpy
 from action_msgs.msg import GoalStatus
@@ -47,6 +49,12 @@ from peg_align_interfaces.action import Align
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import DetectFeatures, GetSimTruth
 
+if TYPE_CHECKING:
+    from rclpy.action.client import ClientGoalHandle
+    from rclpy.client import Client
+    from rclpy.node import Node
+    from rclpy.task import Future
+
 GOAL = Align.Goal()  # the interface's defaults, shown in --help
 FIRST_IMAGE_WAIT_S = 10.0  # s (wall), how long a just-started tracker may take to see its first frame
 NO_IMAGE_YET = vision_names.NO_IMAGE_YET
@@ -58,7 +66,7 @@ METHODS = {'default': Align.Goal.METHOD_SERVER_DEFAULT, 'product': Align.Goal.ME
            'paper': Align.Goal.METHOD_PAPER}  # --method
 
 
-def parse_args(argv):
+def parse_args(argv: list[str]) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog='align_client', description=__doc__.split('\n\n')[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     target = ap.add_mutually_exclusive_group(required=True)
@@ -91,7 +99,7 @@ def parse_args(argv):
 
 
 class AlignClient:
-    def __init__(self, node):
+    def __init__(self, node: Node):
         self.node = node
         self.action = ActionClient(node, Align, relative(names.ALIGN_ACTION))
         self.detect_client = node.create_client(DetectFeatures, relative(vision_names.DETECT_SERVICE))
@@ -117,22 +125,22 @@ class AlignClient:
         if msg.final and msg.valid:
             self.ellipses[msg.sweep_id] = msg
 
-    def spin_until(self, predicate, timeout_s):
+    def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while not predicate() and time.monotonic() < deadline:
             rclpy.spin_once(self.node, timeout_sec=0.05)
         return predicate()
 
-    def wait(self, future, timeout_s, what):
+    def wait(self, future: Future, timeout_s: float, what: str) -> Any:
         if not self.spin_until(future.done, timeout_s):
             raise TimeoutError(f'{what}: no answer within {timeout_s:g} s')
         return future.result()
 
-    def call(self, client, request, timeout_s):
+    def call(self, client: Client, request: object, timeout_s: float) -> Any:
         """A service's response, spinning this node meanwhile (a lost answer resent)."""
         return call_with_resend(client, request, timeout_s, lambda f, t: self.spin_until(f.done, t))
 
-    def detect(self, first_image_s: float = FIRST_IMAGE_WAIT_S):
+    def detect(self, first_image_s: float = FIRST_IMAGE_WAIT_S) -> DetectFeatures.Response:
         """The tracker's candidates; a tracker that has no camera image yet (just started, as
         the graph's ready lines come before the camera's first frame) is asked again for up to
         `first_image_s`, saying so once (a silent client would look hung)."""
@@ -153,7 +161,7 @@ class AlignClient:
             raise RuntimeError(f'detect failed: {response.message}')
         return response
 
-    def on_feedback(self, message):
+    def on_feedback(self, message: Align.Impl.FeedbackMessage) -> None:
         fb = message.feedback
         if fb.message:
             print(f'  [position {fb.position}] note: {fb.message}', flush=True)
@@ -164,7 +172,7 @@ class AlignClient:
             print(f'  [position {fb.position}] {fb.phase_name:<9s} X {fb.x * 1e3:8.2f} mm  '
                   f'Y {fb.y * 1e3:8.2f} mm{size}', flush=True)
 
-    def sim_truth(self, hole: int = -1):
+    def sim_truth(self, hole: int = -1) -> GetSimTruth.Response | None:
         client = self.node.create_client(GetSimTruth, relative(contract.SIM_TRUTH_SERVICE))
         if not client.wait_for_service(timeout_sec=5.0):
             return None
@@ -191,13 +199,13 @@ class ResultWatch:
     RESULT_CHECK_S = 3.0
     GONE_S = 5.0  # s with no action server before the goal counts as lost
 
-    def __init__(self, client: AlignClient, handle):
+    def __init__(self, client: AlignClient, handle: ClientGoalHandle):
         self._client, self._handle = client, handle
         self._futures = [handle.get_result_async()]
         self._next_check = time.monotonic() + self.RESULT_CHECK_S
         self._gone_since: float | None = None
 
-    def wait(self, timeout_s: float):
+    def wait(self, timeout_s: float) -> Align.Impl.GetResultService.Response | None:
         """The result response, None after timeout_s, or ServerLost."""
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -222,7 +230,7 @@ class ResultWatch:
         return None
 
 
-def build_goal(args, pixel) -> Align.Goal:
+def build_goal(args: argparse.Namespace, pixel: Sequence[float]) -> Align.Goal:
     return Align.Goal(
         feature_u=float(pixel[0]), feature_v=float(pixel[1]), sweep_angle=math.radians(args.sweep_deg),
         probe_step=args.probe_mm * 1e-3, size_tolerance_px2=args.tolerance, max_positions=args.max_positions,
@@ -232,7 +240,7 @@ def build_goal(args, pixel) -> Align.Goal:
         method=METHODS[args.method])
 
 
-def run(client: AlignClient, args) -> int:
+def run(client: AlignClient, args: argparse.Namespace) -> int:
     found = client.detect()
     candidates = [(c.u, c.v) for c in found.candidates]
     if args.list or args.hole is not None:
@@ -287,7 +295,9 @@ def run(client: AlignClient, args) -> int:
     return report_result(client, args, result, candidates, pixel, sim_s, wall_s)
 
 
-def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int:
+def report_result(client: AlignClient, args: argparse.Namespace, result: Align.Result,
+                  candidates: list[tuple[float, float]], pixel: Sequence[float], sim_s: float,
+                  wall_s: float) -> int:
     print()
     print(report.positions_table(result.positions))
     print(f'\noutcome: {outcome_name(result.outcome)}: {result.message}')
@@ -334,7 +344,7 @@ def report_result(client, args, result, candidates, pixel, sim_s, wall_s) -> int
 CLOCK_DISCOVERY_S = 5.0  # how long to look for a /clock publisher (discovery may take seconds)
 
 
-def follow_robot_clock(node, args_in) -> bool:
+def follow_robot_clock(node: Node, args_in: list[str]) -> bool:
     """Use simulated time when a /clock publisher is found, unless use_sim_time was given (or a
     parameters file, which may set it); whether the node's clock is simulated."""
     told = any('use_sim_time' in arg or arg == '--params-file' for arg in args_in)
@@ -349,7 +359,7 @@ def follow_robot_clock(node, args_in) -> bool:
     return False
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
     args_in = sys.argv[1:] if argv is None else argv
     ros_args = user_args(['align_client', *args_in])
     if ros_args is None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import sys
 import threading
+from collections.abc import Sequence
 from dataclasses import replace
 
 from rclpy.action import ActionServer, CancelResponse
@@ -27,7 +28,7 @@ from rclpy.node import Node
 from peg_align_common import contract, vision_names
 from peg_align_common.node_support import LATCHED, Spec, declare, relative, run_node
 from peg_align_control import names
-from peg_align_control.alignment import AlignmentResult, Feedback, run_alignment
+from peg_align_control.alignment import AlignmentResult, Feedback, PositionRow, run_alignment
 from peg_align_control.goal_validation import goal_problems, pixel_problems, settings_from_goal
 from peg_align_control.input_watch import InputWatch
 from peg_align_control.protocols import AlignmentFailure, Method, Outcome
@@ -58,7 +59,7 @@ PARAMS = tuple(replace(spec, read_only=True) for spec in (
          'px, a goal pixel must be this close to a detected feature', 0.5, 100.0),
     Spec('method', next(iter(METHODS)),
          'the loop of goals that leave the choice to the server (METHOD_SERVER_DEFAULT): product '
-         '(docs/design.md section 3) or paper (the paper\'s loop, for comparison)'),
+         '(docs/design.md section 1.7) or paper (the paper\'s loop, for comparison)'),
     Spec('workspace_min_m', list(DEMO_WORKSPACE_MIN_M),
          'm, peg-tip box lower corner X, Y, Z (base_link) that probes and steps stay inside: the '
          'robot\'s workspace, a fact of the cell'),
@@ -74,7 +75,8 @@ PARAMS = tuple(replace(spec, read_only=True) for spec in (
 
 CLOCK_SAMPLE_S = 0.1  # wall s between looks at the robot's clock (ClockWatch)
 
-def workspace_box(low, high) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def workspace_box(low: Sequence[float],
+                  high: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The workspace parameters as a box; ValueError (a bad start parameter) saying what is wrong."""
     low, high = tuple(float(x) for x in low), tuple(float(x) for x in high)
     if len(low) != 3 or len(high) != 3:
@@ -89,7 +91,7 @@ def workspace_box(low, high) -> tuple[tuple[float, ...], tuple[float, ...]]:
 class PhaseTimes:
     """Where a goal's time went, phase by phase, on the robot's clock (for the log)."""
 
-    def __init__(self, start_s: float):
+    def __init__(self, start_s: float) -> None:
         self.restart(start_s)
 
     def restart(self, start_s: float) -> None:
@@ -97,7 +99,7 @@ class PhaseTimes:
         self._phase, self._since = 'accepting', start_s
         self._spent: dict[str, float] = {}
 
-    def enter(self, phase: str, now_s: float):
+    def enter(self, phase: str, now_s: float) -> None:
         self._spent[self._phase] = self._spent.get(self._phase, 0.0) + now_s - self._since
         self._phase, self._since = phase, now_s
 
@@ -106,7 +108,7 @@ class PhaseTimes:
         return ', '.join(f'{phase} {spent:.1f} s' for phase, spent in self._spent.items() if spent > 0.05)
 
 
-def position_record(row) -> PositionRecord:
+def position_record(row: PositionRow) -> PositionRecord:
     return PositionRecord(
         position=row.position, x=row.x, y=row.y, size_px2=row.size_px2, area_px2=row.area_px2,
         rms_px=row.rms_px, center_u=row.center_u, center_v=row.center_v, feature_u=row.feature_u,
@@ -136,7 +138,7 @@ def method_parameter(value: str) -> Method:
 
 
 class AlignServer(Node):
-    def __init__(self):
+    def __init__(self) -> None:
         super().__init__('align_server')
         self.p = declare(self, PARAMS)
         self._workspace = workspace_box(self.p['workspace_min_m'], self.p['workspace_max_m'])
@@ -170,7 +172,7 @@ class AlignServer(Node):
             self._running = goal_id
             return True
 
-    def _release(self):
+    def _release(self) -> None:
         with self._busy_lock:
             self._running = None
 
@@ -270,7 +272,7 @@ class AlignServer(Node):
                              should_cancel=lambda: goal_handle.is_cancel_requested)
 
 
-def main(args=None):
+def main(args: list[str] | None = None) -> None:
     sys.exit(run_node(AlignServer, args, threads=6))
 
 

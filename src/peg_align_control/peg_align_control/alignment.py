@@ -16,6 +16,7 @@ from peg_align_control.procedure import (
     AlignmentSettings,
     Feedback,
     PositionRow,
+    Procedure,
     first_sweep_direction,
 )
 from peg_align_control.product_loop import ProductLoop
@@ -26,7 +27,7 @@ if TYPE_CHECKING:
 
     from peg_align_control.protocols import Robot, Vision
 
-LOOPS = {Method.PRODUCT: ProductLoop, Method.PAPER: PaperLoop}
+LOOPS: dict[int, type[Procedure]] = {Method.PRODUCT: ProductLoop, Method.PAPER: PaperLoop}
 
 
 def run_alignment(robot: Robot, vision: Vision, feature_u: float, feature_v: float,

@@ -36,7 +36,7 @@ def settings_from_goal(goal: Any, insertion_drop_m: float = math.nan,
         method=goal_method(goal, server_method),
         sweep_angle_rad=goal.sweep_angle, probe_step_m=goal.probe_step,
         size_tolerance_px2=goal.size_tolerance_px2, max_positions=goal.max_positions,
-        stop_rule=StopRule(goal.stop_rule) if goal.stop_rule in tuple(StopRule) else goal.stop_rule,
+        stop_rule=StopRule(goal.stop_rule) if goal.stop_rule in tuple(StopRule) else int(goal.stop_rule),
         insert=goal.insert, insertion_drop_m=insertion_drop_m)
 
 

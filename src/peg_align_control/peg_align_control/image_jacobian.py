@@ -39,10 +39,8 @@ MIN_PROBE_MOTION_PX = 1.0
 MAX_CONDITION = 20.0
 
 
-class JacobianSingularError(AlignmentFailure):
+class JacobianSingularError(AlignmentFailure, outcome=Outcome.JACOBIAN_SINGULAR):
     """The probe moves do not determine J; the message says what was seen and what to do."""
-
-    outcome = Outcome.JACOBIAN_SINGULAR
 
 
 @dataclass(frozen=True)
@@ -90,7 +88,8 @@ class ImageJacobian:
 
     def row_major(self) -> tuple[float, float, float, float]:
         """(du/dX, du/dY, dv/dX, dv/dY) in px/m, as PositionRecord.jacobian."""
-        return tuple(float(x) for x in self.matrix.reshape(4))
+        a, b, c, d = (float(x) for x in self.matrix.reshape(4))
+        return a, b, c, d
 
     def step_to(self, axis_image_px: ArrayLike, feature_px: ArrayLike) -> np.ndarray:
         """[dX, dY] (m) = J^-1 ((C, F) - p): the translation bringing the feature under the axis."""
@@ -184,7 +183,7 @@ class KeptJacobian:
         if self.sense != 0 and abs(theta6 - self.theta6) >= SAME_ANGLE_RAD:
             errors = {s: np.linalg.norm(self.jacobian.matrix @ rotation(s * (theta6 - self.theta6))
                                         - jacobian.matrix) for s in (1, -1)}
-            best = min(errors, key=errors.get)
+            best = min(errors, key=lambda s: errors[s])
             if errors[best] < 0.5 * np.linalg.norm(jacobian.matrix) and errors[best] < errors[-best]:
                 sense = best
         elif self.sense != 0:

@@ -1,4 +1,4 @@
-"""The paper's loop (Yoshimi and Allen 1995, docs/design.md section 1), the comparison method
+"""The paper's loop (Yoshimi and Allen 1995, docs/design.md section 1.8), the comparison method
 (Align.Goal.METHOD_PAPER). Per position, at the base point (X, Y) and fixed Z:
 
     sweep joint 6 by half the sweep angle (the fitter collecting (theta6, u, v) samples)
@@ -15,9 +15,11 @@ STOP_RULE_PAPER the stop is the paper's too. No ROS here.
 
 from __future__ import annotations
 
+import numpy as np
+
 from peg_align_control.axis_image import AxisImage, axis_image
 from peg_align_control.procedure import Measurement, PositionRow, Procedure, first_sweep_direction
-from peg_align_control.protocols import Outcome, Phase, Pose
+from peg_align_control.protocols import Outcome, Phase, Pose, Sweep
 
 
 class PaperLoop(Procedure):
@@ -31,10 +33,10 @@ class PaperLoop(Procedure):
             row = PositionRow(self.position, base.x, base.y)
             self.positions.append(row)
             theta_b = theta_a + direction * s.sweep_angle_rad
-            measured = self._sweep_and_probe(row, base, theta_a, theta_b)
-            fit = row.sweep.fit
+            sweep, measured = self._sweep_and_probe(row, base, theta_a, theta_b)
+            fit = sweep.fit
             if self.position == 1:
-                self._check_axis_in_view(axis_image(row.sweep))
+                self._check_axis_in_view(axis_image(sweep))
             verdict = self.condition.check(fit.size_px2, fit.size_noise_px2, fit.size_sigma_px2,
                                            row.swept_rad / s.sweep_angle_rad)
             last = verdict.reason
@@ -46,7 +48,8 @@ class PaperLoop(Procedure):
             theta_a, direction = theta_b, -direction
         return Outcome.NOT_CONVERGED, f'not aligned within {s.max_positions} positions: last {last}'
 
-    def _sweep_and_probe(self, row: PositionRow, base: Pose, theta_a: float, theta_b: float) -> Measurement:
+    def _sweep_and_probe(self, row: PositionRow, base: Pose, theta_a: float,
+                         theta_b: float) -> tuple[Sweep, Measurement]:
         """One sweep from theta_a to theta_b, frozen mid-way for the probes. A singular J is
         raised only when a step needs it, so a position already aligned never fails on it."""
         theta_mid = (theta_a + theta_b) / 2
@@ -58,11 +61,11 @@ class PaperLoop(Procedure):
         self.vision.resume_sweep()
         self._phase(Phase.SWEEPING)
         self._move(base.x, base.y, base.z, theta_b)
-        self._finish_sweep(row)
+        sweep = self._finish_sweep(row)
         row.swept_rad = abs(theta_b - theta_a)
-        return measured
+        return sweep, measured
 
-    def _step(self, row: PositionRow, base: Pose, measured: Measurement, target: AxisImage):
+    def _step(self, row: PositionRow, base: Pose, measured: Measurement, target: AxisImage) -> np.ndarray:
         """One open-loop step by J^-1(target - p), shortened to stay in the workspace."""
         row.target_u, row.target_v, row.target_model = target.u, target.v, target.model
         jacobian = measured.require()

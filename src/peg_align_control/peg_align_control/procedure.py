@@ -1,4 +1,4 @@
-"""What both alignment methods share (docs/design.md section 3): the settings, the positions
+"""What both alignment methods share (docs/design.md sections 1.7, 1.8): the settings, the positions
 table (the paper's Table I), the result, and the moves and measurements of one position.
 
 A method (`paper_loop.PaperLoop`, `product_loop.ProductLoop`) subclasses `Procedure` and gives
@@ -31,6 +31,7 @@ from peg_align_control.protocols import (
     Pose,
     Robot,
     RobotRefused,
+    Sweep,
     Vision,
 )
 
@@ -41,12 +42,12 @@ NO_LIMITS = (-math.inf, math.inf)  # the final joint's range when the driver pub
 class AlignmentSettings:
     """The goal's choices (Align.Goal) in SI units, and the cell's workspace."""
 
-    method: Method = Method.PRODUCT
+    method: Method | int = Method.PRODUCT  # (an unknown number fails `problems`, as below)
     sweep_angle_rad: float = math.pi / 2
     probe_step_m: float = 0.005
     size_tolerance_px2: float = 1.0
     max_positions: int = 8
-    stop_rule: StopRule = StopRule.NOISE_AWARE
+    stop_rule: StopRule | int = StopRule.NOISE_AWARE
     insert: bool = True
     insertion_drop_m: float = 0.0  # m, straight down from the alignment height when inserting
     view_margin_px: float = 10.0  # the hole stays this far inside the image during planned sweeps
@@ -118,7 +119,7 @@ class PositionRow:
     step_x: float = 0.0  # m, translation made after this position (0 when none)
     step_y: float = 0.0
     sweep_id: int = 0
-    sweep: object = field(default=None, repr=False)  # the protocols.Sweep, for figures
+    sweep: Sweep | None = field(default=None, repr=False)  # the samples, for figures
 
 
 @dataclass
@@ -244,7 +245,8 @@ class Procedure:
             problems = self.settings.problems(self.joint_limits_rad)
             if problems:
                 raise InvalidGoal('; '.join(problems))
-            self.condition = AlignmentCondition(self.settings.stop_rule, self.settings.size_tolerance_px2)
+            self.condition = AlignmentCondition(StopRule(self.settings.stop_rule),
+                                                self.settings.size_tolerance_px2)
             self.pose = self.robot.pose()
             self._phase(Phase.SELECTING)
             self.vision.select(feature_u, feature_v)
@@ -272,12 +274,13 @@ class Procedure:
         return f'; inserted {self.settings.insertion_drop_m * 1e3:.1f} mm straight down'
 
     # --- one position's parts --------------------------------------------------------------------
-    def _finish_sweep(self, row: PositionRow) -> None:
+    def _finish_sweep(self, row: PositionRow) -> Sweep:
         self._phase(Phase.FITTING)
         row.sweep = sweep = self.vision.stop_sweep()
         fit = sweep.fit
         row.size_px2, row.area_px2, row.rms_px = fit.size_px2, fit.area_px2, fit.rms_px
         row.center_u, row.center_v = fit.c, fit.f
+        return sweep
 
     def _probe_at(self, row: PositionRow, base: Pose) -> Measurement:
         """Probe at `base`, recorded in the row."""

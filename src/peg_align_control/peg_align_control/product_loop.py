@@ -1,4 +1,4 @@
-"""The product's alignment loop (Align.Goal.METHOD_PRODUCT, docs/design.md sections 3 and 6):
+"""The product's alignment loop (Align.Goal.METHOD_PRODUCT, docs/design.md sections 1.7 and 6):
 the paper's sweeps, probes, steps and stop, with these departures from it.
 
 - The operating envelope. The probes are made at the sweep's start angle, where the feature is
@@ -29,10 +29,12 @@ No ROS here.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from peg_align_control import protocols
 from peg_align_control.alignment_condition import radius_px
 from peg_align_control.axis_image import AxisImage, axis_image
 from peg_align_control.clear_aim import ClearAim, PegImage, aim, reachable_target
@@ -60,9 +62,8 @@ from peg_align_control.protocols import (
     Outcome,
     Phase,
     Pose,
-    Robot,
     RobotRefused,
-    Vision,
+    Sweep,
 )
 from peg_align_control.sweep_plan import Look, SweepLimits, in_view, next_chunk
 
@@ -122,8 +123,9 @@ class Nearest:
 class ProductLoop(Procedure):
     PROBE_TRIES = (1.0, -1.0, 0.5, -0.5, 0.25, -0.25)  # then half and a quarter: 1 px of motion is enough
 
-    def __init__(self, robot: Robot, vision: Vision, settings: AlignmentSettings,
-                 on_feedback, should_cancel) -> None:
+    def __init__(self, robot: protocols.Robot, vision: protocols.Vision, settings: AlignmentSettings,
+                 on_feedback: Callable[[Feedback], None] | None,
+                 should_cancel: Callable[[], bool] | None) -> None:
         super().__init__(robot, vision, settings, on_feedback, should_cancel)
         self.kept: KeptJacobian | None = None
         self._reprobe = False  # the kept J failed its check: probe at the next chance
@@ -142,7 +144,7 @@ class ProductLoop(Procedure):
             self.positions.append(row)
             measured = self._jacobian_here(row, base)
             try:
-                direction = self._planned_sweep(row, base, direction)
+                direction, sweep = self._planned_sweep(row, base, direction)
             except FitFailed as refused:
                 # The border or the peg's image cut the sweep to a few degrees, too few for any
                 # fit: step the hole further inside, or clear of the peg's image.
@@ -153,11 +155,11 @@ class ProductLoop(Procedure):
                 recentres += 1
                 last = f'position {self.position} stepped the hole inside the image'
                 continue
-            fit = row.sweep.fit
+            fit = sweep.fit
             if math.isfinite(fit.rms_px):
                 self._noise_px = float(fit.rms_px)
-            self._learn_turn_sense(row, measured.jacobian)
-            target = axis_image(row.sweep)
+            self._learn_turn_sense(row, sweep, measured.jacobian)
+            target = axis_image(sweep)
             if not axis_checked:
                 recentre = self._recentre_target(row, measured.p, recentres)
                 if recentre is not None and measured.jacobian is not None:
@@ -372,12 +374,12 @@ class ProductLoop(Procedure):
                      else KeptJacobian(jacobian, theta6))
         self._reprobe = False
 
-    def _learn_turn_sense(self, row: PositionRow, jacobian: ImageJacobian | None) -> None:
+    def _learn_turn_sense(self, row: PositionRow, sweep: Sweep, jacobian: ImageJacobian | None) -> None:
         """The mount's turn sense from this position's sweep, once, if it can show it: long
         enough to locate the axis image, and large against the tracking noise."""
         if self.kept is None or self.kept.sense != 0 or jacobian is None:
             return
-        fit = row.sweep.fit
+        fit = sweep.fit
         radius = radius_px(fit.size_px2)
         if (row.swept_rad >= LOCATING_ARC_SHARE * self.settings.sweep_angle_rad
                 and radius >= max(SENSE_MIN_RADIUS_PX, SENSE_NOISE_FACTOR * self._noise_px)):
@@ -445,10 +447,10 @@ class ProductLoop(Procedure):
         return measured
 
     # --- the planned sweep ------------------------------------------------------------------------
-    def _planned_sweep(self, row: PositionRow, base: Pose, direction: int) -> int:
+    def _planned_sweep(self, row: PositionRow, base: Pose, direction: int) -> tuple[int, Sweep]:
         """A sweep of up to the sweep angle from the base pose's theta6, planned chunk by chunk
         (sweep_plan.py): first in `direction`, then, if that side was cut short, on the other side
-        of the start angle. Returns the direction of the last side turned."""
+        of the start angle. Returns the direction of the last side turned, and the sweep."""
         s = self.settings
         width, height = self.vision.image_size()
         limits = SweepLimits(width, height, border_margin_px=s.view_margin_px,
@@ -494,8 +496,7 @@ class ProductLoop(Procedure):
                 self._note(Phase.SWEEPING, f'sweep side {sign}theta6 stopped after '
                                            f'{math.degrees(arc):.0f} deg: {reason}')
         row.swept_rad = turned
-        self._finish_sweep(row)
-        return last_direction
+        return last_direction, self._finish_sweep(row)
 
     def _see_again(self, look: Look) -> None:
         """Back at an angle where the sweep saw the hole clear, the hole is where it was then (a

@@ -63,21 +63,28 @@ class Phase(IntEnum):
 
 
 class AlignmentFailure(Exception):
-    """A reason to end the alignment early; `outcome` is the code the result carries."""
+    """A reason to end the alignment early; `outcome` is the code the result carries. A subclass
+    names its own in its header (`class FitFailed(AlignmentFailure, outcome=Outcome.FIT_FAILED)`)
+    or inherits its base's."""
 
     outcome = Outcome.INVALID_GOAL
 
+    def __init_subclass__(cls, outcome: Outcome | None = None, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        if outcome is not None:
+            cls.outcome = outcome
 
-class FeatureLost(AlignmentFailure):
-    outcome = Outcome.FEATURE_LOST
+
+class FeatureLost(AlignmentFailure, outcome=Outcome.FEATURE_LOST):
+    """The tracked feature is gone (LOST), or the tracker cannot select or list one."""
 
 
 class FeatureOccluded(FeatureLost):
     """The tracker reports the feature hidden for now (OCCLUDED): it may reappear, unlike LOST."""
 
 
-class RobotRefused(AlignmentFailure):
-    outcome = Outcome.ROBOT_REFUSED
+class RobotRefused(AlignmentFailure, outcome=Outcome.ROBOT_REFUSED):
+    """The robot rejected or failed a move."""
 
 
 class OutsideWorkspace(RobotRefused):
@@ -88,30 +95,29 @@ class JointLimit(RobotRefused):
     """The robot refused a move because it would pass a joint limit."""
 
 
-class WaitTimeout(AlignmentFailure):
-    outcome = Outcome.TIMEOUT
+class WaitTimeout(AlignmentFailure, outcome=Outcome.TIMEOUT):
+    """A service, action or sensor did not answer in time."""
 
 
-class StaleInput(AlignmentFailure):
+class StaleInput(AlignmentFailure, outcome=Outcome.STALE_INPUT):
     """A sensor stream stopped or froze while the robot's clock ran: nothing new to align on."""
 
-    outcome = Outcome.STALE_INPUT
+
+class Canceled(AlignmentFailure, outcome=Outcome.CANCELED):
+    """The goal was canceled by request."""
 
 
-class Canceled(AlignmentFailure):
-    outcome = Outcome.CANCELED
+class FitFailed(AlignmentFailure, outcome=Outcome.FIT_FAILED):
+    """The ellipse fitter could not fit a sweep."""
 
 
-class FitFailed(AlignmentFailure):
-    outcome = Outcome.FIT_FAILED
+class InvalidGoal(AlignmentFailure, outcome=Outcome.INVALID_GOAL):
+    """The goal cannot be run as given; the message says why."""
 
 
-class InvalidGoal(AlignmentFailure):
-    outcome = Outcome.INVALID_GOAL
-
-
-class AxisNotVisible(AlignmentFailure):
-    outcome = Outcome.AXIS_NOT_VISIBLE
+class AxisNotVisible(AlignmentFailure, outcome=Outcome.AXIS_NOT_VISIBLE):
+    """The first sweep puts the rotation axis's image outside the image (or too near its border
+    for the tracker): the camera mount cannot see where the peg goes."""
 
 
 @dataclass(frozen=True)
@@ -124,17 +130,29 @@ class Pose:
     theta6: float
 
 
+class EllipseFit(Protocol):
+    """What the loop reads of an image-ellipse fit: `peg_align_vision.image_ellipse.ImageEllipseFit`
+    in the unit tests, the fitter's ImageEllipse message over ROS (the same field names)."""
+
+    a: float
+    b: float
+    c: float  # px, the centre (C, F)
+    d: float
+    e: float
+    f: float
+    size_px2: float  # the paper's eq. 3
+    area_px2: float
+    rms_px: float
+    size_sigma_px2: float
+    size_noise_px2: float
+
+
 @dataclass(frozen=True)
 class Sweep:
-    """One closed sweep: the image-ellipse fit and the samples it was fitted to.
-
-    `fit` is anything with the fields of `peg_align_vision.image_ellipse.ImageEllipseFit` the loop
-    reads (a, b, c, d, e, f, size_px2, area_px2, rms_px, size_sigma_px2, size_noise_px2): the
-    fit itself in the unit tests, the fitter's ImageEllipse message over ROS.
-    """
+    """One closed sweep: the image-ellipse fit and the samples it was fitted to."""
 
     sweep_id: int
-    fit: object
+    fit: EllipseFit
     theta: tuple[float, ...] = field(default=(), repr=False)  # rad
     u: tuple[float, ...] = field(default=(), repr=False)  # px
     v: tuple[float, ...] = field(default=(), repr=False)  # px

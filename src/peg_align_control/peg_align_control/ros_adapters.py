@@ -23,6 +23,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from action_msgs.msg import GoalStatus
@@ -54,6 +55,13 @@ from peg_align_control.protocols import (
 from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import FeaturePoint
 from peg_align_interfaces.srv import DetectFeatures, SelectFeature, SweepControl
+
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time
+    from rclpy.callback_groups import CallbackGroup
+    from rclpy.client import Client
+    from rclpy.node import Node
+    from rclpy.task import Future
 
 JOINTS_STREAM, TOOL_STREAM, FEATURES_STREAM = 'joints', 'tool', 'features'
 # The tracker's features, reliable but shallow: a server that falls behind (a busy computer)
@@ -92,7 +100,7 @@ def _done_within(future, timeout_s: float, clock: ClockWatch | None = None) -> b
     return True
 
 
-def wait_for(future, timeout_s: float, what: str, clock: ClockWatch):
+def wait_for(future: Future, timeout_s: float, what: str, clock: ClockWatch) -> Any:
     """Block (bounded) until an rclpy future is done; its result, or WaitTimeout saying what the
     robot's clock did meanwhile."""
     start = clock.begin()
@@ -101,8 +109,8 @@ def wait_for(future, timeout_s: float, what: str, clock: ClockWatch):
     return future.result()
 
 
-def wait_on_clock(future, clock: ClockWatch, limit_s: float, stall_s: float, what: str,
-                  poll_s: float = POLL_S, check: Callable[[], None] | None = None):
+def wait_on_clock(future: Future, clock: ClockWatch, limit_s: float, stall_s: float, what: str,
+                  poll_s: float = POLL_S, check: Callable[[], None] | None = None) -> Any:
     """Block until an rclpy future is done, `limit_s` judged on the robot's clock (sim time
     under use_sim_time, which may run far slower than the wall), or WaitTimeout. A clock that
     stands still for `stall_s` of wall time (a stalled simulator) also ends the wait. `check` is
@@ -121,7 +129,8 @@ def wait_on_clock(future, clock: ClockWatch, limit_s: float, stall_s: float, wha
     return future.result()
 
 
-def call_service(client, request, timeout_s: float, what: str, clock: ClockWatch, resend: bool = True):
+def call_service(client: Client, request: object, timeout_s: float, what: str, clock: ClockWatch,
+                 resend: bool = True) -> Any:
     """The service's response, or WaitTimeout saying what the robot's clock did meanwhile. A
     fresh client's request is resent while unanswered (call_with_resend), unless `resend` is
     False: for one that must not run twice."""
@@ -140,17 +149,17 @@ def call_service(client, request, timeout_s: float, what: str, clock: ClockWatch
 CLOCK_JUMP_BACK_S = 5.0  # a stamp this much older than the newest: the robot's clock restarted
 
 
-def clock_s(node) -> float:
+def clock_s(node: Node) -> float:
     return node.get_clock().now().nanoseconds * 1e-9
 
 
-def node_clock(node, timeout_s: float) -> ClockWatch:
+def node_clock(node: Node, timeout_s: float) -> ClockWatch:
     """A ClockWatch on the node's clock (the robot's), a stall being CLOCK_STILL_S of it standing
     still, or most of `timeout_s` when that is shorter (a wait must be able to say so)."""
     return ClockWatch(lambda: clock_s(node), min(CLOCK_STILL_S, 0.9 * timeout_s))
 
 
-def stamp_s(stamp) -> float:
+def stamp_s(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
@@ -160,8 +169,8 @@ class RosRobot:
     (JointState) for the pose; the final joint's limits from the driver's URDF, where it publishes
     one. No kinematics: the driver knows its arm and its tool."""
 
-    def __init__(self, node, group, *, joint_name: str, linear_speed: float, turn_rate: float,
-                 timeout_s: float, watch: InputWatch, clock: ClockWatch | None = None):
+    def __init__(self, node: Node, group: CallbackGroup, *, joint_name: str, linear_speed: float,
+                 turn_rate: float, timeout_s: float, watch: InputWatch, clock: ClockWatch | None = None):
         self._node = node
         self._watch = watch
         self._clock = clock or node_clock(node, timeout_s)
@@ -266,7 +275,7 @@ class RosRobot:
         p = tool.pose.position
         return Pose(float(p.x), float(p.y), float(p.z), theta)
 
-    def begin(self):
+    def begin(self) -> None:
         """A new goal: forget an earlier cancel; watch the joint states and the tool pose from now
         on. A driver that publishes a robot description not yet heard (just after start-up) is
         waited for, up to the timeout."""
@@ -278,7 +287,8 @@ class RosRobot:
         self._watch.arm(JOINTS_STREAM, now)
         self._watch.arm(TOOL_STREAM, now)
 
-    def move_to(self, x, y, z, theta6, linear_speed: float | None = None) -> Pose:
+    def move_to(self, x: float, y: float, z: float, theta6: float,
+                linear_speed: float | None = None) -> Pose:
         if self._canceled:
             raise Canceled('canceled by request')
         start = self._clock.begin()
@@ -322,7 +332,7 @@ class RosRobot:
             raise RobotRefused(f'move refused or failed: {result.message}')
         return Pose(result.x, result.y, result.z, result.theta6)
 
-    def stop(self):
+    def stop(self) -> None:
         """Cancel the move in progress (the driver stops the arm where it is); safe to call any time."""
         self._canceled = True
         with self._lock:
@@ -334,8 +344,9 @@ class RosRobot:
 class RosVision:
     """Vision protocol: the tracker's select service and feature stream, the fitter's sweeps."""
 
-    def __init__(self, node, group, *, probe_frames: int, settle_frames: int, timeout_s: float,
-                 select_radius_px: float, watch: InputWatch, clock: ClockWatch | None = None):
+    def __init__(self, node: Node, group: CallbackGroup, *, probe_frames: int, settle_frames: int,
+                 timeout_s: float, select_radius_px: float, watch: InputWatch,
+                 clock: ClockWatch | None = None):
         self._node = node
         self._watch = watch
         self._clock = clock or node_clock(node, timeout_s)
@@ -362,7 +373,7 @@ class RosVision:
     def _on_mask(self, msg: Image):
         self._mask = msg
 
-    def self_mask(self):
+    def self_mask(self) -> np.ndarray | None:
         """The tracker's self-mask of this goal's track (0/255 mono8 as an array), or None: none
         learned yet, or one from before the select (the tracker learns one per track)."""
         msg = self._mask
@@ -394,7 +405,7 @@ class RosVision:
             self.detect()
         return self._image_size
 
-    def select(self, u, v):
+    def select(self, u: float, v: float) -> tuple[float, float]:
         request = SelectFeature.Request(u=float(u), v=float(v), max_distance_px=self._select_radius_px)
         response = call_service(self._select, request, self._timeout_s, 'tracker select', self._clock)
         if not response.success:
@@ -432,7 +443,7 @@ class RosVision:
                     raise timeout
                 self._arrived.wait(min(left, 0.1))
 
-    def feature(self):
+    def feature(self) -> tuple[float, float]:
         """Mean of `probe_frames` tracked positions from frames captured after this call began,
         the first `settle_frames` of them skipped. A stray OCCLUDED frame (a dip in the hole's
         darkness) is skipped; as many occluded frames as are needed raise FeatureOccluded."""
@@ -482,10 +493,10 @@ class RosVision:
         self._sweep_id = self._command(SweepControl.Request.START).sweep_id
         return self._sweep_id
 
-    def pause_sweep(self):
+    def pause_sweep(self) -> None:
         self._command(SweepControl.Request.PAUSE)
 
-    def resume_sweep(self):
+    def resume_sweep(self) -> None:
         self._command(SweepControl.Request.RESUME)
 
     def stop_sweep(self) -> Sweep:

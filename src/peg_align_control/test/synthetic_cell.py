@@ -13,17 +13,9 @@ import math
 
 import numpy as np
 
+from peg_align_control import protocols
 from peg_align_control.alignment import first_sweep_direction
-from peg_align_control.protocols import (
-    FeatureLost,
-    FeatureOccluded,
-    FeatureView,
-    FitFailed,
-    OutsideWorkspace,
-    Pose,
-    RobotRefused,
-    Sweep,
-)
+from peg_align_control.protocols import FeatureLost, FeatureOccluded, FeatureView, FitFailed, Pose, Sweep
 from peg_align_vision import synthetic
 from peg_align_vision.image_ellipse import FitRefused, fit
 from peg_align_vision.synthetic import TIP_TO_FLANGE_M, CameraMount  # noqa: F401  (the tests' names)
@@ -77,6 +69,8 @@ class SyntheticCell(SweepSamples):
         self.frames_per_feature = frames_per_feature
         self.workspace = ((0.2, 0.8), (-0.3, 0.3))
         self.theta6_limit = math.radians(266)
+        self.theta6_range: tuple[float, float] | None = None  # (low, high); None: +-theta6_limit
+        self.publishes_limits = True  # as a driver with a URDF on /robot_description does
         self.ignore_translation = False  # a robot that reports success but does not translate
         # (gain, min_m): the next translation of at least min_m goes gain times as far, once (a
         # step far off its prediction, as a J gone wrong makes one)
@@ -148,14 +142,18 @@ class SyntheticCell(SweepSamples):
         return self.state
 
     def joint_limits(self) -> tuple[float, float] | None:
-        return (-self.theta6_limit, self.theta6_limit) if math.isfinite(self.theta6_limit) else None
+        return self._theta6_range() if self.publishes_limits else None
+
+    def _theta6_range(self) -> tuple[float, float]:
+        return self.theta6_range or (-self.theta6_limit, self.theta6_limit)
 
     def move_to(self, x, y, z, theta6) -> Pose:
         (x0, x1), (y0, y1) = self.workspace
         if not (x0 <= x <= x1 and y0 <= y <= y1):
-            raise OutsideWorkspace(f'({x:.3f}, {y:.3f}) m is outside the workspace box')
-        if abs(theta6) > self.theta6_limit:
-            raise RobotRefused(f'theta6 {math.degrees(theta6):.0f} deg is past the joint limit')
+            raise protocols.OutsideWorkspace(f'({x:.3f}, {y:.3f}) m is outside the workspace box')
+        low, high = self._theta6_range()
+        if not low <= theta6 <= high:
+            raise protocols.JointLimit(f'theta6 {math.degrees(theta6):.0f} deg is past the joint limit')
         start = self.state
         if self.ignore_translation:
             x, y = start.x, start.y

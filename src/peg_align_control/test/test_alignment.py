@@ -96,6 +96,30 @@ def test_first_sweep_turns_away_from_a_joint_limit():
         first_sweep_direction(0.0, 2 * math.pi, limits)
 
 
+def test_a_driver_that_publishes_no_limits_bounds_the_sweeps_by_its_refusals():
+    # Joint 6 may turn only 20 deg up from the start, and the driver does not say so: the first
+    # sweep turns that way (nothing known says otherwise), is refused there, and turns the rest
+    # on the other side of the start angle.
+    cell, seen = random_cell(3, noise_px=0.05), []
+    start = cell.state.theta6
+    cell.theta6_range, cell.publishes_limits = (start - math.radians(300), start + math.radians(20)), False
+    result = align(cell, AlignmentSettings(insert=False), on_feedback=seen.append)
+    assert result.outcome == Outcome.ALIGNED, result.message
+    assert cell.lateral_error_m() < 0.2e-3
+    assert any('the robot refused the turn' in fb.message for fb in seen if fb.position == 1)
+    first = result.positions[0].sweep.theta  # both sides of the start angle, none past the limit
+    assert min(first) < start - math.radians(5) and max(first) > start + math.radians(5)
+    assert all(m.theta6 <= start + math.radians(20) for m in cell.moves)
+
+
+def test_a_sweep_wider_than_the_joints_published_range_is_an_invalid_goal():
+    cell = random_cell(3, noise_px=0.05)
+    cell.theta6_range = (-math.radians(40), math.radians(40))
+    result = align(cell, AlignmentSettings(insert=False, sweep_angle_rad=math.radians(90)))
+    assert result.outcome == Outcome.INVALID_GOAL and cell.moves == []
+    assert 'sweep_angle 90 deg exceeds the range of the final joint (80 deg)' in result.message
+
+
 def test_position_budget_spent_is_not_converged():
     cell = random_cell(1, noise_px=0.05)
     result = align(cell, AlignmentSettings(insert=False, max_positions=1))

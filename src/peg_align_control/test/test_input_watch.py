@@ -62,13 +62,20 @@ def test_the_same_stamp_again_is_no_advance():
         watch.check(2.9)
 
 
+def joints_silent_for(wall_s, robot_t):
+    """A watch armed on the joints at robot time 0 that hears nothing while wall_s of wall time
+    pass, then is checked at robot time robot_t (not stale yet); the watch and its wall clock."""
+    watch, wall = watch_with()
+    watch.arm('joints', 0.0)
+    wall.t += wall_s
+    watch.check(robot_t)
+    return watch, wall
+
+
 def test_the_robot_clock_alone_is_not_enough_at_a_high_real_time_factor():
     # At 10x real time, 1 s of the robot's clock is 0.1 s of wall: a busy computer may take longer
     # than that to deliver the next message.
-    watch, wall = watch_with()
-    watch.arm('joints', 0.0)
-    wall.t += 0.3
-    watch.check(3.0)
+    watch, wall = joints_silent_for(0.3, 3.0)
     wall.t += 0.8
     with pytest.raises(StaleInput, match='nothing new for 11.0 s of the robot clock and 1.1 s of wall time'):
         watch.check(11.0)
@@ -76,10 +83,7 @@ def test_the_robot_clock_alone_is_not_enough_at_a_high_real_time_factor():
 
 def test_the_wall_clock_alone_is_not_enough_with_a_slow_robot():
     # A simulator at a tenth of real time: 5 s of wall is half a second of its time.
-    watch, wall = watch_with()
-    watch.arm('joints', 0.0)
-    wall.t += 5.0
-    watch.check(0.5)
+    watch, _ = joints_silent_for(5.0, 0.5)
     with pytest.raises(StaleInput, match='nothing came since the goal began watching it'):
         watch.check(1.2)
 

@@ -11,6 +11,7 @@ import math
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
@@ -18,21 +19,16 @@ from rclpy.node import Node
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
-from peg_align_common import contract
+from peg_align_common import contract, node_support
 from peg_align_common import vision_names as names
-from peg_align_common.node_support import (
-    Spec,
-    ThrottledWarnings,
-    TimeBaseCheck,
-    declare,
-    private,
-    relative,
-    run_node,
-)
+from peg_align_common.node_support import Described, Spec, config_specs, private, relative
 from peg_align_interfaces.msg import FeaturePoint, ImageEllipse
 from peg_align_interfaces.srv import SweepControl
 from peg_align_vision import image_ellipse
-from peg_align_vision.sweep import JointAngleBuffer, SweepCollector, SweepError
+from peg_align_vision.sweep import FitterConfig, JointAngleBuffer, Sweep, SweepCollector, SweepError
+
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time as TimeMsg
 
 JOINT_STATES_DEPTH = 200  # > 3 s of joint states at 60 Hz
 THROTTLE_S = 5.0
@@ -40,22 +36,24 @@ THROTTLE_S = 5.0
 PARAMS = (
     Spec('joint_name', contract.THETA_JOINT, 'the final-axis joint whose angle the ellipse is fitted against',
          read_only=True),
-    Spec('joint_buffer_s', 60.0, 'joint-state history kept for pairing, s (stamp clock)', 1.0, 3600.0,
-         read_only=True),
-    Spec('max_joint_gap_s', 0.5, 'no interpolation between joint states further apart than this, s',
-         0.001, 10.0),
-    Spec('running_fit_period_s', 0.5, 'wall-clock period of running fits (final=false); 0 = none',
-         0.0, 60.0, read_only=True),
-    Spec('stop_wait_s', 1.0, 'STOP and FIT wait up to this long (wall clock) for frames still in flight, s',
-         0.0, 10.0),
+    *config_specs(FitterConfig, {
+        'joint_buffer_s': Described('joint-state history kept for pairing, s (stamp clock)', 1.0, 3600.0,
+                                    read_only=True),
+        'max_joint_gap_s': Described('no interpolation between joint states further apart than this, s',
+                                     0.001, 10.0),
+        'running_fit_period_s': Described('wall-clock period of running fits (final=false); 0 = none',
+                                          0.0, 60.0, read_only=True),
+        'stop_wait_s': Described('STOP and FIT wait up to this long (wall clock) for frames still in '
+                                 'flight, s', 0.0, 10.0),
+    }),
 )
 
 
-def stamp_to_s(stamp) -> float:
+def stamp_to_s(stamp: TimeMsg) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def ellipse_message(sweep, final: bool, frame_id: str) -> ImageEllipse:
+def ellipse_message(sweep: Sweep, final: bool, frame_id: str) -> ImageEllipse:
     """The sweep's fit as an ImageEllipse (valid=false with the reason when there is none)."""
     msg = ImageEllipse(sweep_id=sweep.sweep_id, final=final, n_dropped=sweep.n_dropped)
     msg.header.frame_id = frame_id
@@ -88,15 +86,15 @@ def _dropped_note(sweep) -> str:
 class EllipseFitterNode(Node):
     def __init__(self):
         super().__init__('ellipse_fitter')
-        p = declare(self, PARAMS)
+        p = node_support.declare(self, PARAMS)
         self._joint = p['joint_name']
         self._stop_wait_s = p['stop_wait_s']
         self._joints = JointAngleBuffer(p['joint_buffer_s'], p['max_joint_gap_s'])
         self._collector = SweepCollector(self._joints)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._lock = threading.Lock()
-        self._warnings = ThrottledWarnings(self.get_logger(), THROTTLE_S)
-        self._time_base = TimeBaseCheck(self)
+        self._warnings = node_support.ThrottledWarnings(self.get_logger(), THROTTLE_S)
+        self._time_base = node_support.TimeBaseCheck(self)
         self._last_feature_s = -math.inf
         self._frame_id = ''
         self._publisher = self.create_publisher(ImageEllipse, private(names.ELLIPSE_TOPIC), 10)
@@ -216,8 +214,8 @@ class EllipseFitterNode(Node):
         return text
 
 
-def main(args=None):
-    sys.exit(run_node(EllipseFitterNode, args, threads=3))
+def main(args: list[str] | None = None) -> None:
+    sys.exit(node_support.run_node(EllipseFitterNode, args, threads=3))
 
 
 if __name__ == '__main__':

@@ -47,7 +47,7 @@ def shift_near(before: np.ndarray, after: np.ndarray, u: float, v: float,
         # be an edge that stays put.
         grown = cv2.dilate(mask[r0:r1, c0:c1], np.ones((3, 3), np.uint8),
                            iterations=MASK_MARGIN_PX + _MASK_SOFTEN_PX // 2).astype(np.float32)
-        weight *= 1.0 - cv2.blur(grown, (_MASK_SOFTEN_PX, _MASK_SOFTEN_PX))
+        weight = weight * (1.0 - cv2.blur(grown, (_MASK_SOFTEN_PX, _MASK_SOFTEN_PX)))
     total = float(weight.sum())
     if total < MIN_VISIBLE_SHARE * full:
         return None

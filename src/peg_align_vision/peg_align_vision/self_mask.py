@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -89,7 +90,8 @@ class SelfMaskConfig:
 
 def _sobel(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The image's gradient (grey levels per px): d/du, d/dv."""
-    return tuple(cv2.Sobel(image, cv2.CV_32F, *order, ksize=3) / 8.0 for order in ((1, 0), (0, 1)))
+    du, dv = (cv2.Sobel(image, cv2.CV_32F, *order, ksize=3) / 8.0 for order in ((1, 0), (0, 1)))
+    return du, dv
 
 
 def _centred_grid(shape) -> tuple[np.ndarray, np.ndarray]:
@@ -110,12 +112,20 @@ class SelfMask:
 
     def reset(self) -> None:
         """Forget everything (a new feature is selected: the camera may have been moved)."""
-        self._low = self._high = self._edge = self._reference = None
+        # Per-pixel images, each set by the first frame after the reset (None before it): the
+        # darkest, brightest and weakest-edged each pixel has been, and the last moved frame.
+        self._low: Any = None
+        self._high: Any = None
+        self._edge: Any = None
+        self._reference: np.ndarray | None = None
         # per pixel: the range of the scene's motion along the pixel's edge normal, and its
         # largest displacement in any direction
-        self._across_low = self._across_high = self._moved_most = None
+        self._across_low: Any = None
+        self._across_high: Any = None
+        self._moved_most: Any = None
         self._motion = np.zeros(3)  # the scene's image motion since the reset (see _add_crossing)
-        self._grid = self._sobel = None
+        self._grid: Any = None
+        self._sobel: Any = None
         self.motion_frames = 0
         self.frames_since_motion = 0  # frames since the last one that showed scene motion
         self.noise = 0.0  # the largest read noise seen in a frame since the reset (grey levels)
@@ -223,7 +233,7 @@ class SelfMask:
         """Per pixel, the distance (px) to the nearest mask pixel; None while not ready."""
         if not self.ready:
             return None
-        if self._clearance is None:
+        if self._clearance is None and self._mask is not None:
             self._clearance = cv2.distanceTransform(1 - self._mask, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
         return self._clearance
 

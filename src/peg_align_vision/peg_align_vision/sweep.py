@@ -36,11 +36,22 @@ def wrap_angle(angle: float) -> float:
 CLOCK_JUMP_BACK_S = 5.0
 
 
+@dataclass(frozen=True)
+class FitterConfig:
+    """The ellipse fitter's configuration (its node's parameters, one per field)."""
+
+    joint_buffer_s: float = 60.0  # joint-state history kept for pairing, s (stamp clock)
+    max_joint_gap_s: float = 0.5  # no interpolation between joint states further apart, s
+    running_fit_period_s: float = 0.5  # wall-clock period of running fits; 0 = none
+    stop_wait_s: float = 1.0  # STOP and FIT wait this long (wall clock) for frames in flight, s
+
+
 class JointAngleBuffer:
     """Time-ordered joint angles over a bounded horizon, linearly interpolated (the shorter way
     round; with wrap=False, any scalar: a tool coordinate in metres)."""
 
-    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.5, wrap: bool = True) -> None:
+    def __init__(self, horizon_s: float = FitterConfig.joint_buffer_s,
+                 max_gap_s: float = FitterConfig.max_joint_gap_s, wrap: bool = True) -> None:
         self.horizon_s = horizon_s
         self.max_gap_s = max_gap_s
         self.wrap = wrap

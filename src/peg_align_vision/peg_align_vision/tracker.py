@@ -279,7 +279,7 @@ class WindowTracker:
         self._velocity = np.zeros(2)  # px per frame interval
         self._t: float | None = None  # time of the last processed frame (s), when frames have times
         self._period: float | None = None  # shortest interval seen between frames (s): the frame period
-        self._anchor: tuple | None = None  # (u, v, theta) of the last measurement
+        self._anchor: tuple[float, float, float | None] | None = None  # (u, v, theta) of the last measurement
         self._rate: np.ndarray | None = None  # px per rad of joint 6 at the last measurement
         self._rate_base: tuple | None = None  # (u, v, theta) that image motion per radian is measured from
         self._history: list[tuple[float, float, float]] = []  # (theta, u, v) at this arm position
@@ -364,7 +364,7 @@ class WindowTracker:
         if not good:
             if any(isinstance(f, Neighbour) for f in found):
                 return self._lose(next(f for f in found if isinstance(f, Neighbour)))
-            return hide(found[0])
+            return hide(str(found[0]))
         if len(good) == 2 and math.hypot(good[0].u - good[1].u, good[0].v - good[1].v) > 1.0:
             return self._lose('two features along the predicted path after dropped frames: '
                               'lost, not guessing which')
@@ -471,6 +471,7 @@ class WindowTracker:
         when joint 6 was not turning (a translation), or without theta: the last image motion
         per frame interval.
         """
+        assert self._anchor is not None  # (a track has been measured: `update` predicts only then)
         u, v, theta0 = self._anchor
         if self._ellipse is not None and theta is not None and theta0 is not None:
             pu, pv = self._ellipse.predict(theta)
@@ -586,11 +587,12 @@ class WindowTracker:
 
     def _remember(self, m: Measurement, theta: float | None) -> None:
         """The motion model's evidence: image motion per radian and this position's ellipse samples."""
-        if theta is None or self._anchor is None or self._anchor[2] is None:
+        theta0 = None if self._anchor is None else self._anchor[2]
+        if theta is None or self._anchor is None or theta0 is None:
             self._history, self._rate = ([] if theta is None else [(theta, m.u, m.v)]), None
             self._rate_base = None
         else:
-            u0, v0, theta0 = self._anchor
+            u0, v0 = self._anchor[:2]
             turned = wrap_angle(theta - theta0)
             if abs(turned) > THETA_STILL_RAD:
                 self._history = (self._history + [(theta, m.u, m.v)])[-HISTORY_SAMPLES:]
@@ -627,8 +629,8 @@ class WindowTracker:
 
     def _lose(self, reason: str, u: float | None = None, v: float | None = None) -> TrackResult:
         self.state = TrackState.LOST
-        moved = {} if u is None else {'u': u, 'v': v}
-        self._last = replace(self._last, state=TrackState.LOST, reason=reason, quality=0.0, **moved)
+        self._last = replace(self._last, state=TrackState.LOST, reason=reason, quality=0.0,
+                             u=self._last.u if u is None else u, v=self._last.v if v is None else v)
         return self._last
 
 

@@ -27,6 +27,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.task import Future
 from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Header
 
 from peg_align_common import contract, grey_image
 from peg_align_common import vision_names as names
@@ -101,7 +102,7 @@ NODE_PARAMS = (
 )
 
 
-def stamp_s(header) -> float:
+def stamp_s(header: Header) -> float:
     """A header's stamp in seconds: the frame time the tracker's motion prediction uses."""
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
@@ -290,7 +291,7 @@ class TrackerNode(Node):
         response.candidates = [self._feature(m, header) for m in found]
         return response
 
-    def destroy_node(self):
+    def destroy_node(self) -> None:
         # A detection still running is stopped and waited for: the interpreter must not finalize
         # under a thread that is inside OpenCV (the process would abort).
         self._stopping.set()
@@ -344,7 +345,7 @@ def _settle(future: Future, work, *args) -> None:
         future.set_exception(err)
 
 
-def main(args=None):
+def main(args: list[str] | None = None) -> None:
     sys.exit(run_node(TrackerNode, args))
 
 

@@ -47,7 +47,7 @@ class TranslationJacobian:
         self.reset()
 
     def reset(self) -> None:
-        self._samples: list[tuple[float, float, float, float, float, float]] = []  # u, v, qx, qy, du, dv
+        self._samples: list[tuple[float, ...]] = []  # (u, v, qx, qy, du, dv)
 
     @property
     def samples(self) -> int:

@@ -240,24 +240,35 @@ def test_a_hole_crossing_into_the_vignetted_corner_stays_tracked():
         assert math.hypot(result.u - p[0], result.v - p[1]) < 0.3
 
 
+def _follow_a_translation(seed, shown):
+    """A tracker started on a hole at (60, 120), then 39 frames of the arm translating: both holes'
+    images move alike, 2 px per frame; frame k shows the holes shown(k, hole) (hole: where the tracked
+    one is by then) with read noise 1. The tracker and, per frame, (k, hole, result)."""
+    rng = np.random.default_rng(seed)
+    track = WindowTracker()
+    start = np.array([60.0, 120.0])
+    assert track.start(frame(start), *start, 0.0, 0.3).state is TrackState.TRACKING
+    steps = []
+    for k in range(1, 40):
+        hole = start + (2.0 * k, 0.0)
+        result = track.update(frame(*shown(k, hole), noise=1.0, rng=rng), k / 30.0, 0.3, moving=True)
+        steps.append((k, hole, result))
+    return track, steps
+
+
 def test_a_neighbour_trailing_a_hidden_hole_through_a_translation_is_not_taken():
     # The arm translates: both holes' images move alike, 2 px per frame. The tracked hole goes
     # behind something at frame 10; its neighbour, 20 px behind on the same line, passes through
     # the place where the hole was last measured 10 frames later, while the scene still moves.
-    rng = np.random.default_rng(11)
-    track = WindowTracker()
-    start = np.array([60.0, 120.0])
-    assert track.start(frame(start), *start, 0.0, 0.3).state is TrackState.TRACKING
-    states = []
-    for k in range(1, 40):
-        hole = start + (2.0 * k, 0.0)
+    def shown(k, hole):
         neighbour = hole - (20.0, 0.0)
-        holes = [neighbour] if k >= 10 else [hole, neighbour]
-        result = track.update(frame(*holes, noise=1.0, rng=rng), k / 30.0, 0.3, moving=True)
-        states.append(result.state)
-        if k < 10:  # in view: followed, on the hole
-            assert result.state is TrackState.TRACKING, (k, result.reason)
-            assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)
+        return [neighbour] if k >= 10 else [hole, neighbour]
+
+    track, steps = _follow_a_translation(11, shown)
+    for k, hole, result in steps[:9]:  # frames 1-9, in view: followed, on the hole
+        assert result.state is TrackState.TRACKING, (k, result.reason)
+        assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)
+    states = [result.state for _, _, result in steps]
     # Hidden for good from frame 10: never tracking again (it could only be the neighbour), but
     # hidden (the prediction kept) or given up, the reason said.
     assert states[9] is TrackState.OCCLUDED, states
@@ -269,19 +280,15 @@ def test_a_hole_that_slips_behind_again_during_a_translation_is_followed():
     # The arm translates (2 px per frame); the hole shows for one frame between two hidden
     # stretches (it slides along behind the peg's edge): the motion goes on, and so does the
     # prediction, which picks the hole up where it comes out.
-    rng = np.random.default_rng(12)
-    track = WindowTracker()
-    start = np.array([60.0, 120.0])
-    assert track.start(frame(start), *start, 0.0, 0.3).state is TrackState.TRACKING
-    states = []
-    for k in range(1, 40):
-        hole = start + (2.0 * k, 0.0)
+    def shown(k, hole):
         hidden = 10 <= k < 13 or 14 <= k < 24
-        image = frame(*([] if hidden else [hole]), noise=1.0, rng=rng)
-        result = track.update(image, k / 30.0, 0.3, moving=True)
-        states.append(result.state)
+        return [] if hidden else [hole]
+
+    _, steps = _follow_a_translation(12, shown)
+    for k, hole, result in steps:
         if result.state is TrackState.TRACKING:
             assert math.hypot(result.u - hole[0], result.v - hole[1]) < 0.5, (k, result)
+    states = [result.state for _, _, result in steps]
     assert states[12] is TrackState.TRACKING and states[-1] is TrackState.TRACKING, states
 
 

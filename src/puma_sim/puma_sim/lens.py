@@ -40,6 +40,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from numpy.typing import ArrayLike
 
     from puma_sim.camera import Intrinsics
@@ -124,28 +126,34 @@ class Distortion:
         return np.where(bad, np.nan, x), np.where(bad, np.nan, y)
 
 
-def distort_pixels(intr: Intrinsics, distortion: Distortion, u: ArrayLike,
-                   v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-    """Pinhole pixel positions -> where the lens images them (NaN past the lens's fold radius)."""
+def _remap_pixels(intr: Intrinsics, distortion: Distortion, u: ArrayLike, v: ArrayLike,
+                  remap: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel positions through `remap`, a map of normalised coordinates x = (u - cx) / f,
+    y = (v - cy) / f; as they are (float arrays) through a lens without distortion."""
     u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
     if distortion.is_zero:
         return u, v
     f, (cu, cv) = intr.focal_px, intr.center
-    x, y = (u - cu) / f, (v - cv) / f
-    xd, yd = distortion.apply(x, y)
-    outside = np.hypot(x, y) >= distortion.fold_radius()
-    return np.where(outside, np.nan, f * xd + cu), np.where(outside, np.nan, f * yd + cv)
+    x, y = remap((u - cu) / f, (v - cv) / f)
+    return f * x + cu, f * y + cv
+
+
+def distort_pixels(intr: Intrinsics, distortion: Distortion, u: ArrayLike,
+                   v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Pinhole pixel positions -> where the lens images them (NaN past the lens's fold radius)."""
+    def bend(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xd, yd = distortion.apply(x, y)
+        outside = np.hypot(x, y) >= distortion.fold_radius()
+        return np.where(outside, np.nan, xd), np.where(outside, np.nan, yd)
+
+    return _remap_pixels(intr, distortion, u, v, bend)
 
 
 def undistort_pixels(intr: Intrinsics, distortion: Distortion, u: ArrayLike,
                      v: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Distorted pixel positions -> the pinhole positions the lens images there."""
-    u, v = np.asarray(u, dtype=float), np.asarray(v, dtype=float)
-    if distortion.is_zero:
-        return u, v
-    f, (cu, cv) = intr.focal_px, intr.center
-    x, y = distortion.invert((u - cu) / f, (v - cv) / f)
-    return f * x + cu, f * y + cv
+    return _remap_pixels(intr, distortion, u, v, distortion.invert)
 
 
 def _border(intr: Intrinsics, per_side: int = 64) -> tuple[np.ndarray, np.ndarray]:

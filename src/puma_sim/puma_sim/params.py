@@ -71,9 +71,10 @@ class SimParams:
     camera_fov_rad: float = _p(math.radians(84.0), 'rad, vertical field of view', 0.2, 2.4)
     camera_bump_rpy_rad: list = _p([0.0, 0.0, 0.0], 'rad, evaluation only: a knock on the camera\'s bracket, '
                                    'roll, pitch, yaw about the optical frame, applied from the next frame '
-                                   '(at most 0.5 rad)', read_only=False)
+                                   f'(at most {camera.MAX_BUMP_RAD:g} rad)', read_only=False)
     camera_bump_xyz_m: list = _p([0.0, 0.0, 0.0], 'm, evaluation only: the knock\'s shift of the camera in '
-                                 'its optical frame, from the next frame (at most 0.05 m)', read_only=False)
+                                 f'its optical frame, from the next frame (at most {camera.MAX_BUMP_M:g} m)',
+                                 read_only=False)
     image_width: int = _p(256, 'px', 16, 2048)
     image_height: int = _p(242, 'px', 16, 2048)
     camera_rate_hz: float = _p(30.0, 'Hz of simulated time; sim_rate_hz must be a multiple', 1.0, 120.0)

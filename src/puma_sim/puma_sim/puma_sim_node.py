@@ -12,7 +12,7 @@ def _exit_quietly(_signum, _frame):
     sys.exit(0)
 
 
-def main(args=None):
+def main(args: list[str] | None = None) -> None:
     signal.signal(signal.SIGINT, _exit_quietly)
     signal.signal(signal.SIGTERM, _exit_quietly)
     from peg_align_common.node_support import run_node

@@ -14,6 +14,7 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import fields
 
 import numpy as np
@@ -66,7 +67,7 @@ def error_code(err: Exception) -> int:
     return R.ERROR_UNREACHABLE
 
 
-def pose_msg(T) -> Pose:
+def pose_msg(T: np.ndarray) -> Pose:
     x, y, z, w = quaternion_xyzw(T[:3, :3])
     return Pose(position=Point(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
                 orientation=Quaternion(x=x, y=y, z=z, w=w))
@@ -80,7 +81,8 @@ except ImportError:
 TF_UNAVAILABLE = 'tf2_msgs is not importable here (the ROS 2 PyPI wheel set lacks it)'
 
 
-def transform_msgs(transforms, header) -> list[TransformStamped]:
+def transform_msgs(transforms: Iterable[tuple[str, str, np.ndarray]],
+                   header: Header) -> list[TransformStamped]:
     out = []
     for parent, child, T in transforms:
         x, y, z, w = quaternion_xyzw(T[:3, :3])
