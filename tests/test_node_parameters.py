@@ -1,5 +1,6 @@
 """A bad start-up parameter is refused: one line saying which and why, exit code 2, no traceback;
-a node's declared defaults are its configuration dataclasses' own (the tracker's, the fitter's).
+a node's declared defaults are its configuration dataclasses' own (the tracker's, the fitter's,
+the simulator's).
 
 The simulator has its own test (test_puma_sim.py); these are the vision and control nodes,
 started as their installed executables with a parameters file, as `ros2 run` would. A file rcl
@@ -71,14 +72,22 @@ def test_the_tracker_declares_the_defaults_of_its_configuration_dataclasses(laun
     assert declared == expected
 
 
-def test_the_fitter_declares_the_defaults_of_its_configuration_dataclass(launch, ros_node):
+CONFIGS = [('peg_align_vision', 'ellipse_fitter_node', '/ellipse_fitter', 'peg_align_vision.sweep',
+            'FitterConfig', 'peg_align_common.vision_names', 'ELLIPSE_FITTER_READY'),
+           ('puma_sim', 'puma_sim_node', '/puma_sim_node', 'puma_sim.params', 'SimParams', 'puma_sim.names',
+            'SIM_READY')]
+
+
+@pytest.mark.parametrize('package, executable, node_name, module, config, names, ready', CONFIGS,
+                         ids=[c[1] for c in CONFIGS])
+def test_a_node_declares_the_defaults_of_its_configuration_dataclass(launch, ros_node, package, executable,
+                                                                     node_name, module, config, names, ready):
+    import importlib
     from dataclasses import fields
 
-    from peg_align_common import vision_names
-    from peg_align_vision.sweep import FitterConfig
-
-    expected = {f.name: f.default for f in fields(FitterConfig)}
-    node = launch('peg_align_vision', 'ellipse_fitter_node')
-    node.wait_for_output(vision_names.ELLIPSE_FITTER_READY)
-    declared = dict(zip(expected, get_parameters(ros_node, '/ellipse_fitter', expected)))
+    defaults = getattr(importlib.import_module(module), config)()
+    expected = {f.name: getattr(defaults, f.name) for f in fields(defaults)}
+    node = launch(package, executable)
+    node.wait_for_output(getattr(importlib.import_module(names), ready))
+    declared = dict(zip(expected, get_parameters(ros_node, node_name, expected)))
     assert declared == expected

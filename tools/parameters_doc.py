@@ -64,13 +64,10 @@ def nodes() -> list[tuple[str, str, list]]:
     from peg_align_bringup import console
     from peg_align_control import align_server
     from peg_align_vision import ellipse_fitter_node, tracker_node
-    from puma_sim.params import PARAM_FIELDS, SimParams
+    from puma_sim import sim_node
 
-    defaults = SimParams()
-    sim_rows = [(f.name, getattr(defaults, f.name), f.metadata['lo'], f.metadata['hi'], 0,
-                 f.metadata['read_only'], f.metadata['description']) for f in PARAM_FIELDS]
     return [
-        ('puma_sim_node', 'puma_sim', sim_rows),
+        ('puma_sim_node', 'puma_sim', _spec_rows(sim_node.PARAMS)),
         ('tracker_node', 'peg_align_vision',
          _spec_rows(tracker_node.TRACKER_PARAMS + tracker_node.MASK_PARAMS + tracker_node.NODE_PARAMS)),
         ('ellipse_fitter_node', 'peg_align_vision', _spec_rows(ellipse_fitter_node.PARAMS)),

@@ -15,13 +15,13 @@ import threading
 import time
 from collections import deque
 from collections.abc import Iterable
-from dataclasses import fields
+from dataclasses import Field, fields
 
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Transform, TransformStamped, Vector3
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Header, String
 
-from peg_align_common.node_support import LATCHED, relative
+from peg_align_common.node_support import LATCHED, Spec, declare, relative
 from peg_align_interfaces.action import MoveTo
 from peg_align_interfaces.msg import HoleTruth
 from peg_align_interfaces.srv import GetSimTruth
@@ -91,6 +91,18 @@ def transform_msgs(transforms: Iterable[tuple[str, str, np.ndarray]],
             transform=Transform(translation=Vector3(x=float(T[0, 3]), y=float(T[1, 3]), z=float(T[2, 3])),
                                 rotation=Quaternion(x=x, y=y, z=z, w=w))))
     return out
+
+
+def _spec(f: Field, default: object) -> Spec:
+    meta = f.metadata
+    integer = isinstance(default, int) and not isinstance(default, bool)
+    return Spec(f.name, default, meta['description'], meta['lo'], meta['hi'], step=1 if integer else 0,
+                read_only=meta['read_only'])
+
+
+# The node's parameters: one per SimParams field, its default the field's (params.py).
+PARAMS = tuple(_spec(f, getattr(SimParams(), f.name)) for f in PARAM_FIELDS)
+PARAM_NAMES = frozenset(spec.name for spec in PARAMS)
 
 
 class PumaSimNode(Node):
@@ -165,23 +177,13 @@ class PumaSimNode(Node):
 
     # --- parameters ---
     def _declare_parameters(self) -> SimParams:
-        defaults = self._defaults = SimParams()
-        values = {}
-        for f in PARAM_FIELDS:
-            meta, default = f.metadata, getattr(defaults, f.name)
-            desc = ParameterDescriptor(description=meta['description'], read_only=meta['read_only'])
-            override = self._parameter_overrides.get(f.name)
-            if override is not None:  # a YAML `5` or `[0, 0, 0]` would otherwise abort start-up
-                self._parameter_overrides[f.name] = self._as_declared(override)
-            if isinstance(default, float):
-                desc.floating_point_range = [FloatingPointRange(from_value=float(meta['lo']),
-                                                                to_value=float(meta['hi']))]
-            elif isinstance(default, int) and not isinstance(default, bool):
-                desc.integer_range = [IntegerRange(from_value=int(meta['lo']), to_value=int(meta['hi']),
-                                                   step=1)]
-            value = self.declare_parameter(f.name, default, desc).value
-            values[f.name] = list(value) if isinstance(default, list) else value
-        params = SimParams(**values)
+        self._defaults = SimParams()
+        for name, override in list(self._parameter_overrides.items()):
+            if name in PARAM_NAMES:  # a YAML `5` or `[0, 0, 0]` would otherwise abort start-up
+                self._parameter_overrides[name] = self._as_declared(override)
+        declared = declare(self, PARAMS)
+        params = SimParams(**{name: list(value) if isinstance(getattr(self._defaults, name), list) else value
+                              for name, value in declared.items()})
         problems = params.problems()
         if problems:
             raise ValueError('bad puma_sim parameters: ' + '; '.join(problems))
