@@ -182,8 +182,8 @@ def first_sweep_direction(theta6: float, sweep: float, limits: tuple[float, floa
                       f'[{math.degrees(low):.0f}, {math.degrees(high):.0f}] deg either way')
 
 
-class InsertionFailed(AlignmentFailure):
-    outcome = Outcome.INSERTION_FAILED
+class InsertionFailed(AlignmentFailure, outcome=Outcome.INSERTION_FAILED):
+    """The insertion move was refused."""
 
 
 class Procedure:
