@@ -91,22 +91,23 @@ def graph_profiles() -> tuple[Profile, ...]:
     feature, ellipse = _relative(vision_names.FEATURE_TOPIC), _relative(vision_names.ELLIPSE_TOPIC)
     select, detect = _relative(vision_names.SELECT_SERVICE), _relative(vision_names.DETECT_SERVICE)
     sweep, mask = _relative(vision_names.SWEEP_SERVICE), _relative(vision_names.SELF_MASK_TOPIC)
+    description = _relative(contract.ROBOT_DESCRIPTION_TOPIC)
     return (
         Profile(SIM_NODE, sim_time=False, reply=(truth,), execute=(move_to,),
                 publish=(contract.CLOCK_TOPIC, joints, tool, image,
-                         _relative(sim_names.ROBOT_DESCRIPTION_TOPIC), sim_names.TF_TOPIC,
+                         description, sim_names.TF_TOPIC,
                          sim_names.TF_STATIC_TOPIC)),
         Profile(TRACKER_NODE, subscribe=(joints, tool, image),
                 publish=(_private(vision_names.FEATURE_TOPIC), _private(vision_names.SELF_MASK_TOPIC)),
                 reply=(_private(vision_names.SELECT_SERVICE), _private(vision_names.DETECT_SERVICE))),
         Profile(FITTER_NODE, subscribe=(joints, feature), publish=(_private(vision_names.ELLIPSE_TOPIC),),
                 reply=(_private(vision_names.SWEEP_SERVICE),)),
-        Profile(control_names.ALIGN_SERVER_NODE, subscribe=(tool, joints, feature, mask),
+        Profile(control_names.ALIGN_SERVER_NODE, subscribe=(tool, joints, description, feature, mask),
                 publish=(_relative(control_names.RESULT_TOPIC),), request=(select, detect, sweep),
                 execute=(align,), call=(move_to,)),
-        # The operator: goals, the candidate list, the figures' inputs, the server's refusals
-        # (on /rosout), and for evaluation the simulator's truth and target hole.
-        Profile(CLIENT_NODE, subscribe=(image, feature, ellipse, ROSOUT_TOPIC),
+        # The operator: goals, the candidate list, the figures' inputs, and for evaluation the
+        # simulator's truth and target hole.
+        Profile(CLIENT_NODE, subscribe=(image, feature, ellipse),
                 request=(detect, truth, f'{SIM_NODE}/get_parameters'), call=(align, move_to)),
     )
 
